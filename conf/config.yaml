@@ -1,0 +1,41 @@
+# Composed for every stage: `python -m pipeline stage=<name> system=<name>`.
+defaults:
+  - diffgp_schema
+  - stage: collect
+  - system: pendulum
+  - model: gp
+  - mpc: ${system}
+  - _self_
+  - override hydra/job_logging: stdout
+  - override hydra/hydra_logging: disabled
+
+seed: 0
+
+hydra:
+  run:
+    dir: .
+  sweep:
+    dir: multirun
+    subdir: ${hydra.job.num}
+  output_subdir: null
+  job:
+    chdir: false
+  help:
+    app_name: diffgp
+    header: |
+      diffgp: learn dynamics from one minute of data with GPs, differentiate the GP, control with LTV-MPC.
+
+      Run one stage:     python -m pipeline stage=<stage> system=<system>
+      Show the config:   python -m pipeline stage=fit system=pendulum --cfg job
+      Ablation sweep:    python -m pipeline -m stage=all system=pendulum seed=0,1,2 paths.data=runs/seeds hydra/launcher=joblib
+
+      Stages (stage=...):
+        collect   simulate the plant and record (x, u, x_next) transitions
+        cluster   reduce the transitions (passthrough, or agglomerative with the nearest real row)
+        fit       one exact GPyTorch GP per output (restarts, standardised targets, float64)
+        derive    GP Jacobians -> discrete (A, B, C) and continuous (A_c, B_c, C_c) models; phase plot
+        evaluate  closed loop: LTV-MPC (Algorithm 1) with the GP and with the true model
+        report    figures, report.md and metrics.json under reports/<system>/
+        all       the stages of stage.chain, in one process (for multirun ablations)
+    footer: |
+      Unknown or misspelled keys are errors. Powered by Hydra (https://hydra.cc).

@@ -1,0 +1,2 @@
+name: cluster
+description: reduce the transitions to the training set

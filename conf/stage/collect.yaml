@@ -1,0 +1,2 @@
+name: collect
+description: simulate the plant and record transitions

@@ -1,0 +1,2 @@
+name: derive
+description: GP Jacobians to affine models; phase-plot accuracy

@@ -1,0 +1,2 @@
+name: evaluate
+description: closed-loop LTV-MPC with the GP and with the true model

@@ -1,0 +1,2 @@
+name: fit
+description: fit one GP per output dimension

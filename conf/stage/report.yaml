@@ -1,0 +1,2 @@
+name: report
+description: figures, report.md and metrics.json

@@ -1,0 +1,40 @@
+# Inverted pendulum (shared/reference/pendulum.md): theta = 0 upright, u a torque in N*m.
+name: pendulum
+model: pendulum
+plant: pybullet        # pybullet | analytic (RK4 at physics_dt)
+physics_dt: 1.0e-4     # s; every hold period must be a multiple
+params:
+  mass: 0.25
+  length: 0.5
+  gravity: 9.81
+datasets:
+  phase:               # paper Fig. 2: 37 unactuated one-step samples of 0.01 s
+    n: 37
+    period: 0.01
+    state_low: [-3.141592653589793, -5.0]
+    state_high: [3.141592653589793, 5.0]
+    input_low: [0.0]
+    input_high: [0.0]
+    gp_inputs: [theta, theta_dot]
+  swingup:             # paper Fig. 3: 34 actuated samples at the control period
+    n: 34
+    period: 0.05
+    state_low: [-3.141592653589793, -5.0]
+    state_high: [3.141592653589793, 5.0]
+    input_low: [-0.6]
+    input_high: [0.6]
+    gp_inputs: [theta, theta_dot, u]
+phase:
+  dataset: phase
+  grid: 100
+  low: [-3.141592653589793, -5.0]
+  high: [3.141592653589793, 5.0]
+  input: [0.0]
+closed_loop:
+  dataset: swingup
+  x0: [-3.141592653589793, 0.0]
+  duration_s: 6.0
+  target: [0.0, 0.0]
+  tolerance: [0.05, 0.2]     # upright: |wrap(theta)| < 0.05 rad, |theta_dot| < 0.2 rad/s, held to the end
+  models: [gp, "true"]
+  true_model_substeps: 5

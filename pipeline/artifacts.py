@@ -1,0 +1,218 @@
+"""Artifact IO: Parquet schemas, provenance metadata and atomic writes, in one place.
+
+Every artifact is a Parquet file whose file-level metadata holds one JSON document under
+the key ``diffgp``::
+
+    {"schema": name, "version": int, "config_hash": sha256, "inputs": {path: sha256},
+     "meta": {...stage-specific, JSON-serialisable...}}
+
+Nothing time- or host-dependent goes in, so identical inputs give identical bytes.
+Writes go to a temporary file in the target directory and are renamed into place, so a
+crash never leaves a half-written artifact.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+import pyarrow.parquet as pq
+
+from pipeline.errors import ArtifactError
+
+METADATA_KEY = b"diffgp"
+
+
+@dataclass(frozen=True)
+class Schema:
+    """A named, versioned table layout: required columns and their polars dtypes.
+
+    Array dtypes may leave their width open (``None``): it is then checked against
+    ``meta`` by the stage that reads it.
+    """
+
+    name: str
+    version: int
+    columns: Mapping[str, str]  # column -> "f64" | "i64" | "str" | "bool" | "array" | "matrix"
+
+    def check(self, frame: pl.DataFrame, source: str) -> None:
+        """Raise ArtifactError naming ``source`` if a required column is missing or mistyped."""
+        for column, kind in self.columns.items():
+            if column not in frame.columns:
+                raise ArtifactError(f"{source}: missing column '{column}' (schema {self.name} v{self.version})")
+            dtype = frame.schema[column]
+            if not _dtype_matches(dtype, kind):
+                raise ArtifactError(f"{source}: column '{column}' has dtype {dtype}, expected {kind}")
+
+
+def _dtype_matches(dtype: pl.DataType, kind: str) -> bool:
+    if kind == "f64":
+        return dtype == pl.Float64
+    if kind == "i64":
+        return dtype == pl.Int64
+    if kind == "str":
+        return dtype == pl.String
+    if kind == "bool":
+        return dtype == pl.Boolean
+    if kind == "array":
+        return isinstance(dtype, pl.Array) and dtype.inner == pl.Float64
+    if kind == "matrix":
+        return isinstance(dtype, pl.Array) and isinstance(dtype.inner, pl.Array)
+    raise ValueError(f"unknown column kind {kind!r}")
+
+
+TRANSITIONS = Schema(
+    "transitions", 1, {"x": "array", "u": "array", "x_next": "array", "source_row": "i64"}
+)
+GP_MODEL = Schema("gp_model", 1, {"s": "array", "y": "array"})
+AFFINE_GRID = Schema(
+    "affine_grid",
+    1,
+    {"x": "array", "u": "array", "A": "matrix", "B": "matrix", "C": "array",
+     "A_c": "matrix", "B_c": "matrix", "C_c": "array",
+     "xdot_est": "array", "xdot_true": "array", "error": "f64"},
+)
+CLOSED_LOOP = Schema(
+    "closed_loop",
+    1,
+    {"step": "i64", "t": "f64", "x": "array", "u": "array", "x_next": "array",
+     "x_pred_next": "array", "one_step_error": "f64", "plan_x": "matrix", "plan_u": "matrix",
+     "status": "str"},
+)
+STEP_TIMING = Schema("step_timing", 1, {"step": "i64", "linearize_s": "f64", "solve_s": "f64"})
+
+
+@dataclass(frozen=True)
+class Artifact:
+    """A table read back from disk, with its provenance document."""
+
+    frame: pl.DataFrame
+    meta: dict[str, Any]
+    provenance: dict[str, Any]
+    path: Path
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def sha256_json(obj: Any) -> str:
+    """Hex SHA-256 of the canonical JSON of ``obj`` (sorted keys, no whitespace)."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def array_column(values: np.ndarray) -> pl.Series:
+    """A float64 numpy array of shape (rows, *shape) as a polars fixed-size Array series."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    if values.ndim < 2:
+        raise ValueError("array_column needs shape (rows, n) or (rows, n, m)")
+    return pl.Series(values=values, dtype=pl.Array(pl.Float64, values.shape[1:]))
+
+
+def to_numpy(frame: pl.DataFrame, column: str) -> np.ndarray:
+    """An Array column back to a float64 numpy array of shape (rows, *shape)."""
+    return frame[column].to_numpy().astype(np.float64, copy=False)
+
+
+def write_atomic(path: str | os.PathLike, write: Any) -> None:
+    """Call ``write(tmp_path)`` then rename onto ``path``; never leaves a partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(handle)
+    try:
+        write(Path(tmp))
+        with open(tmp, "rb") as stream:
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    write_atomic(path, lambda tmp: tmp.write_bytes(data))
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as indented, key-sorted JSON, atomically."""
+    text = json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"
+    write_bytes_atomic(path, text.encode())
+
+
+def write_artifact(
+    path: str | os.PathLike,
+    frame: pl.DataFrame,
+    schema: Schema,
+    *,
+    config: Any,
+    inputs: Iterable[str | os.PathLike] = (),
+    meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Check ``frame`` against ``schema`` and write it with its provenance, atomically.
+
+    ``config`` is the (JSON-able) config subtree the stage read; ``inputs`` the files it read.
+    """
+    path = Path(path)
+    schema.check(frame, str(path))
+    provenance = {
+        "schema": schema.name,
+        "version": schema.version,
+        "config_hash": sha256_json(config),
+        "inputs": {Path(p).as_posix(): sha256_file(p) for p in sorted(map(str, inputs))},
+        "meta": dict(meta or {}),
+    }
+    table = frame.to_arrow()
+    metadata = dict(table.schema.metadata or {})
+    metadata[METADATA_KEY] = json.dumps(provenance, sort_keys=True, default=_json_default).encode()
+    table = table.replace_schema_metadata(metadata)
+    write_atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    return path
+
+
+def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:
+    """Read an artifact, checking that it exists, parses, and carries ``schema``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # pyarrow raises several types for corrupt files
+        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
+    raw = (table.schema.metadata or {}).get(METADATA_KEY)
+    if raw is None:
+        raise ArtifactError(f"{path}: no diffgp provenance metadata; not a pipeline artifact")
+    provenance = json.loads(raw)
+    found = (provenance.get("schema"), provenance.get("version"))
+    if found != (schema.name, schema.version):
+        raise ArtifactError(
+            f"{path}: expected schema '{schema.name}' v{schema.version}, found '{found[0]}' v{found[1]}"
+        )
+    frame = pl.from_arrow(table)
+    schema.check(frame, str(path))
+    return Artifact(frame=frame, meta=provenance.get("meta", {}), provenance=provenance, path=path)

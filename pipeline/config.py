@@ -1,0 +1,144 @@
+"""Structured config schema: Hydra validates every YAML file and override against it.
+
+An unknown or misspelled key anywhere (file or command line) is a composition error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+
+@dataclass
+class StageConfig:
+    name: str = MISSING
+    description: str = ""
+    # Stages the in-process chain runs (stage=all), in order.
+    chain: list[str] = field(default_factory=list)
+
+
+@dataclass
+class DatasetConfig:
+    """One training set: ``n`` transitions of one hold ``period`` from uniformly drawn (x, u)."""
+
+    n: int = MISSING
+    period: float = MISSING
+    state_low: list[float] = MISSING
+    state_high: list[float] = MISSING
+    input_low: list[float] = MISSING
+    input_high: list[float] = MISSING
+    gp_inputs: list[str] = MISSING  # names of the [x; u] coordinates the GP sees
+    cluster: str = "passthrough"  # passthrough | agglomerative
+    n_clusters: Optional[int] = None
+
+
+@dataclass
+class PhaseConfig:
+    """Phase-plot accuracy (paper Fig. 2): true ẋ against A_c x + B_c u + C_c on a grid."""
+
+    dataset: str = MISSING
+    grid: int = 100
+    low: list[float] = MISSING
+    high: list[float] = MISSING
+    input: list[float] = MISSING
+
+
+@dataclass
+class ClosedLoopConfig:
+    """A closed-loop run from ``x0`` for ``duration_s``; success: |x − target| < tol held to the end."""
+
+    dataset: str = MISSING
+    x0: list[float] = MISSING
+    duration_s: float = MISSING
+    target: list[float] = MISSING
+    tolerance: list[float] = MISSING
+    models: list[str] = field(default_factory=lambda: ["gp", "true"])
+    true_model_substeps: int = 5
+
+
+@dataclass
+class SystemConfig:
+    name: str = MISSING
+    model: str = MISSING  # analytic model class (pipeline.systems.SYSTEMS)
+    plant: str = "pybullet"  # pybullet | analytic
+    physics_dt: float = MISSING
+    params: dict[str, float] = field(default_factory=dict)
+    datasets: dict[str, DatasetConfig] = field(default_factory=dict)
+    phase: Optional[PhaseConfig] = None
+    closed_loop: Optional[ClosedLoopConfig] = None
+
+
+@dataclass
+class ModelConfig:
+    kind: str = "gp"
+    restarts: int = 5
+    max_iter: int = 200
+    noise_floor: float = 1e-8
+    noise_init: float = 1e-4
+    periodic_period: float = 6.283185307179586  # 2π on raw radians
+    threads: int = 1
+
+
+@dataclass
+class QPConfig:
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
+    max_iter: int = 20000
+    polish: bool = True
+    adaptive_rho_interval: int = 25
+
+
+@dataclass
+class MPCConfig:
+    horizon: int = MISSING
+    Q: list[float] = MISSING
+    R: list[float] = MISSING
+    Q_f: list[float] = MISSING
+    x_lo: Optional[list[float]] = None
+    x_hi: Optional[list[float]] = None
+    u_lo: list[float] = MISSING
+    u_hi: list[float] = MISSING
+    trust_u: Optional[float] = None
+    trust_x: Optional[list[float]] = None
+    first_step_iterations: int = 1
+    candidate: str = "rollout"
+    qp: QPConfig = field(default_factory=QPConfig)
+
+
+@dataclass
+class PathsConfig:
+    data: str = "data"
+    reports: str = "reports"
+
+
+@dataclass
+class ReportConfig:
+    dpi: int = 120
+    rerun: bool = True  # also write an .rrd recording of the closed loops (not a DVC output)
+    seed_sweep: Optional[str] = None  # directory of a seed multirun to summarise
+
+
+@dataclass
+class Config:
+    stage: StageConfig = field(default_factory=StageConfig)
+    system: SystemConfig = field(default_factory=SystemConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    paths: PathsConfig = field(default_factory=PathsConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+    seed: int = 0
+
+
+def register_configs() -> None:
+    """Register the schema so ``conf/config.yaml`` can list it first in its defaults."""
+    ConfigStore.instance().store(name="diffgp_schema", node=Config)
+
+
+def to_container(cfg: Any) -> Any:
+    """A resolved plain-Python copy of a config node (for hashing and metadata)."""
+    if isinstance(cfg, DictConfig) or OmegaConf.is_config(cfg):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg

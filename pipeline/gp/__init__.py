@@ -1,0 +1,1 @@
+"""Gaussian-process dynamics: GPyTorch fit, closed-form posterior, affine linearisation."""

@@ -1,0 +1,139 @@
+"""GPyTorch hyperparameter fit: one exact GP per output, several restarts, best marginal likelihood.
+
+Per output o the model is ỹ_o ~ GP(0, σ² Periodic_P · RBF_R) + N(0, σ_n²) on standardised
+targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, period fixed.
+Each restart draws initial lengthscales log-uniformly around the data's spread and runs
+L-BFGS on the negative exact marginal log likelihood (per data point).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gpytorch
+import numpy as np
+import torch
+
+from pipeline.errors import PipelineError
+from pipeline.gp.kernel import KernelHypers
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    restarts: int
+    max_iter: int
+    noise_floor: float
+    noise_init: float
+    period: float
+    seed: int
+    init_log_range: float = 1.5  # initial lengthscales: spread · exp(U(−r, r))
+
+
+class _ExactGP(gpytorch.models.ExactGP):
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims):
+        super().__init__(x, y, likelihood)
+        self.mean_module = gpytorch.means.ZeroMean()
+        parts = []
+        if periodic_dims:
+            parts.append(gpytorch.kernels.PeriodicKernel(
+                active_dims=tuple(periodic_dims), ard_num_dims=len(periodic_dims)))
+        if rbf_dims:
+            parts.append(gpytorch.kernels.RBFKernel(active_dims=tuple(rbf_dims), ard_num_dims=len(rbf_dims)))
+        base = parts[0] if len(parts) == 1 else gpytorch.kernels.ProductKernel(*parts)
+        self.covar_module = gpytorch.kernels.ScaleKernel(base)
+        self.periodic = parts[0] if periodic_dims else None
+        self.rbf = parts[-1] if rbf_dims else None
+
+    def forward(self, x):
+        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
+
+
+def _fit_one(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings,
+             rng: np.random.Generator):
+    """Best-of-restarts hyperparameters for one standardised output; returns (dict, loss)."""
+    spread = (x.max(0).values - x.min(0).values).clamp_min(1e-3).numpy()
+    best = None
+    for restart in range(settings.restarts):
+        likelihood = gpytorch.likelihoods.GaussianLikelihood(
+            noise_constraint=gpytorch.constraints.GreaterThan(settings.noise_floor))
+        model = _ExactGP(x, y, likelihood, periodic_dims, rbf_dims).double()
+        jitter = 0.0 if restart == 0 else 1.0
+        draw = lambda n: np.exp(jitter * rng.uniform(-settings.init_log_range, settings.init_log_range, n))  # noqa: E731
+        with torch.no_grad():
+            likelihood.noise = max(settings.noise_init, 2 * settings.noise_floor)
+            model.covar_module.outputscale = 1.0
+            if model.periodic is not None:
+                model.periodic.period_length = torch.full((1, len(periodic_dims)), settings.period, dtype=torch.float64)
+                model.periodic.raw_period_length.requires_grad_(False)
+                model.periodic.lengthscale = torch.as_tensor(draw(len(periodic_dims)))[None]
+            if model.rbf is not None:
+                model.rbf.lengthscale = torch.as_tensor(spread[list(rbf_dims)] * draw(len(rbf_dims)))[None]
+        params = [p for p in model.parameters() if p.requires_grad]
+        optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter,
+                                      line_search_fn="strong_wolfe", tolerance_grad=1e-9,
+                                      tolerance_change=1e-12, history_size=50)
+        mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+        model.train(); likelihood.train()
+
+        def closure():
+            optimizer.zero_grad()
+            loss = -mll(model(x), y)
+            loss.backward()
+            return loss
+
+        try:
+            with gpytorch.settings.cholesky_jitter(float_value=1e-6, double_value=1e-10):
+                optimizer.step(closure)
+                with torch.no_grad():
+                    loss = float(-mll(model(x), y))
+        except (RuntimeError, ValueError, gpytorch.utils.errors.NotPSDError):
+            continue  # a restart that diverged is dropped; the others decide
+        if not math.isfinite(loss):
+            continue
+        if best is None or loss < best[1]:
+            best = (_read_hypers(model, likelihood), loss)
+    if best is None:
+        raise PipelineError("GP fit failed on every restart (non-finite marginal likelihood)")
+    return best
+
+
+def _read_hypers(model: _ExactGP, likelihood) -> dict:
+    with torch.no_grad():
+        out = {
+            "outputscale": float(model.covar_module.outputscale),
+            "noise": float(likelihood.noise.reshape(-1)[0]),
+            "periodic_lengthscale": [], "period": [], "rbf_lengthscale": [],
+        }
+        if model.periodic is not None:
+            out["periodic_lengthscale"] = model.periodic.lengthscale.reshape(-1).tolist()
+            out["period"] = model.periodic.period_length.reshape(-1).tolist()
+        if model.rbf is not None:
+            out["rbf_lengthscale"] = model.rbf.lengthscale.reshape(-1).tolist()
+    return out
+
+
+def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], rbf_dims: list[int],
+            settings: FitSettings):
+    """Fit one GP per column of ``targets`` (M, n_out) on ``inputs`` (M, d).
+
+    Returns (KernelHypers, y_mean (n_out,), y_std (n_out,), per-output negative MLL list).
+    """
+    x = torch.as_tensor(np.asarray(inputs, dtype=np.float64))
+    y_all = np.asarray(targets, dtype=np.float64)
+    y_mean = y_all.mean(0)
+    y_std = y_all.std(0)
+    y_std = np.where(y_std > 0, y_std, 1.0)
+    fitted, losses = [], []
+    for o in range(y_all.shape[1]):
+        torch.manual_seed(settings.seed * 1000 + o)
+        rng = np.random.default_rng([settings.seed, o])
+        y = torch.as_tensor((y_all[:, o] - y_mean[o]) / y_std[o])
+        hyp, loss = _fit_one(x, y, periodic_dims, rbf_dims, settings, rng)
+        fitted.append(hyp)
+        losses.append(loss)
+    hypers = KernelHypers.from_dict({
+        "periodic_dims": list(periodic_dims), "rbf_dims": list(rbf_dims),
+        **{key: [h[key] for h in fitted] for key in fitted[0]},
+    })
+    return hypers, y_mean, y_std, losses

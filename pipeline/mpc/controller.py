@@ -1,0 +1,149 @@
+"""LTV-MPC by the paper's Algorithm 1: shift the last optimum, re-linearise along it, solve, apply.
+
+At step t with measured state x̂ and the previous optimum (x*_{0:N}, u*_{0:N−1}):
+
+1. candidate x̄_0 = x̂, x̄_k = x*_{k+1} (k = 1…N−1), ū_k = u*_{k+1} (ū_{N−1} = u*_{N−1});
+2. (A_k, B_k, C_k) = model.affine(x̄_k, ū_k) for k = 0…N−1;
+3. solve the QP of :mod:`pipeline.mpc.qp` with trust region |u_k − ū_k| ≤ δ_u, |x_k − x̄_k| ≤ δ_x;
+4. apply u*_0.
+
+Angle coordinates of x̂ are wrapped into [−π, π) and the candidate is shifted by the same
+multiple of 2π, so the reference r is the goal's copy nearest the measured state.
+With ``candidate = "rollout"`` the candidate states are the model's rollout of the shifted
+inputs from x̂ (dynamically consistent, as in real-time-iteration SQP); a state trust
+region |x_k − x̄_k| ≤ δ_x keeps the plan where its linearisation holds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.dynamics import DynamicsModel
+from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution
+
+SOLVED = ("solved", "solved inaccurate")  # OSQP status strings with a usable solution
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    horizon: int
+    Q: list[float]
+    R: list[float]
+    Q_f: list[float]
+    x_ref: list[float]
+    u_lo: list[float]
+    u_hi: list[float]
+    x_lo: list[float] | None = None
+    x_hi: list[float] | None = None
+    trust_u: float | None = None
+    trust_x: list[float] | None = None
+    first_step_iterations: int = 1
+    candidate: str = "rollout"  # "rollout": re-simulate the shifted inputs from x̂; "shifted": shifted plan
+    qp: QPSettings = field(default_factory=QPSettings)
+
+
+@dataclass
+class StepResult:
+    u: np.ndarray  # applied input (nu,)
+    plan_x: np.ndarray  # (N+1, nx), in the measured state's angle branch
+    plan_u: np.ndarray  # (N, nu)
+    x_pred_next: np.ndarray  # plan_x[1] moved back to the measured state's branch
+    status: str
+    iterations: int
+    linearize_s: float
+    solve_s: float
+
+
+class LTVMPC:
+    """Algorithm 1 around any :class:`pipeline.dynamics.DynamicsModel`."""
+
+    def __init__(self, model: DynamicsModel, settings: MPCSettings, angle_indices: list[int] = ()):
+        self.model, self.s = model, settings
+        nx, nu, N = model.nx, model.nu, settings.horizon
+        self.nx, self.nu, self.N = nx, nu, N
+        self.angles = list(angle_indices)
+        self.qp = LTVQP(nx, nu, N, np.diag(settings.Q), np.diag(settings.R), np.diag(settings.Q_f), settings.qp)
+        self.x_ref = np.asarray(settings.x_ref, dtype=np.float64)
+        inf = np.full(nx, np.inf)
+        self._x_lo = np.asarray(settings.x_lo, dtype=np.float64) if settings.x_lo is not None else -inf
+        self._x_hi = np.asarray(settings.x_hi, dtype=np.float64) if settings.x_hi is not None else inf
+        self._u_lo = np.asarray(settings.u_lo, dtype=np.float64)
+        self._u_hi = np.asarray(settings.u_hi, dtype=np.float64)
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
+
+    def reset(self) -> None:
+        self._plan = None
+
+    def _branch_offset(self, x: np.ndarray) -> np.ndarray:
+        offset = np.zeros(self.nx)
+        for i in self.angles:
+            offset[i] = ((x[i] + math.pi) % (2 * math.pi) - math.pi) - x[i]
+        return offset
+
+    def _rollout(self, x0: np.ndarray, u_bar: np.ndarray) -> np.ndarray:
+        x_bar = np.empty((self.N + 1, self.nx))
+        x_bar[0] = x0
+        for k in range(self.N):
+            x_bar[k + 1] = self.model.predict(x_bar[k], u_bar[k])[0]
+        return x_bar
+
+    def _candidate(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Shifted previous optimum (states re-simulated from x̂ for "rollout"); zero input at first."""
+        if self._plan is None:
+            u_bar = np.tile(np.clip(0.0, self._u_lo, self._u_hi), (self.N, 1))
+            return self._rollout(x0, u_bar), u_bar
+        px, pu = self._plan
+        u_bar = np.vstack([pu[1:], pu[-1:]])
+        if self.s.candidate == "rollout":
+            return self._rollout(x0, u_bar), u_bar
+        return np.vstack([x0, px[2:], px[-1:]]), u_bar
+
+    def _solve_once(self, x0, x_bar, u_bar) -> tuple[QPSolution, float, float]:
+        t0 = time.perf_counter()
+        A, B, C = self.model.affine(x_bar[:-1], u_bar)
+        t1 = time.perf_counter()
+        x_lo = np.tile(self._x_lo, (self.N + 1, 1))
+        x_hi = np.tile(self._x_hi, (self.N + 1, 1))
+        u_lo = np.tile(self._u_lo, (self.N, 1))
+        u_hi = np.tile(self._u_hi, (self.N, 1))
+        if self.s.trust_x is not None:
+            dx = np.asarray(self.s.trust_x, dtype=np.float64)
+            x_lo[1:] = np.maximum(x_lo[1:], x_bar[1:] - dx)
+            x_hi[1:] = np.minimum(x_hi[1:], x_bar[1:] + dx)
+        if self.s.trust_u is not None:
+            u_lo = np.maximum(u_lo, u_bar - self.s.trust_u)
+            u_hi = np.minimum(u_hi, u_bar + self.s.trust_u)
+        sol = self.qp.solve(x0, A, B, C, self.x_ref, x_lo, x_hi, u_lo, u_hi, warm=(x_bar, u_bar))
+        return sol, t1 - t0, time.perf_counter() - t1
+
+    def step(self, x_measured: np.ndarray) -> StepResult:
+        """One control step from the measured state (nx,)."""
+        offset = self._branch_offset(x_measured)
+        x0 = np.asarray(x_measured, dtype=np.float64) + offset
+        if self._plan is not None:
+            self._plan = (self._plan[0] + offset, self._plan[1])
+        x_bar, u_bar = self._candidate(x0)
+        iterations = self.s.first_step_iterations if self._plan is None else 1
+        lin_s = solve_s = 0.0
+        for _ in range(iterations):
+            sol, lin, slv = self._solve_once(x0, x_bar, u_bar)
+            lin_s, solve_s = lin_s + lin, solve_s + slv
+            if sol.status not in SOLVED:
+                break
+            u_bar = sol.u
+            x_bar = self._rollout(x0, u_bar) if self.s.candidate == "rollout" else np.vstack([x0, sol.x[1:]])
+        if sol.status in SOLVED:
+            self._plan = (sol.x, sol.u)
+            u = sol.u[0].copy()
+        else:
+            # No usable QP solution: fall back to the shifted plan (or hold the first candidate).
+            u = np.clip(u_bar[0], self._u_lo, self._u_hi)
+            self._plan = (x_bar, u_bar)
+            sol = QPSolution(x=x_bar, u=u_bar, status=sol.status, iterations=sol.iterations,
+                             objective=float("nan"))
+        return StepResult(u=u, plan_x=sol.x.copy(), plan_u=sol.u.copy(), x_pred_next=sol.x[1] - offset,
+                          status=sol.status, iterations=sol.iterations, linearize_s=lin_s, solve_s=solve_s)

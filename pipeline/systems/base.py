@@ -1,0 +1,96 @@
+"""Analytic control-affine systems ẋ = f(x, u), their sample-and-hold discretisation and Jacobians.
+
+All maths is torch float64 and batched over leading dimensions, so Jacobians come from
+``torch.func`` and the same code serves the "true model" MPC and the tests.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+import numpy as np
+import torch
+from torch.func import jacrev, vmap
+
+
+def wrap_angle(angle):
+    """Wrap radians into [−π, π)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+class ControlSystem(ABC):
+    """ẋ = f(x, u) with named coordinates.
+
+    Subclasses set ``state_names``, ``input_names`` and ``angle_states`` (the coordinates on
+    which the dynamics are 2π-periodic) and implement :meth:`f`.
+    """
+
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    angle_states: tuple[str, ...] = ()
+
+    @property
+    def nx(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def nu(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def angle_indices(self) -> list[int]:
+        return [self.state_names.index(name) for name in self.angle_states]
+
+    @abstractmethod
+    def f(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """Continuous dynamics ẋ, shape (..., nx), for x (..., nx), u (..., nu)."""
+
+    def step(self, x: torch.Tensor, u: torch.Tensor, period: float, substeps: int = 20) -> torch.Tensor:
+        """x(t + T) under the held input u, by classical RK4 with ``substeps`` steps of T/substeps."""
+        h = period / substeps
+        for _ in range(substeps):
+            k1 = self.f(x, u)
+            k2 = self.f(x + 0.5 * h * k1, u)
+            k3 = self.f(x + 0.5 * h * k2, u)
+            k4 = self.f(x + h * k3, u)
+            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+
+    def continuous_jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """∂f/∂x (n, nx, nx) and ∂f/∂u (n, nx, nu) at points x (n, nx), u (n, nu)."""
+        xt, ut = _as_tensor(x), _as_tensor(u)
+        jx, ju = vmap(jacrev(self.f, argnums=(0, 1)))(xt, ut)
+        return jx.numpy(), ju.numpy()
+
+    def discrete_affine(
+        self, x: np.ndarray, u: np.ndarray, period: float, substeps: int = 20
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Affine model x⁺ ≈ A x + B u + C of the RK4 map F_T, linearised at (x̄, ū).
+
+        A = ∂F/∂x, B = ∂F/∂u, C = F(x̄, ū) − A x̄ − B ū; shapes (n, nx, nx), (n, nx, nu), (n, nx).
+        """
+        xt, ut = _as_tensor(x), _as_tensor(u)
+
+        def flow(xi, ui):
+            return self.step(xi, ui, period, substeps)
+
+        a, b = vmap(jacrev(flow, argnums=(0, 1)))(xt, ut)
+        with torch.no_grad():
+            nxt = flow(xt, ut)
+        c = nxt - torch.einsum("nij,nj->ni", a, xt) - torch.einsum("nij,nj->ni", b, ut)
+        return a.numpy(), b.numpy(), c.numpy()
+
+    def f_numpy(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`f` on numpy arrays."""
+        with torch.no_grad():
+            return self.f(_as_tensor(x), _as_tensor(u)).numpy()
+
+    def step_numpy(self, x: np.ndarray, u: np.ndarray, period: float, substeps: int = 20) -> np.ndarray:
+        """:meth:`step` on numpy arrays."""
+        with torch.no_grad():
+            return self.step(_as_tensor(x), _as_tensor(u), period, substeps).numpy()
+
+
+def _as_tensor(a) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(a, dtype=np.float64))

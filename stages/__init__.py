@@ -1,0 +1,20 @@
+"""One thin module per stage: read input artifacts, call the maths, write outputs."""
+
+from __future__ import annotations
+
+import importlib
+
+STAGES = ("collect", "cluster", "fit", "derive", "evaluate", "report")
+
+
+def run_stage(name: str, cfg) -> None:
+    """Run stage ``name`` (or, for ``all``, every stage of ``cfg.stage.chain`` in order)."""
+    from pipeline.errors import ConfigError
+
+    if name == "all":
+        for step in cfg.stage.chain:
+            run_stage(step, cfg)
+        return
+    if name not in STAGES:
+        raise ConfigError(f"unknown stage '{name}' (known: {', '.join(STAGES)}, all)")
+    importlib.import_module(f"stages.{name}").run(cfg)

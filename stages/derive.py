@@ -1,0 +1,45 @@
+"""derive: GP Jacobians → discrete (A, B, C) and continuous (A_c, B_c, C_c) on the phase grid."""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+
+from pipeline import artifacts
+from pipeline.affine import continuous_from_discrete
+from pipeline.errors import ConfigError
+from pipeline.metrics import phase_errors
+from stages import common
+
+
+def phase_grid(low, high, n: int) -> np.ndarray:
+    """An n × n grid over [low₀, high₀] × [low₁, high₁], rows ordered with coordinate 0 fastest."""
+    a, b = np.meshgrid(np.linspace(low[0], high[0], n), np.linspace(low[1], high[1], n))
+    return np.column_stack([a.ravel(), b.ravel()])
+
+
+def run(cfg) -> None:
+    common.pin_threads(cfg.model.threads)
+    phase = cfg.system.phase
+    if phase is None:
+        raise ConfigError(f"system '{cfg.system.name}' defines no phase-plot evaluation (system.phase)")
+    src = common.fitted(cfg, phase.dataset)
+    dynamics = common.load_gp_dynamics(src)
+    x = phase_grid(phase.low, phase.high, phase.grid)
+    u = np.tile(np.asarray(phase.input, dtype=np.float64), (len(x), 1))
+    A, B, C = dynamics.affine(x, u)
+    A_c, B_c, C_c = continuous_from_discrete(A, B, C, dynamics.period)
+    xdot_est = np.einsum("nij,nj->ni", A_c, x) + np.einsum("nij,nj->ni", B_c, u) + C_c
+    xdot_true = common.system_model(cfg).f_numpy(x, u)
+    err = np.linalg.norm(xdot_true - xdot_est, axis=1)
+    frame = pl.DataFrame({
+        "x": artifacts.array_column(x), "u": artifacts.array_column(u), "A": artifacts.array_column(A),
+        "B": artifacts.array_column(B), "C": artifacts.array_column(C), "A_c": artifacts.array_column(A_c),
+        "B_c": artifacts.array_column(B_c), "C_c": artifacts.array_column(C_c),
+        "xdot_est": artifacts.array_column(xdot_est), "xdot_true": artifacts.array_column(xdot_true),
+        "error": pl.Series(err, dtype=pl.Float64)})
+    summary = phase_errors(xdot_true, xdot_est)
+    artifacts.write_artifact(common.derived(cfg, "phase"), frame, artifacts.AFFINE_GRID,
+                             config={"phase": common.plain(phase), "params": common.plain(cfg.system.params)},
+                             inputs=[src], meta={"grid": phase.grid, "period": dynamics.period, **summary})
+    print(f"derive: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")
