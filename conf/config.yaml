@@ -39,3 +39,8 @@ hydra:
         all       the stages of stage.chain, in one process (for multirun ablations)
     footer: |
       Unknown or misspelled keys are errors. Powered by Hydra (https://hydra.cc).
+
+report:
+  dpi: 120
+  rerun: true
+  seed_sweep: null

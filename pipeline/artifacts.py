@@ -87,7 +87,7 @@ CLOSED_LOOP = Schema(
      "x_pred_next": "array", "one_step_error": "f64", "plan_x": "matrix", "plan_u": "matrix",
      "status": "str"},
 )
-STEP_TIMING = Schema("step_timing", 1, {"step": "i64", "linearize_s": "f64", "solve_s": "f64"})
+STEP_TIMING = Schema("step_timing", 1, {"step": "i64", "linearize_s": "f64", "solve_s": "f64", "step_s": "f64"})
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,14 @@ def array_column(values: np.ndarray) -> pl.Series:
 def to_numpy(frame: pl.DataFrame, column: str) -> np.ndarray:
     """An Array column back to a float64 numpy array of shape (rows, *shape)."""
     return frame[column].to_numpy().astype(np.float64, copy=False)
+
+
+def transitions_frame(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, source_row: np.ndarray) -> pl.DataFrame:
+    """A TRANSITIONS table: one row per (x_t, u_t, x_{t+T}); ``source_row`` indexes the collected set."""
+    return pl.DataFrame({
+        "x": array_column(x), "u": array_column(u), "x_next": array_column(x_next),
+        "source_row": pl.Series(np.asarray(source_row), dtype=pl.Int64),
+    })
 
 
 def write_atomic(path: str | os.PathLike, write: Any) -> None:

@@ -24,6 +24,7 @@ class Rollout:
     status: list[str]
     linearize_s: np.ndarray
     solve_s: np.ndarray
+    step_s: np.ndarray
 
     @property
     def one_step_error(self) -> np.ndarray:
@@ -36,16 +37,16 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
     plant.reset(np.asarray(x0, dtype=np.float64))
     controller.reset()
     x = plant.state()
-    rec = {k: [] for k in ("x", "u", "x_next", "x_pred_next", "plan_x", "plan_u", "status", "lin", "solve")}
+    rec = {k: [] for k in ("x", "u", "x_next", "x_pred_next", "plan_x", "plan_u", "status", "lin", "solve", "step")}
     for _ in range(steps):
         result = controller.step(x)
         x_next = plant.step(result.u, period)
         for key, value in (("x", x), ("u", result.u), ("x_next", x_next), ("x_pred_next", result.x_pred_next),
                            ("plan_x", result.plan_x), ("plan_u", result.plan_u), ("status", result.status),
-                           ("lin", result.linearize_s), ("solve", result.solve_s)):
+                           ("lin", result.linearize_s), ("solve", result.solve_s), ("step", result.step_s)):
             rec[key].append(value)
         x = x_next
     return Rollout(t=np.arange(steps) * period, x=np.array(rec["x"]), u=np.array(rec["u"]),
                    x_next=np.array(rec["x_next"]), x_pred_next=np.array(rec["x_pred_next"]),
                    plan_x=np.array(rec["plan_x"]), plan_u=np.array(rec["plan_u"]), status=rec["status"],
-                   linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]))
+                   linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]))

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pipeline import artifacts
 from pipeline.clustering import reduce_transitions
 from stages import common
-from stages.collect import transitions_frame
 
 
 def run(cfg) -> None:
@@ -16,7 +15,7 @@ def run(cfg) -> None:
         x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
         keep = reduce_transitions(x, u, x_next, ds.cluster, ds.n_clusters)
         rows = art.frame["source_row"].to_numpy()[keep]
-        frame = transitions_frame(x[keep], u[keep], x_next[keep], rows)
+        frame = artifacts.transitions_frame(x[keep], u[keep], x_next[keep], rows)
         meta = {**art.meta, "cluster": ds.cluster, "n_source": int(x.shape[0])}
         artifacts.write_artifact(common.clustered(cfg, name), frame, artifacts.TRANSITIONS,
                                  config={"cluster": ds.cluster, "n_clusters": ds.n_clusters},

@@ -3,18 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import polars as pl
 
 from pipeline import artifacts
 from pipeline.sampling import dataset_rng, sample_uniform_transitions
 from stages import common
-
-
-def transitions_frame(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, source_row: np.ndarray) -> pl.DataFrame:
-    return pl.DataFrame({
-        "x": artifacts.array_column(x), "u": artifacts.array_column(u),
-        "x_next": artifacts.array_column(x_next), "source_row": pl.Series(source_row, dtype=pl.Int64),
-    })
 
 
 def run(cfg) -> None:
@@ -25,7 +17,7 @@ def run(cfg) -> None:
             x, u, x_next = sample_uniform_transitions(
                 plant, ds.n, ds.period, ds.state_low, ds.state_high, ds.input_low, ds.input_high,
                 dataset_rng(cfg.seed, name))
-            frame = transitions_frame(x, u, x_next, np.arange(ds.n))
+            frame = artifacts.transitions_frame(x, u, x_next, np.arange(ds.n))
             read = {"seed": cfg.seed, "system": {k: common.plain(cfg.system[k]) for k in
                                                  ("name", "model", "plant", "physics_dt", "params")},
                     "dataset": common.plain(ds)}

@@ -49,7 +49,8 @@ def run(cfg) -> None:
         artifacts.write_artifact(common.evaluated(cfg, name), frame, artifacts.CLOSED_LOOP,
                                  config=read, inputs=inputs, meta=meta)
         timing = pl.DataFrame({"step": pl.Series(np.arange(steps), dtype=pl.Int64),
-                               "linearize_s": roll.linearize_s, "solve_s": roll.solve_s})
+                               "linearize_s": roll.linearize_s, "solve_s": roll.solve_s,
+                               "step_s": roll.step_s})
         artifacts.write_artifact(common.timing(cfg, name), timing, artifacts.STEP_TIMING, config=read,
                                  meta={"model": name})
         print(f"evaluate: {name}: success={t_hold is not None} time_to_target={t_hold} "

@@ -16,6 +16,8 @@ datasets:
     input_low: [0.0]
     input_high: [0.0]
     gp_inputs: [theta, theta_dot]
+    cluster: passthrough   # the segway uses agglomerative clustering
+    n_clusters: null
   swingup:             # paper Fig. 3: 34 actuated samples at the control period
     n: 34
     period: 0.05
@@ -24,6 +26,8 @@ datasets:
     input_low: [-0.6]
     input_high: [0.6]
     gp_inputs: [theta, theta_dot, u]
+    cluster: passthrough
+    n_clusters: null
 phase:
   dataset: phase
   grid: 100

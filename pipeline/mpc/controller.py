@@ -56,6 +56,7 @@ class StepResult:
     iterations: int
     linearize_s: float
     solve_s: float
+    step_s: float  # the whole step: candidate, linearisation, QP
 
 
 class LTVMPC:
@@ -122,6 +123,7 @@ class LTVMPC:
 
     def step(self, x_measured: np.ndarray) -> StepResult:
         """One control step from the measured state (nx,)."""
+        t_start = time.perf_counter()
         offset = self._branch_offset(x_measured)
         x0 = np.asarray(x_measured, dtype=np.float64) + offset
         if self._plan is not None:
@@ -146,4 +148,5 @@ class LTVMPC:
             sol = QPSolution(x=x_bar, u=u_bar, status=sol.status, iterations=sol.iterations,
                              objective=float("nan"))
         return StepResult(u=u, plan_x=sol.x.copy(), plan_u=sol.u.copy(), x_pred_next=sol.x[1] - offset,
-                          status=sol.status, iterations=sol.iterations, linearize_s=lin_s, solve_s=solve_s)
+                          status=sol.status, iterations=sol.iterations, linearize_s=lin_s, solve_s=solve_s,
+                          step_s=time.perf_counter() - t_start)

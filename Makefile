@@ -1,0 +1,35 @@
+# Quick start on a fresh machine:  make reproduce  (set up + dvc repro);  make test  (set up + tests)
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+export PATH := $(CURDIR)/$(BIN):$(PATH)
+export DVC_NO_ANALYTICS := 1
+export PYTHONWARNINGS := ignore
+
+.PHONY: setup reproduce test test-fast clean-data
+
+setup: $(VENV)/.installed .dvc/config
+
+# torch is pinned first: pip takes the CPU wheel on this disk instead of a multi-GB CUDA build.
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+.dvc/config:
+	$(BIN)/dvc init --quiet
+	$(BIN)/dvc config core.analytics false
+
+reproduce: setup
+	$(BIN)/dvc repro
+
+test: setup
+	$(BIN)/python -m pytest
+
+test-fast: setup
+	$(BIN)/python -m pytest -m "not slow"
+
+clean-data:
+	rm -rf data multirun

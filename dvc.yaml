@@ -1,0 +1,177 @@
+# The pendulum reproduction: collect -> cluster -> fit -> derive / evaluate -> report,
+# plus a 10-seed Hydra multirun whose spread the report summarises.
+# Every stage lists the code it runs and the config keys it reads, so a change reruns only
+# what depends on it. `make reproduce` runs `dvc repro`.
+stages:
+  pendulum_collect:
+    cmd: python -m pipeline stage=collect system=pendulum
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/sampling.py
+      - pipeline/systems
+      - pipeline/plants
+      - stages/__init__.py
+      - stages/common.py
+      - stages/collect.py
+    params:
+      - conf/config.yaml:
+          - seed
+      - conf/system/pendulum.yaml:
+          - name
+          - model
+          - plant
+          - physics_dt
+          - params
+          - datasets.phase.n
+          - datasets.phase.period
+          - datasets.phase.state_low
+          - datasets.phase.state_high
+          - datasets.phase.input_low
+          - datasets.phase.input_high
+          - datasets.swingup.n
+          - datasets.swingup.period
+          - datasets.swingup.state_low
+          - datasets.swingup.state_high
+          - datasets.swingup.input_low
+          - datasets.swingup.input_high
+    outs:
+      - data/pendulum/collect
+
+  pendulum_cluster:
+    cmd: python -m pipeline stage=cluster system=pendulum
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/clustering.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/cluster.py
+      - data/pendulum/collect
+    params:
+      - conf/system/pendulum.yaml:
+          - datasets.phase.cluster
+          - datasets.phase.n_clusters
+          - datasets.swingup.cluster
+          - datasets.swingup.n_clusters
+    outs:
+      - data/pendulum/cluster
+
+  pendulum_fit:
+    cmd: python -m pipeline stage=fit system=pendulum
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/gp
+      - stages/__init__.py
+      - stages/common.py
+      - stages/fit.py
+      - data/pendulum/cluster
+    params:
+      - conf/config.yaml:
+          - seed
+      - conf/model/gp.yaml:
+      - conf/system/pendulum.yaml:
+          - datasets.phase.gp_inputs
+          - datasets.swingup.gp_inputs
+    outs:
+      - data/pendulum/fit
+
+  pendulum_derive:
+    cmd: python -m pipeline stage=derive system=pendulum
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/affine.py
+      - pipeline/dynamics.py
+      - pipeline/metrics.py
+      - pipeline/gp
+      - pipeline/systems
+      - stages/__init__.py
+      - stages/common.py
+      - stages/derive.py
+      - data/pendulum/fit
+    params:
+      - conf/system/pendulum.yaml:
+          - phase
+    outs:
+      - data/pendulum/derive
+
+  pendulum_evaluate:
+    cmd: python -m pipeline stage=evaluate system=pendulum
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/closed_loop.py
+      - pipeline/dynamics.py
+      - pipeline/metrics.py
+      - pipeline/mpc
+      - pipeline/gp
+      - pipeline/systems
+      - pipeline/plants
+      - stages/__init__.py
+      - stages/common.py
+      - stages/evaluate.py
+      - data/pendulum/fit
+    params:
+      - conf/system/pendulum.yaml:
+          - closed_loop
+      - conf/mpc/pendulum.yaml:
+    outs:
+      - data/pendulum/evaluate
+
+  pendulum_seeds:
+    cmd: python -m pipeline +experiment=pendulum_seeds
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/pendulum.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/pendulum.yaml
+      - conf/experiment/pendulum_seeds.yaml
+    outs:
+      - data/pendulum_seeds
+
+  pendulum_report:
+    cmd: python -m pipeline stage=report system=pendulum report.seed_sweep=data/pendulum_seeds
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/metrics.py
+      - pipeline/figures
+      - stages/__init__.py
+      - stages/common.py
+      - stages/report.py
+      - data/pendulum/cluster
+      - data/pendulum/derive
+      - data/pendulum/evaluate
+      - data/pendulum_seeds
+    params:
+      - conf/config.yaml:
+          - report
+    outs:
+      - reports/pendulum/fig2a_dataset.png:
+          cache: false
+      - reports/pendulum/fig2b_phase_portrait.png:
+          cache: false
+      - reports/pendulum/fig2c_error_map.png:
+          cache: false
+      - reports/pendulum/fig3a_swingup.png:
+          cache: false
+      - reports/pendulum/fig3b_one_step_error.png:
+          cache: false
+      - reports/pendulum/seeds.png:
+          cache: false
+      - reports/pendulum/report.md:
+          cache: false
+    metrics:
+      - reports/pendulum/metrics.json:
+          cache: false

@@ -1,0 +1,217 @@
+"""Shared builders for the diffgp test suite.
+
+Only small, reusable helpers live here: the pendulum under test, synthetic data, GP fits,
+finite differences, Hydra composition, the CLI runner and random LTV-QP instances.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF_DIR = ROOT / "conf"
+
+# The pendulum of conf/system/pendulum.yaml and its closed-form constants.
+PARAMS = {"mass": 0.25, "length": 0.5, "gravity": 9.81}
+G_OVER_L = 9.81 / 0.5  # 19.62 1/s²
+INV_ML2 = 1.0 / (0.25 * 0.5**2)  # 16 1/(kg m²)
+
+
+def pendulum():
+    from pipeline.systems import Pendulum
+
+    return Pendulum(**PARAMS)
+
+
+def analytic_jacobian(x: np.ndarray) -> np.ndarray:
+    """∂f/∂x of θ̈ = (g/l) sin θ + u/(m l²): [[0, 1], [(g/l) cos θ, 0]] for rows x (n, 2)."""
+    x = np.atleast_2d(x)
+    J = np.zeros((x.shape[0], 2, 2))
+    J[:, 0, 1] = 1.0
+    J[:, 1, 0] = G_OVER_L * np.cos(x[:, 0])
+    return J
+
+
+def rk4_transitions(n: int, period: float, rng: np.random.Generator, state_low, state_high,
+                    input_low, input_high, substeps: int = 20):
+    """x ~ U, u ~ U, x_next by the RK4 pendulum over one hold ``period``: (x, u, x_next)."""
+    x = rng.uniform(state_low, state_high, size=(n, len(state_low)))
+    u = rng.uniform(input_low, input_high, size=(n, len(input_low)))
+    return x, u, pendulum().step_numpy(x, u, period, substeps)
+
+
+def fit_settings(**overrides):
+    from pipeline.gp.fit import FitSettings
+
+    kw = {"restarts": 1, "max_iter": 100, "noise_floor": 1e-8, "noise_init": 1e-4,
+          "period": 2 * np.pi, "seed": 0}
+    kw.update(overrides)
+    return FitSettings(**kw)
+
+
+def central_jacobian(fn, s: np.ndarray, eps: float) -> np.ndarray:
+    """Central differences of ``fn`` (Q, d) -> (Q, o), row by row: (Q, o, d)."""
+    s = np.asarray(s, dtype=np.float64)
+    base = fn(s)
+    jac = np.zeros(base.shape + (s.shape[1],))
+    for j in range(s.shape[1]):
+        step = np.zeros_like(s)
+        step[:, j] = eps
+        jac[..., j] = (fn(s + step) - fn(s - step)) / (2 * eps)
+    return jac
+
+
+def random_hypers(rng: np.random.Generator, n_out: int, periodic_dims, rbf_dims):
+    """Random but well-scaled KernelHypers (periods ≠ 2π so a wrong period would show)."""
+    from pipeline.gp.kernel import KernelHypers
+
+    p, r = len(periodic_dims), len(rbf_dims)
+    return KernelHypers.from_dict({
+        "periodic_dims": list(periodic_dims), "rbf_dims": list(rbf_dims),
+        "outputscale": rng.uniform(0.5, 2.0, n_out).tolist(),
+        "periodic_lengthscale": rng.uniform(0.3, 2.0, (n_out, p)).tolist(),
+        "period": rng.uniform(1.0, 5.0, (n_out, p)).tolist(),
+        "rbf_lengthscale": rng.uniform(0.5, 3.0, (n_out, r)).tolist(),
+        "noise": rng.uniform(1e-4, 1e-2, n_out).tolist(),
+    })
+
+
+def gpytorch_kernel(h, o: int):
+    """GPyTorch's ScaleKernel(Periodic(P) * RBF(R)) carrying output ``o``'s hyperparameters."""
+    import gpytorch
+
+    parts = []
+    P, R = list(h.periodic_dims), list(h.rbf_dims)
+    if P:
+        per = gpytorch.kernels.PeriodicKernel(active_dims=tuple(P), ard_num_dims=len(P)).double()
+        per.lengthscale = h.periodic_lengthscale[o].reshape(1, -1)
+        per.period_length = h.period[o].reshape(1, -1)
+        parts.append(per)
+    if R:
+        rbf = gpytorch.kernels.RBFKernel(active_dims=tuple(R), ard_num_dims=len(R)).double()
+        rbf.lengthscale = h.rbf_lengthscale[o].reshape(1, -1)
+        parts.append(rbf)
+    base = parts[0] if len(parts) == 1 else gpytorch.kernels.ProductKernel(*parts)
+    kern = gpytorch.kernels.ScaleKernel(base).double()
+    kern.outputscale = h.outputscale[o]
+    return kern
+
+
+@dataclass
+class FittedGP:
+    x: np.ndarray
+    u: np.ndarray
+    x_next: np.ndarray
+    hypers: object
+    y_mean: np.ndarray
+    y_std: np.ndarray
+    posterior: object
+    dynamics: object
+    period: float
+
+
+@pytest.fixture(scope="session")
+def pendulum_gp() -> FittedGP:
+    """A well-fitted phase GP: 60 unactuated RK4 transitions of 0.01 s, s = [θ, θ̇], periodic θ."""
+    from pipeline.dynamics import GPDynamics
+    from pipeline.gp.fit import fit_gps
+    from pipeline.gp.posterior import GPPosterior
+
+    period = 0.01
+    x, u, x_next = rk4_transitions(60, period, np.random.default_rng(0), [-np.pi, -5.0], [np.pi, 5.0],
+                                   [0.0], [0.0])
+    hypers, y_mean, y_std, _ = fit_gps(x, x_next - x, [0], [1], fit_settings(restarts=3, max_iter=200))
+    posterior = GPPosterior(x, x_next - x, hypers, y_mean, y_std)
+    dynamics = GPDynamics(posterior, [0, 1], nx=2, nu=1, period=period)
+    return FittedGP(x, u, x_next, hypers, y_mean, y_std, posterior, dynamics, period)
+
+
+# --- Hydra ------------------------------------------------------------------------------------
+@contextmanager
+def compose_config(overrides=(), config_dir: Path | str = CONF_DIR):
+    """``hydra.compose`` of conf/config.yaml (or a copy) with ``overrides``; GlobalHydra cleared after."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipeline.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
+            yield compose(config_name="config", overrides=list(overrides))
+    finally:
+        GlobalHydra.instance().clear()
+
+
+# --- CLI --------------------------------------------------------------------------------------
+def run_cli(*args: str, cwd: Path | str = ROOT, check: bool = False, timeout: float = 300):
+    """``python -m pipeline *args`` in a subprocess; returns the CompletedProcess (text)."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "HYDRA_FULL_ERROR": "0"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    proc = subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"pipeline {' '.join(args)} exited {proc.returncode}\n"
+                             f"stdout:\n{proc.stdout[-3000:]}\nstderr:\n{proc.stderr[-3000:]}")
+    return proc
+
+
+# --- LTV-QP instances -------------------------------------------------------------------------
+@dataclass
+class LTVInstance:
+    nx: int
+    nu: int
+    N: int
+    Q: np.ndarray
+    R: np.ndarray
+    Q_f: np.ndarray
+    x0: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    x_ref: np.ndarray
+    x_lo: np.ndarray
+    x_hi: np.ndarray
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+
+
+def random_ltv_instance(rng: np.random.Generator, nx: int, nu: int, N: int) -> LTVInstance:
+    """A feasible random LTV-MPC QP: random (A_k, B_k, C_k), box inputs, some finite state bounds.
+
+    Inputs are boxed to ±u_max and a few state coordinates (not at k = 0) get a finite but
+    loose box, so the problem is feasible and some bounds are active at the optimum.
+    """
+    A = np.eye(nx)[None] + 0.3 * rng.standard_normal((N, nx, nx))
+    B = rng.standard_normal((N, nx, nu))
+    C = 0.1 * rng.standard_normal((N, nx))
+    Q = np.diag(rng.uniform(0.5, 2.0, nx))
+    R = np.diag(rng.uniform(0.05, 0.5, nu))
+    Q_f = np.diag(rng.uniform(2.0, 10.0, nx))
+    x0 = rng.uniform(-1.0, 1.0, nx)
+    x_ref = rng.uniform(-1.0, 1.0, nx)
+    u_max = rng.uniform(0.2, 0.6, nu)
+    x_lo = np.full((N + 1, nx), -np.inf)
+    x_hi = np.full((N + 1, nx), np.inf)
+    mask = rng.random((N + 1, nx)) < 0.3
+    mask[0] = False  # x_0 is fixed by the equality
+    x_lo[mask] = -rng.uniform(1.5, 3.0, mask.sum())
+    x_hi[mask] = rng.uniform(1.5, 3.0, mask.sum())
+    u_lo = np.tile(-u_max, (N, 1))
+    u_hi = np.tile(u_max, (N, 1))
+    return LTVInstance(nx, nu, N, Q, R, Q_f, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi)
+
+
+def torch_threads_pinned():
+    """Pin torch to one thread (as the stages do) so GP fits repeat bit for bit."""
+    torch.set_num_threads(1)

@@ -1,0 +1,255 @@
+"""The closed-form GP: kernel and posterior against GPyTorch, Jacobians against FD and autograd."""
+
+from __future__ import annotations
+
+import gpytorch
+import numpy as np
+import pytest
+import torch
+from torch.func import jacrev, vmap
+
+from conftest import central_jacobian, fit_settings, gpytorch_kernel, random_hypers
+
+from pipeline.dynamics import GPDynamics
+from pipeline.gp.fit import fit_gps
+from pipeline.gp.kernel import KernelHypers, kernel_and_grad, kernel_matrix
+from pipeline.gp.posterior import GPPosterior
+
+
+# --- kernel ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("periodic_dims", "rbf_dims"), [([0, 1], [2, 3]), ([1], [0, 2]), ([0, 1, 2], [])])
+def test_kernel_matrix_equals_gpytorch(periodic_dims, rbf_dims):
+    rng = np.random.default_rng(10)
+    d = len(periodic_dims) + len(rbf_dims)
+    h = random_hypers(rng, 3, periodic_dims, rbf_dims)
+    s1 = torch.as_tensor(rng.uniform(-4, 4, (7, d)))
+    s2 = torch.as_tensor(rng.uniform(-4, 4, (9, d)))
+    K = kernel_matrix(h, s1, s2)
+    assert K.shape == (3, 7, 9)
+    for o in range(3):
+        with torch.no_grad():
+            ref = gpytorch_kernel(h, o)(s1, s2).to_dense()
+        torch.testing.assert_close(K[o], ref, rtol=1e-12, atol=1e-14)
+
+
+def test_kernel_closed_form_by_hand():
+    """One entry written out: σ² exp(−2 sin²(πΔ₀/p)/λ − Δ₁²/(2ℓ²))."""
+    h = KernelHypers.from_dict({"periodic_dims": [0], "rbf_dims": [1], "outputscale": [1.7],
+                                "periodic_lengthscale": [[0.8]], "period": [[2.5]],
+                                "rbf_lengthscale": [[1.3]], "noise": [1e-3]})
+    s1 = torch.tensor([[0.4, -0.2]], dtype=torch.float64)
+    s2 = torch.tensor([[-1.1, 0.9]], dtype=torch.float64)
+    expected = 1.7 * np.exp(-2 * np.sin(np.pi * 1.5 / 2.5) ** 2 / 0.8 - 1.1**2 / (2 * 1.3**2))
+    assert float(kernel_matrix(h, s1, s2)[0, 0, 0]) == pytest.approx(expected, rel=1e-14)
+    # periodic in coordinate 0 with period p
+    shifted = s1 + torch.tensor([[2.5, 0.0]], dtype=torch.float64)
+    assert float(kernel_matrix(h, shifted, s2)[0, 0, 0]) == pytest.approx(expected, rel=1e-12)
+
+
+def test_kernel_grad_equals_autograd():
+    rng = np.random.default_rng(11)
+    h = random_hypers(rng, 2, [0, 2], [1, 3])
+    s1 = torch.as_tensor(rng.uniform(-3, 3, (5, 4)))
+    s2 = torch.as_tensor(rng.uniform(-3, 3, (6, 4)))
+    k, grad = kernel_and_grad(h, s1, s2)
+    # ∂k(s, s2_m)/∂s for each query row, by autograd: (Q, n_out, M, d) -> (n_out, Q, M, d)
+    auto = vmap(jacrev(lambda s: kernel_matrix(h, s[None], s2)[:, 0, :]))(s1).permute(1, 0, 2, 3)
+    torch.testing.assert_close(k, kernel_matrix(h, s1, s2), rtol=0, atol=0)
+    torch.testing.assert_close(grad, auto, rtol=1e-12, atol=1e-14)
+
+
+def test_hypers_dict_round_trip():
+    h = random_hypers(np.random.default_rng(12), 2, [0], [1, 2])
+    back = KernelHypers.from_dict(h.to_dict())
+    for field in ("outputscale", "periodic_lengthscale", "period", "rbf_lengthscale", "noise"):
+        torch.testing.assert_close(getattr(back, field), getattr(h, field), rtol=0, atol=0)
+    assert back.periodic_dims == (0,) and back.rbf_dims == (1, 2) and back.n_out == 2
+
+
+# --- a small fitted model on a synthetic periodic function --------------------------------------
+def _synthetic(n: int, seed: int):
+    """s = [θ, v, w], targets (two outputs) 2π-periodic in θ, smooth in v, w, with a little noise."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform([-np.pi, -2.0, -1.0], [np.pi, 2.0, 1.0], (n, 3))
+    y = np.column_stack([np.sin(s[:, 0]) + 0.3 * s[:, 1] * np.cos(2 * s[:, 0]),
+                         3.0 + np.cos(s[:, 0]) * s[:, 2] - 0.2 * s[:, 1] ** 2])
+    return s, y + 1e-3 * rng.standard_normal(y.shape)
+
+
+@pytest.fixture(scope="module")
+def synthetic_gp():
+    s, y = _synthetic(40, 0)
+    # noise floor 1e-4 (standardised): a well-conditioned K so GPyTorch and the closed form agree tightly
+    hypers, y_mean, y_std, _ = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=2, max_iter=100, noise_floor=1e-4,
+                                                                      noise_init=1e-3))
+    return s, y, GPPosterior(s, y, hypers, y_mean, y_std)
+
+
+class _ReferenceGP(gpytorch.models.ExactGP):
+    def __init__(self, x, y, likelihood, kernel):
+        super().__init__(x, y, likelihood)
+        self.mean_module = gpytorch.means.ZeroMean()
+        self.covar_module = kernel
+
+    def forward(self, x):
+        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
+
+
+def _gpytorch_predict(s, y, post: GPPosterior, query):
+    """Mean and latent variance in raw units from GPyTorch's own ExactGP prediction (float64, eval)."""
+    h = post.hypers
+    x = torch.as_tensor(s)
+    means, variances = [], []
+    for o in range(h.n_out):
+        yo = torch.as_tensor((y[:, o] - post.y_mean[o].item()) / post.y_std[o].item())
+        likelihood = gpytorch.likelihoods.GaussianLikelihood(
+            noise_constraint=gpytorch.constraints.GreaterThan(1e-12)).double()
+        likelihood.noise = h.noise[o]
+        model = _ReferenceGP(x, yo, likelihood, gpytorch_kernel(h, o)).double()
+        model.eval(); likelihood.eval()
+        with torch.no_grad(), gpytorch.settings.fast_pred_var(False), gpytorch.settings.max_cholesky_size(10_000):
+            pred = model(torch.as_tensor(query))
+            means.append(post.y_mean[o].item() + post.y_std[o].item() * pred.mean.numpy())
+            variances.append(post.y_std[o].item() ** 2 * pred.variance.numpy())
+    return np.column_stack(means), np.column_stack(variances)
+
+
+def test_posterior_mean_equals_gpytorch(synthetic_gp):
+    s, y, post = synthetic_gp
+    query = np.vstack([_synthetic(25, 1)[0], s[:5]])
+    ref_mean, ref_var = _gpytorch_predict(s, y, post, query)
+    scale = np.abs(y).max(0)
+    np.testing.assert_allclose(post.mean(query), ref_mean, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(post.variance(query), ref_var, rtol=1e-6, atol=1e-10 * scale**2)
+
+
+def test_posterior_fits_the_synthetic_function(synthetic_gp):
+    """Not only equal to GPyTorch: the fit itself is good (guards against both being wrong)."""
+    s, y, post = synthetic_gp
+    np.testing.assert_allclose(post.mean(s), y, rtol=0, atol=0.02)
+    query, truth = _synthetic(200, 2)
+    err = np.abs(post.mean(query) - truth).max(0)
+    assert np.all(err < 0.2), err
+
+
+def test_mean_and_jacobian_against_finite_differences(synthetic_gp):
+    _, _, post = synthetic_gp
+    query = _synthetic(15, 3)[0]
+    m, jac = post.mean_and_jacobian(query)
+    np.testing.assert_allclose(m, post.mean(query), rtol=1e-13, atol=1e-13)
+    fd = central_jacobian(post.mean, query, 1e-5)
+    assert jac.shape == (15, 2, 3)
+    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-7 * np.abs(jac).max())
+
+
+def test_mean_and_jacobian_against_autograd(synthetic_gp):
+    _, _, post = synthetic_gp
+    query = _synthetic(15, 4)[0]
+    _, jac = post.mean_and_jacobian(query)
+    st = torch.as_tensor(query)
+    auto = vmap(jacrev(lambda q: post.mean_torch(q[None])[0]))(st).numpy()
+    np.testing.assert_allclose(jac, auto, rtol=1e-11, atol=1e-12 * np.abs(jac).max())
+    # and by plain backward on the summed output o (∂Σ_q m_o(s_q)/∂s_q = ∂m_o/∂s row-wise)
+    for o in range(2):
+        q = st.clone().requires_grad_(True)
+        post.mean_torch(q)[:, o].sum().backward()
+        np.testing.assert_allclose(jac[:, o, :], q.grad.numpy(), rtol=1e-11, atol=1e-12 * np.abs(jac).max())
+
+
+def test_posterior_interpolates_with_small_noise():
+    """α = (K + σ²I)⁻¹ỹ: with σ² → tiny the mean reproduces the training targets."""
+    rng = np.random.default_rng(13)
+    s = rng.uniform(-3, 3, (12, 2))
+    y = np.column_stack([np.sin(s[:, 0]) * s[:, 1]])
+    h = random_hypers(rng, 1, [0], [1])
+    h = KernelHypers.from_dict({**h.to_dict(), "noise": [1e-10]})
+    post = GPPosterior(s, y, h, y.mean(0), y.std(0))
+    np.testing.assert_allclose(post.mean(s), y, rtol=0, atol=1e-5)
+    # and α solves the system built independently
+    K = kernel_matrix(h, torch.as_tensor(s), torch.as_tensor(s))[0].numpy() + 1e-10 * np.eye(12)
+    alpha = np.linalg.solve(K, (y[:, 0] - y.mean()) / y.std())
+    np.testing.assert_allclose(post.alpha[0].numpy(), alpha, rtol=1e-6, atol=1e-6 * np.abs(alpha).max())
+
+
+# --- GPDynamics ----------------------------------------------------------------------------------
+def test_gp_dynamics_affine_phase(pendulum_gp):
+    """s = [θ, θ̇]: A = I + ∂m/∂x, B = 0 (u not a GP input), A x̄ + B ū + C = predict(x̄, ū)."""
+    dyn, post = pendulum_gp.dynamics, pendulum_gp.posterior
+    rng = np.random.default_rng(14)
+    x = rng.uniform([-np.pi, -4], [np.pi, 4], (8, 2))
+    u = rng.uniform(-0.5, 0.5, (8, 1))
+    A, B, C = dyn.affine(x, u)
+    _, jac = post.mean_and_jacobian(x)
+    np.testing.assert_allclose(A, np.eye(2)[None] + jac, rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(B, 0.0)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", A, x) + np.einsum("nij,nj->ni", B, u) + C,
+                               dyn.predict(x, u), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dyn.predict(x, u), x + post.mean(x), rtol=0, atol=0)
+    # A against central differences of predict
+    A_fd = central_jacobian(lambda xx: dyn.predict(xx, u), x, 1e-5)
+    np.testing.assert_allclose(A, A_fd, rtol=1e-5, atol=1e-7)
+
+
+def test_gp_dynamics_zero_columns_for_unused_coordinates():
+    """s = [θ, u] (θ̇ left out): the θ̇ column of A is exactly the identity's, B from ∂m/∂u."""
+    rng = np.random.default_rng(15)
+    s = rng.uniform([-np.pi, -1.0], [np.pi, 1.0], (20, 2))
+    y = np.column_stack([0.1 * np.sin(s[:, 0]) + s[:, 1], np.cos(s[:, 0]) * s[:, 1]])
+    h = random_hypers(rng, 2, [0], [1])
+    post = GPPosterior(s, y, h, y.mean(0), y.std(0))
+    dyn = GPDynamics(post, [0, 2], nx=2, nu=1, period=0.05)
+    x = rng.uniform([-np.pi, -4], [np.pi, 4], (6, 2))
+    u = rng.uniform(-1, 1, (6, 1))
+    A, B, C = dyn.affine(x, u)
+    _, jac = post.mean_and_jacobian(np.column_stack([x[:, 0], u[:, 0]]))
+    np.testing.assert_array_equal(A[:, :, 1], np.broadcast_to([0.0, 1.0], (6, 2)))  # I's column, no GP part
+    np.testing.assert_allclose(A[:, :, 0], np.eye(2)[:, 0] + jac[:, :, 0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(B[:, :, 0], jac[:, :, 1], rtol=0, atol=1e-14)
+    assert np.abs(B).max() > 0.1
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", A, x) + np.einsum("nij,nj->ni", B, u) + C,
+                               dyn.predict(x, u), rtol=0, atol=1e-12)
+    B_fd = central_jacobian(lambda uu: dyn.predict(x, uu), u, 1e-5)
+    np.testing.assert_allclose(B, B_fd, rtol=1e-5, atol=1e-7)
+    h_, jac_full = dyn.increment_and_jacobian(x, u)
+    np.testing.assert_array_equal(jac_full[:, :, 1], 0.0)
+
+
+def test_gp_dynamics_checks_output_count(pendulum_gp):
+    with pytest.raises(ValueError, match="outputs"):
+        GPDynamics(pendulum_gp.posterior, [0, 1], nx=3, nu=1, period=0.01)
+
+
+# --- fit ----------------------------------------------------------------------------------------
+def test_fit_gps_is_deterministic_for_a_seed():
+    s, y = _synthetic(30, 5)
+    settings = fit_settings(restarts=3, max_iter=40, seed=7)
+    first = fit_gps(s, y, [0], [1, 2], settings)
+    second = fit_gps(s, y, [0], [1, 2], settings)
+    assert first[0].to_dict() == second[0].to_dict()
+    assert first[3] == second[3]
+    np.testing.assert_array_equal(first[1], second[1])
+    np.testing.assert_array_equal(first[2], second[2])
+    np.testing.assert_allclose(first[1], y.mean(0), rtol=0, atol=0)
+    np.testing.assert_allclose(first[2], y.std(0), rtol=0, atol=0)
+    # the period is fixed, not learnt
+    np.testing.assert_array_equal(first[0].period.numpy(), 2 * np.pi)
+    # a different seed draws different restarts (and so, generically, different hypers)
+    other = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=40, seed=8))
+    assert other[0].to_dict() != first[0].to_dict()
+
+
+@pytest.mark.parametrize("floor", [1e-3, 1e-8])
+def test_fit_gps_respects_noise_floor(floor):
+    """Noise-free smooth targets drive the noise to its floor; it must not go below.
+
+    GPyTorch stores the GreaterThan bound as a float32 tensor, so 1e-8 comes back as
+    9.99999993922529e-09 (relative rounding 6e-9): allowed by the 1e-6 relative slack.
+    """
+    rng = np.random.default_rng(16)
+    s = rng.uniform([-np.pi, -1.0], [np.pi, 1.0], (30, 2))
+    y = np.column_stack([np.sin(s[:, 0]) + s[:, 1], np.cos(s[:, 0]) * s[:, 1]])
+    hypers, *_ = fit_gps(s, y, [0], [1], fit_settings(restarts=1, max_iter=60, noise_floor=floor,
+                                                      noise_init=max(1e-2, 10 * floor)))
+    noise = hypers.noise.numpy()
+    assert np.all(noise >= floor * (1 - 1e-6)), noise
+    assert np.all(noise < 2 * floor), noise  # the floor binds on noise-free data

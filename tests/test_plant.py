@@ -1,0 +1,120 @@
+"""The PyBullet pendulum against the ODE θ̈ = (g/l) sin θ + u/(m l²)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import PARAMS, pendulum
+
+from pipeline.plants.analytic import AnalyticPlant
+from pipeline.plants.base import substeps_for
+from pipeline.plants.pybullet_pendulum import PyBulletPendulum
+
+HORIZON = 0.5  # s
+# (x0, constant torque): near upright, hanging, fast, across the ±π seam, with and against gravity.
+CASES = [
+    ([0.3, 0.0], 0.0),
+    ([0.3, 0.0], 0.5),
+    ([-3.0, 1.0], -0.6),
+    ([1.5, -2.0], 0.5),
+    ([np.pi - 0.1, 3.0], 0.0),
+    ([-0.2, 0.5], -0.6),
+]
+# Measured max |PyBullet − ODE| over these cases after 0.5 s at physics_dt = 1e-4: 5.8e-4
+# (PyBullet's semi-implicit Euler is first order in physics_dt; see the convergence test).
+# 2e-3 leaves a 3.5× margin and is still 100× smaller than the state change over 0.5 s
+# (≥ 0.2 rad), so a sign, g/l or 1/(m l²) mistake is far outside it.
+PLANT_TOL = 2e-3
+
+
+def ode_reference(x0, u, period=HORIZON):
+    """RK4 with 1 ms steps: converged to ~1e-12 (halving the step changes it by < 3e-12)."""
+    return pendulum().step_numpy(np.asarray(x0, float), np.asarray([u], float), period, int(round(period / 1e-3)))
+
+
+@pytest.fixture(scope="module")
+def plant():
+    with PyBulletPendulum(physics_dt=1e-4, **PARAMS) as p:
+        yield p
+
+
+@pytest.mark.parametrize(("x0", "u"), CASES)
+def test_pybullet_matches_ode(plant, x0, u):
+    plant.reset(np.array(x0))
+    x_pb = plant.step(np.array([u]), HORIZON)
+    x_ode = ode_reference(x0, u)
+    assert np.abs(x_ode - np.asarray(x0)).max() > 0.1  # the test moves the pendulum
+    np.testing.assert_allclose(x_pb, x_ode, rtol=0, atol=PLANT_TOL)
+
+
+def test_pybullet_error_is_first_order_in_physics_dt():
+    """Semi-implicit Euler: doubling physics_dt doubles the deviation from the ODE (measured 2.00)."""
+    x0, u = [0.3, 0.0], 0.2
+    errors = []
+    for dt in (1e-4, 2e-4):
+        with PyBulletPendulum(physics_dt=dt, **PARAMS) as p:
+            p.reset(np.array(x0))
+            errors.append(np.abs(p.step(np.array([u]), HORIZON) - ode_reference(x0, u)).max())
+    assert 1.8 < errors[1] / errors[0] < 2.2
+
+
+def test_pybullet_state_and_reset(plant):
+    plant.reset(np.array([0.7, -1.3]))
+    np.testing.assert_array_equal(plant.state(), [0.7, -1.3])
+    # one 0.5 s hold equals two 0.25 s holds (the torque is re-sent every physics step)
+    plant.reset(np.array([0.3, 0.0]))
+    one = plant.step(np.array([0.2]), 0.5)
+    plant.reset(np.array([0.3, 0.0]))
+    plant.step(np.array([0.2]), 0.25)
+    two = plant.step(np.array([0.2]), 0.25)
+    np.testing.assert_array_equal(one, two)
+
+
+def _direct_run():
+    out = []
+    with PyBulletPendulum(physics_dt=1e-4, **PARAMS) as p:
+        for x0, u in CASES:
+            p.reset(np.array(x0))
+            for _ in range(5):
+                out.append(p.step(np.array([u]), 0.05))
+    return np.array(out)
+
+
+def test_pybullet_direct_mode_is_deterministic():
+    first, second = _direct_run(), _direct_run()
+    assert first.tobytes() == second.tobytes()
+    # and a reset really restarts: the same instance replays the same trajectory bit for bit
+    with PyBulletPendulum(physics_dt=1e-4, **PARAMS) as p:
+        runs = []
+        for _ in range(2):
+            p.reset(np.array([2.0, 1.0]))
+            runs.append(np.array([p.step(np.array([-0.4]), 0.05) for _ in range(5)]))
+    assert runs[0].tobytes() == runs[1].tobytes()
+
+
+def test_analytic_plant_is_rk4_at_physics_dt():
+    system = pendulum()
+    plant = AnalyticPlant(system, physics_dt=1e-3)
+    plant.reset(np.array([0.3, 0.0]))
+    got = plant.step(np.array([0.2]), 0.05)
+    np.testing.assert_array_equal(got, system.step_numpy(np.array([0.3, 0.0]), np.array([0.2]), 0.05, 50))
+    np.testing.assert_array_equal(plant.state(), got)
+    np.testing.assert_allclose(got, ode_reference([0.3, 0.0], 0.2, 0.05), rtol=0, atol=1e-12)
+
+
+def test_substeps_for():
+    assert substeps_for(0.05, 1e-4) == 500
+    assert substeps_for(0.01, 1e-4) == 100
+    assert substeps_for(1e-4, 1e-4) == 1
+    for bad in (0.00015, 0.05 + 3e-5, 1e-5):  # not a multiple; less than one physics step
+        with pytest.raises(ValueError, match="not a multiple"):
+            substeps_for(bad, 1e-4)
+
+
+def test_plant_step_rejects_non_multiple_period(plant):
+    plant.reset(np.array([0.0, 0.0]))
+    with pytest.raises(ValueError, match="not a multiple"):
+        plant.step(np.array([0.0]), 0.01005)
+    with pytest.raises(ValueError, match="not a multiple"):
+        AnalyticPlant(pendulum(), 1e-3).step(np.array([0.0]), 0.0105)

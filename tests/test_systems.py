@@ -1,0 +1,104 @@
+"""The analytic pendulum: f, its Jacobians and its RK4 sample-and-hold linearisation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import G_OVER_L, INV_ML2, PARAMS, analytic_jacobian, central_jacobian, pendulum
+
+from pipeline.errors import ConfigError
+from pipeline.systems import make_system, wrap_angle
+
+
+def test_constants():
+    assert G_OVER_L == pytest.approx(19.62, abs=1e-12)
+    assert INV_ML2 == pytest.approx(16.0, abs=1e-12)
+
+
+def test_f_matches_closed_form():
+    rng = np.random.default_rng(1)
+    x = rng.uniform([-4.0, -6.0], [4.0, 6.0], (50, 2))
+    u = rng.uniform(-1.0, 1.0, (50, 1))
+    xdot = pendulum().f_numpy(x, u)
+    np.testing.assert_allclose(xdot[:, 0], x[:, 1], rtol=0, atol=0)
+    np.testing.assert_allclose(xdot[:, 1], 19.62 * np.sin(x[:, 0]) + 16.0 * u[:, 0], rtol=1e-14, atol=1e-13)
+
+
+def test_f_batched_over_leading_dims():
+    system = pendulum()
+    x = torch.randn(3, 4, 2, dtype=torch.float64)
+    u = torch.randn(3, 4, 1, dtype=torch.float64)
+    out = system.f(x, u)
+    assert out.shape == (3, 4, 2)
+    torch.testing.assert_close(out[1, 2], system.f(x[1, 2], u[1, 2]), rtol=0, atol=0)
+
+
+def test_upright_is_an_unstable_equilibrium():
+    xdot = pendulum().f_numpy(np.array([[0.0, 0.0], [np.pi, 0.0]]), np.zeros((2, 1)))
+    np.testing.assert_allclose(xdot, 0.0, atol=1e-14)
+
+
+def test_continuous_jacobians_upright():
+    A, B = pendulum().continuous_jacobians(np.zeros((1, 2)), np.zeros((1, 1)))
+    np.testing.assert_allclose(A[0], [[0.0, 1.0], [19.62, 0.0]], rtol=1e-14, atol=0)
+    np.testing.assert_allclose(B[0], [[0.0], [16.0]], rtol=1e-14, atol=0)
+    eig = np.sort(np.linalg.eigvals(A[0]).real)
+    np.testing.assert_allclose(eig, [-math.sqrt(19.62), math.sqrt(19.62)], rtol=1e-12)
+    np.testing.assert_allclose(eig, [-4.4294, 4.4294], atol=1e-4)
+
+
+def test_continuous_jacobians_at_random_states():
+    rng = np.random.default_rng(2)
+    x = rng.uniform([-np.pi, -5.0], [np.pi, 5.0], (20, 2))
+    u = rng.uniform(-0.6, 0.6, (20, 1))
+    A, B = pendulum().continuous_jacobians(x, u)
+    np.testing.assert_allclose(A, analytic_jacobian(x), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(B, np.broadcast_to([[0.0], [16.0]], B.shape), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("period", [0.01, 0.05])
+def test_discrete_affine_against_finite_differences(period):
+    """A, B from autograd through RK4 equal central differences of step_numpy; C closes the model."""
+    system = pendulum()
+    rng = np.random.default_rng(3)
+    x = rng.uniform([-np.pi, -5.0], [np.pi, 5.0], (6, 2))
+    u = rng.uniform(-0.6, 0.6, (6, 1))
+    A, B, C = system.discrete_affine(x, u, period, substeps=20)
+    eps = 1e-6
+    A_fd = central_jacobian(lambda xx: system.step_numpy(xx, u, period, 20), x, eps)
+    B_fd = central_jacobian(lambda uu: system.step_numpy(x, uu, period, 20), u, eps)
+    # central differences: O(eps²)·|F'''| truncation + O(1e-16/eps) rounding ≈ 1e-9 here
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(B, B_fd, rtol=0, atol=1e-8)
+    x_next = system.step_numpy(x, u, period, 20)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", A, x) + np.einsum("nij,nj->ni", B, u) + C,
+                               x_next, rtol=0, atol=1e-12)
+    # to first order in T: ∂θ̇⁺/∂u ≈ 16 T (the correction is O((g/l) T²) ≲ 5 %)
+    np.testing.assert_allclose(B[:, 1, 0], 16.0 * period, rtol=0.1)
+
+
+def test_step_converges_to_exact_small_angle_solution():
+    """Linearised upright dynamics from (θ0, 0), u = 0: θ(t) = θ0 cosh(ωt); tiny θ0 keeps sin θ ≈ θ."""
+    theta0, t = 1e-6, 0.3
+    omega = math.sqrt(19.62)
+    x = pendulum().step_numpy(np.array([theta0, 0.0]), np.array([0.0]), t, 300)
+    np.testing.assert_allclose(x, [theta0 * math.cosh(omega * t), theta0 * omega * math.sinh(omega * t)],
+                               rtol=1e-9)
+
+
+def test_wrap_angle():
+    np.testing.assert_allclose(wrap_angle(np.array([0.0, np.pi, -np.pi, 3 * np.pi / 2, 7.0, -7.0])),
+                               [0.0, -np.pi, -np.pi, -np.pi / 2, 7.0 - 2 * np.pi, -7.0 + 2 * np.pi],
+                               atol=1e-15)
+
+
+def test_make_system():
+    assert make_system("pendulum", PARAMS).gravity == 9.81
+    with pytest.raises(ConfigError, match="unknown system model 'cartpole'"):
+        make_system("cartpole", PARAMS)
+    with pytest.raises(ConfigError, match="bad parameters"):
+        make_system("pendulum", {"mass": 1.0, "length": 1.0})
