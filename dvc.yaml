@@ -123,7 +123,8 @@ stages:
           - closed_loop
       - conf/mpc/pendulum.yaml:
     outs:
-      - data/pendulum/evaluate
+      - data/pendulum/evaluate         # repeatable bytes
+      - data/pendulum/evaluate_timing  # wall-clock step times: differ on every run
 
   pendulum_seeds:
     cmd: python -m pipeline +experiment=pendulum_seeds
@@ -153,6 +154,7 @@ stages:
       - data/pendulum/cluster
       - data/pendulum/derive
       - data/pendulum/evaluate
+      - data/pendulum/evaluate_timing
       - data/pendulum_seeds
     params:
       - conf/config.yaml:

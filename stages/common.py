@@ -47,7 +47,7 @@ def evaluated(cfg: DictConfig, model: str) -> Path:
 
 def timing(cfg: DictConfig, model: str) -> Path:
     """Sidecar with wall-clock step times: kept apart so the rollout's bytes stay repeatable."""
-    return stage_dir(cfg, "evaluate") / f"{model}.timing.parquet"
+    return stage_dir(cfg, "evaluate_timing") / f"{model}.parquet"
 
 
 def report_dir(cfg: DictConfig) -> Path:

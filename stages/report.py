@@ -15,12 +15,13 @@ from omegaconf import OmegaConf
 from pipeline import artifacts
 from pipeline.figures import pendulum as figs
 from pipeline.metrics import phase_errors
+from pipeline.recording import record_closed_loops
 from stages import common
 
 
 def _load_run(cfg, name: str) -> dict:
     art = artifacts.read_artifact(common.evaluated(cfg, name), artifacts.CLOSED_LOOP)
-    run = {c: artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next", "x_pred_next")}
+    run = {c: artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next", "x_pred_next", "plan_x")}
     run.update(t=art.frame["t"].to_numpy(), one_step_error=art.frame["one_step_error"].to_numpy(),
                status=art.frame["status"].to_list(), period=art.meta["period"], meta=art.meta)
     return run
@@ -111,6 +112,11 @@ def run(cfg) -> None:
                              [r["phase_rel_rms_error"] for r in sweep["per_seed"]],
                              {n: [r[f"{n}_time_to_upright_s"] for r in sweep["per_seed"]]
                               for n in ("gp", "true") if f"{n}_time_to_upright_s" in sweep["per_seed"][0]}, dpi)
+    if cfg.report.rerun:
+        rrd = record_closed_loops(common.stage_dir(cfg, "recordings") / "closed_loop.rrd",
+                                  f"diffgp_{cfg.system.name}", runs, runs[models[0]]["meta"]["state_names"],
+                                  runs[models[0]]["meta"]["input_names"])
+        print(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_bytes_atomic(out / "report.md", render_markdown(cfg, metrics).encode())
     print(f"report: {out}/ (phase rel RMS {phase['rel_rms_error']:.2e}; "

@@ -17,6 +17,10 @@ import numpy as np
 import pytest
 import torch
 
+# One torch thread, as the stages pin it (model.threads): fits repeat bit for bit and two
+# cores are not oversubscribed.
+torch.set_num_threads(1)
+
 ROOT = Path(__file__).resolve().parents[1]
 CONF_DIR = ROOT / "conf"
 
@@ -186,32 +190,36 @@ class LTVInstance:
     u_hi: np.ndarray
 
 
-def random_ltv_instance(rng: np.random.Generator, nx: int, nu: int, N: int) -> LTVInstance:
+def random_ltv_instance(rng: np.random.Generator, nx: int, nu: int, N: int, edit=None) -> LTVInstance:
     """A feasible random LTV-MPC QP: random (A_k, B_k, C_k), box inputs, some finite state bounds.
 
-    Inputs are boxed to ±u_max and a few state coordinates (not at k = 0) get a finite but
-    loose box, so the problem is feasible and some bounds are active at the optimum.
+    Feasible by construction: the finite state bounds (on ~30 % of the (k, i) entries, never
+    k = 0) are a random margin of 0.1–0.8 around the rollout of a random admissible input, so
+    that trajectory satisfies them; being tight, some of them bind at the optimum.
+    ``edit(A, B)``, if given, changes the model in place before that rollout.
     """
     A = np.eye(nx)[None] + 0.3 * rng.standard_normal((N, nx, nx))
     B = rng.standard_normal((N, nx, nu))
+    if edit is not None:
+        edit(A, B)
     C = 0.1 * rng.standard_normal((N, nx))
     Q = np.diag(rng.uniform(0.5, 2.0, nx))
     R = np.diag(rng.uniform(0.05, 0.5, nu))
     Q_f = np.diag(rng.uniform(2.0, 10.0, nx))
     x0 = rng.uniform(-1.0, 1.0, nx)
     x_ref = rng.uniform(-1.0, 1.0, nx)
-    u_max = rng.uniform(0.2, 0.6, nu)
+    u_max = rng.uniform(0.05, 0.25, nu)
+    u_lo = np.tile(-u_max, (N, 1))
+    u_hi = np.tile(u_max, (N, 1))
+    u_feas = rng.uniform(u_lo, u_hi)
+    x_feas = np.empty((N + 1, nx))
+    x_feas[0] = x0
+    for k in range(N):
+        x_feas[k + 1] = A[k] @ x_feas[k] + B[k] @ u_feas[k] + C[k]
     x_lo = np.full((N + 1, nx), -np.inf)
     x_hi = np.full((N + 1, nx), np.inf)
     mask = rng.random((N + 1, nx)) < 0.3
     mask[0] = False  # x_0 is fixed by the equality
-    x_lo[mask] = -rng.uniform(1.5, 3.0, mask.sum())
-    x_hi[mask] = rng.uniform(1.5, 3.0, mask.sum())
-    u_lo = np.tile(-u_max, (N, 1))
-    u_hi = np.tile(u_max, (N, 1))
+    x_lo[mask] = x_feas[mask] - rng.uniform(0.1, 0.8, mask.sum())
+    x_hi[mask] = x_feas[mask] + rng.uniform(0.1, 0.8, mask.sum())
     return LTVInstance(nx, nu, N, Q, R, Q_f, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi)
-
-
-def torch_threads_pinned():
-    """Pin torch to one thread (as the stages do) so GP fits repeat bit for bit."""
-    torch.set_num_threads(1)

@@ -16,6 +16,13 @@ from pipeline.gp.kernel import KernelHypers, kernel_and_grad, kernel_matrix
 from pipeline.gp.posterior import GPPosterior
 
 
+# Closed form against GPyTorch's ExactGP prediction (Cholesky, float64), as fractions of
+# max|y_o| (mean) and var(y_o) (latent variance).  Measured: moderate_gp 5.5e-13 / 1.4e-14;
+# the fitted synthetic_gp (outputscale ~1e6, K close to singular) 4.9e-9 / 9.3e-10, where both
+# codes round differently.  Tolerances: 10-100× the measured values.
+GPYTORCH_TOL = {"moderate_gp": (1e-11, 1e-12), "synthetic_gp": (5e-8, 1e-8)}
+
+
 # --- kernel ------------------------------------------------------------------------------------
 @pytest.mark.parametrize(("periodic_dims", "rbf_dims"), [([0, 1], [2, 3]), ([1], [0, 2]), ([0, 1, 2], [])])
 def test_kernel_matrix_equals_gpytorch(periodic_dims, rbf_dims):
@@ -114,13 +121,30 @@ def _gpytorch_predict(s, y, post: GPPosterior, query):
     return np.column_stack(means), np.column_stack(variances)
 
 
-def test_posterior_mean_equals_gpytorch(synthetic_gp):
-    s, y, post = synthetic_gp
+@pytest.fixture(scope="module")
+def moderate_gp():
+    """The synthetic data under fixed, moderate hypers: a well-conditioned posterior.
+
+    The fitted models drive outputscale to ~1e6 on smooth data, so m(s) = Σ k α sums terms
+    of ~1e7 to O(1) and carries ~1e-8 rounding noise; central differences at h = 1e-5 then
+    see ~1e-3 noise.  Finite-difference checks therefore use this well-scaled posterior.
+    """
+    s, y = _synthetic(40, 0)
+    h = random_hypers(np.random.default_rng(20), 2, [0], [1, 2])
+    return s, y, GPPosterior(s, y, h, y.mean(0), y.std(0))
+
+
+@pytest.mark.parametrize("which", ["synthetic_gp", "moderate_gp"])
+def test_posterior_mean_equals_gpytorch(which, request):
+    s, y, post = request.getfixturevalue(which)
     query = np.vstack([_synthetic(25, 1)[0], s[:5]])
     ref_mean, ref_var = _gpytorch_predict(s, y, post, query)
-    scale = np.abs(y).max(0)
-    np.testing.assert_allclose(post.mean(query), ref_mean, rtol=0, atol=1e-9 * scale)
-    np.testing.assert_allclose(post.variance(query), ref_var, rtol=1e-6, atol=1e-10 * scale**2)
+    mean, var = post.mean(query), post.variance(query)
+    mean_tol, var_tol = GPYTORCH_TOL[which]
+    assert np.abs(mean - y.mean(0)).max() > 0.1 and var.max() > 1e-3 * y.var(0).min()  # not trivial
+    for o in range(2):
+        np.testing.assert_allclose(mean[:, o], ref_mean[:, o], rtol=0, atol=mean_tol * np.abs(y[:, o]).max())
+        np.testing.assert_allclose(var[:, o], ref_var[:, o], rtol=0, atol=var_tol * y[:, o].var())
 
 
 def test_posterior_fits_the_synthetic_function(synthetic_gp):
@@ -132,13 +156,14 @@ def test_posterior_fits_the_synthetic_function(synthetic_gp):
     assert np.all(err < 0.2), err
 
 
-def test_mean_and_jacobian_against_finite_differences(synthetic_gp):
-    _, _, post = synthetic_gp
+def test_mean_and_jacobian_against_finite_differences(moderate_gp):
+    _, _, post = moderate_gp
     query = _synthetic(15, 3)[0]
     m, jac = post.mean_and_jacobian(query)
     np.testing.assert_allclose(m, post.mean(query), rtol=1e-13, atol=1e-13)
     fd = central_jacobian(post.mean, query, 1e-5)
     assert jac.shape == (15, 2, 3)
+    # measured: max |J − FD| = 6e-8 (max relative 2e-7, on the smallest entries)
     np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-7 * np.abs(jac).max())
 
 
@@ -148,12 +173,14 @@ def test_mean_and_jacobian_against_autograd(synthetic_gp):
     _, jac = post.mean_and_jacobian(query)
     st = torch.as_tensor(query)
     auto = vmap(jacrev(lambda q: post.mean_torch(q[None])[0]))(st).numpy()
-    np.testing.assert_allclose(jac, auto, rtol=1e-11, atol=1e-12 * np.abs(jac).max())
+    # measured max |closed form − autograd| / max|J| = 7.8e-12 (same maths, different rounding)
+    tol = 1e-9 * np.abs(jac).max()
+    np.testing.assert_allclose(jac, auto, rtol=0, atol=tol)
     # and by plain backward on the summed output o (∂Σ_q m_o(s_q)/∂s_q = ∂m_o/∂s row-wise)
     for o in range(2):
         q = st.clone().requires_grad_(True)
         post.mean_torch(q)[:, o].sum().backward()
-        np.testing.assert_allclose(jac[:, o, :], q.grad.numpy(), rtol=1e-11, atol=1e-12 * np.abs(jac).max())
+        np.testing.assert_allclose(jac[:, o, :], q.grad.numpy(), rtol=0, atol=tol)
 
 
 def test_posterior_interpolates_with_small_noise():
@@ -185,9 +212,10 @@ def test_gp_dynamics_affine_phase(pendulum_gp):
     np.testing.assert_allclose(np.einsum("nij,nj->ni", A, x) + np.einsum("nij,nj->ni", B, u) + C,
                                dyn.predict(x, u), rtol=0, atol=1e-12)
     np.testing.assert_allclose(dyn.predict(x, u), x + post.mean(x), rtol=0, atol=0)
-    # A against central differences of predict
-    A_fd = central_jacobian(lambda xx: dyn.predict(xx, u), x, 1e-5)
-    np.testing.assert_allclose(A, A_fd, rtol=1e-5, atol=1e-7)
+    # A against central differences of predict; h = 1e-3 because this fitted posterior
+    # (outputscale ~1e6) carries ~1e-8 rounding noise in m (see moderate_gp)
+    A_fd = central_jacobian(lambda xx: dyn.predict(xx, u), x, 1e-3)
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=1e-4)
 
 
 def test_gp_dynamics_zero_columns_for_unused_coordinates():
