@@ -84,7 +84,8 @@ CLOSED_LOOP = Schema(
     "closed_loop",
     1,
     {"step": "i64", "t": "f64", "x": "array", "u": "array", "x_next": "array",
-     "x_pred_next": "array", "one_step_error": "f64", "plan_x": "matrix", "plan_u": "matrix",
+     "x_pred_next": "array", "x_ref": "array", "goals_reached": "i64", "one_step_error": "f64",
+     "plan_x": "matrix", "plan_u": "matrix",
      "status": "str"},
 )
 STEP_TIMING = Schema("step_timing", 1, {"step": "i64", "linearize_s": "f64", "solve_s": "f64", "step_s": "f64"})

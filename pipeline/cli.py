@@ -8,7 +8,9 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from pipeline.config import register_configs
+from omegaconf.errors import OmegaConfBaseException
+
+from pipeline.config import register_configs, validate
 from pipeline.errors import PipelineError
 
 register_configs()
@@ -20,6 +22,11 @@ CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 def main(cfg: DictConfig) -> None:
     from stages import run_stage
 
+    try:
+        validate(cfg)
+    except OmegaConfBaseException as exc:
+        print(f"error: config: {str(exc).splitlines()[0]}", file=sys.stderr)
+        sys.exit(2)
     try:
         run_stage(cfg.stage.name, cfg)
     except PipelineError as exc:

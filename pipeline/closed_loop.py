@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.mpc.controller import LTVMPC
 from pipeline.plants.base import Plant
+from pipeline.tasks import HoldTask
 
 
 @dataclass
@@ -16,15 +18,19 @@ class Rollout:
 
     t: np.ndarray  # (n,) time of the measurement
     x: np.ndarray  # (n, nx) measured state
-    u: np.ndarray  # (n, nu) applied input
+    u: np.ndarray  # (n, nu) applied input (with exploration noise, if any)
     x_next: np.ndarray  # (n, nx) state after the hold
     x_pred_next: np.ndarray  # (n, nx) the plan's first predicted state
+    x_ref: np.ndarray  # (n, nx) the reference the MPC tracked
+    goals_reached: np.ndarray  # (n,) goals reached before this step
     plan_x: np.ndarray  # (n, N+1, nx)
     plan_u: np.ndarray  # (n, N, nu)
     status: list[str]
     linearize_s: np.ndarray
     solve_s: np.ndarray
     step_s: np.ndarray
+    fell: bool
+    goals_total_reached: int
 
     @property
     def one_step_error(self) -> np.ndarray:
@@ -32,21 +38,45 @@ class Rollout:
         return np.linalg.norm(self.x_pred_next - self.x_next, axis=1)
 
 
-def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: float, steps: int) -> Rollout:
-    """Reset the plant to ``x0`` and apply the controller's first input every ``period`` s."""
+def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: float, steps: int,
+                    task=None, input_noise: Callable[[], np.ndarray] | None = None,
+                    stop_when_finished: bool = False) -> Rollout:
+    """Reset the plant to ``x0`` and apply the controller's first input every ``period`` s.
+
+    ``task`` sets the reference each step and detects falls (a fall ends the run);
+    ``input_noise()`` is added to the applied input, clipped to the controller's bounds.
+    """
+    task = task if task is not None else HoldTask(controller.x_ref)
     plant.reset(np.asarray(x0, dtype=np.float64))
     controller.reset()
     x = plant.state()
-    rec = {k: [] for k in ("x", "u", "x_next", "x_pred_next", "plan_x", "plan_u", "status", "lin", "solve", "step")}
+    keys = ("x", "u", "x_next", "x_pred_next", "x_ref", "goals", "plan_x", "plan_u", "status", "lin", "solve",
+            "step")
+    rec = {k: [] for k in keys}
+    fell = False
     for _ in range(steps):
+        ref = task.reference(x)
+        if stop_when_finished and task.finished:
+            break
+        controller.set_reference(ref)
         result = controller.step(x)
-        x_next = plant.step(result.u, period)
-        for key, value in (("x", x), ("u", result.u), ("x_next", x_next), ("x_pred_next", result.x_pred_next),
-                           ("plan_x", result.plan_x), ("plan_u", result.plan_u), ("status", result.status),
-                           ("lin", result.linearize_s), ("solve", result.solve_s), ("step", result.step_s)):
+        u = result.u
+        if input_noise is not None:
+            u = controller.clip_input(u + input_noise())
+        x_next = plant.step(u, period)
+        for key, value in zip(keys, (x, u, x_next, result.x_pred_next, ref, task.goals_reached, result.plan_x,
+                                     result.plan_u, result.status, result.linearize_s, result.solve_s,
+                                     result.step_s)):
             rec[key].append(value)
         x = x_next
-    return Rollout(t=np.arange(steps) * period, x=np.array(rec["x"]), u=np.array(rec["u"]),
+        if task.fell(x, plant):
+            fell = True
+            break
+    task.reference(x)  # count a goal reached by the last step
+    n = len(rec["x"])
+    return Rollout(t=np.arange(n) * period, x=np.array(rec["x"]), u=np.array(rec["u"]),
                    x_next=np.array(rec["x_next"]), x_pred_next=np.array(rec["x_pred_next"]),
+                   x_ref=np.array(rec["x_ref"]), goals_reached=np.array(rec["goals"], dtype=np.int64),
                    plan_x=np.array(rec["plan_x"]), plan_u=np.array(rec["plan_u"]), status=rec["status"],
-                   linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]))
+                   linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]),
+                   fell=fell, goals_total_reached=task.goals_reached)

@@ -22,15 +22,24 @@ class StageConfig:
 
 @dataclass
 class DatasetConfig:
-    """One training set: ``n`` transitions of one hold ``period`` from uniformly drawn (x, u)."""
+    """One training set of ``n`` transitions of one hold ``period``.
+
+    ``method: uniform`` draws (x, u) uniformly from the boxes; ``method: mpc_task`` records the
+    nominal-model MPC doing the system's closed-loop task, with Gaussian input noise of
+    ``exploration_std`` (clipped to the MPC's input bounds).
+    """
 
     n: int = MISSING
     period: float = MISSING
-    state_low: list[float] = MISSING
-    state_high: list[float] = MISSING
-    input_low: list[float] = MISSING
-    input_high: list[float] = MISSING
+    method: str = "uniform"
+    state_low: Optional[list[float]] = None
+    state_high: Optional[list[float]] = None
+    input_low: Optional[list[float]] = None
+    input_high: Optional[list[float]] = None
+    exploration_std: Optional[list[float]] = None
     gp_inputs: list[str] = MISSING  # names of the [x; u] coordinates the GP sees
+    # States the GP learns (default: all). The others must be planar kinematics (X, Y).
+    gp_outputs: Optional[list[str]] = None
     cluster: str = "passthrough"  # passthrough | agglomerative
     n_clusters: Optional[int] = None
 
@@ -48,13 +57,24 @@ class PhaseConfig:
 
 @dataclass
 class ClosedLoopConfig:
-    """A closed-loop run from ``x0`` for ``duration_s``; success: |x − target| < tol held to the end."""
+    """A closed-loop run from ``x0`` for at most ``duration_s``.
+
+    ``kind: hold``: success when |x − target| < tolerance holds to the end of the run.
+    ``kind: goals``: the reference is ``target`` with (X, Y) replaced by the current goal; the
+    next goal once within ``goal_radius`` of it; a fall (|ψ − target_ψ| > ``fall_pitch_limit``
+    or the body touching the ground) ends the run.
+    """
 
     dataset: str = MISSING
     x0: list[float] = MISSING
     duration_s: float = MISSING
     target: list[float] = MISSING
-    tolerance: list[float] = MISSING
+    kind: str = "hold"
+    tolerance: Optional[list[float]] = None
+    goals: Optional[list[list[float]]] = None
+    goal_radius: float = 1.0
+    goal_lookahead: Optional[float] = None  # m: track a carrot at most this far toward the goal
+    fall_pitch_limit: Optional[float] = None
     models: list[str] = field(default_factory=lambda: ["gp", "true"])
     true_model_substeps: int = 5
 
@@ -73,7 +93,6 @@ class SystemConfig:
 
 @dataclass
 class ModelConfig:
-    kind: str = "gp"
     restarts: int = 5
     max_iter: int = 200
     noise_floor: float = 1e-8
@@ -135,6 +154,14 @@ class Config:
 def register_configs() -> None:
     """Register the schema so ``conf/config.yaml`` can list it first in its defaults."""
     ConfigStore.instance().store(name="diffgp_schema", node=Config)
+
+
+def validate(cfg: DictConfig) -> None:
+    """Re-check a composed config against the schema: catches keys force-added with ``+``.
+
+    Raises ``omegaconf.errors.ConfigKeyError`` naming the unknown key.
+    """
+    OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.to_container(cfg, resolve=False))
 
 
 def to_container(cfg: Any) -> Any:

@@ -26,15 +26,26 @@ class DynamicsModel(Protocol):
 
 
 class GPDynamics:
-    """x⁺ = x + m(s), s = [x; u][input_index]: the GP posterior mean of Δx.
+    """x⁺ = x + h(x, u): the GP posterior mean of Δx for the learned states.
 
-    Coordinates left out of s (``input_index``) get zero Jacobian columns.
+    s = [x; u][input_index]; coordinates left out of s get zero Jacobian columns. The GP's
+    outputs are the states ``output_index``. The others may be planar kinematics
+    (``kinematics = (X, Y, θ, v)`` state indices), propagated at the step's midpoint:
+
+        ΔX = T v_m cos θ_m,  ΔY = T v_m sin θ_m,  v_m = v + Δv/2,  θ_m = θ + Δθ/2,
+
+    with Δv, Δθ the GP's increments (Jacobians by the chain rule).
     """
 
-    def __init__(self, posterior: GPPosterior, input_index: list[int], nx: int, nu: int, period: float):
-        if posterior.n_out != nx:
-            raise ValueError(f"GP has {posterior.n_out} outputs, system has {nx} states")
-        self.posterior, self.input_index = posterior, list(input_index)
+    def __init__(self, posterior: GPPosterior, input_index: list[int], nx: int, nu: int, period: float,
+                 output_index: list[int] | None = None, kinematics: tuple[int, int, int, int] | None = None):
+        self.output_index = list(range(nx)) if output_index is None else list(output_index)
+        if posterior.n_out != len(self.output_index):
+            raise ValueError(f"GP has {posterior.n_out} outputs, expected {len(self.output_index)}")
+        missing = sorted(set(range(nx)) - set(self.output_index))
+        if missing and (kinematics is None or sorted(kinematics[:2]) != missing):
+            raise ValueError(f"states {missing} are neither learned nor planar kinematics")
+        self.posterior, self.input_index, self.kinematics = posterior, list(input_index), kinematics
         self.nx, self.nu, self.period = nx, nu, period
 
     def _inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -42,14 +53,37 @@ class GPDynamics:
 
     def increment_and_jacobian(self, x: np.ndarray, u: np.ndarray):
         """h (n, nx) and ∂h/∂[x; u] (n, nx, nx + nu)."""
+        x, u = np.atleast_2d(x), np.atleast_2d(u)
         m, jac_s = self.posterior.mean_and_jacobian(self._inputs(x, u))
-        jac = np.zeros((m.shape[0], self.nx, self.nx + self.nu))
-        jac[:, :, self.input_index] = jac_s
-        return m, jac
+        n = m.shape[0]
+        h = np.zeros((n, self.nx))
+        jac = np.zeros((n, self.nx, self.nx + self.nu))
+        h[:, self.output_index] = m
+        jac[:, np.array(self.output_index)[:, None], np.array(self.input_index)[None, :]] = jac_s
+        if self.kinematics is not None:
+            self._planar(x, h, jac)
+        return h, jac
+
+    def _planar(self, x: np.ndarray, h: np.ndarray, jac: np.ndarray) -> None:
+        ix, iy, ith, iv = self.kinematics
+        T = self.period
+        th_m = x[:, ith] + 0.5 * h[:, ith]
+        v_m = x[:, iv] + 0.5 * h[:, iv]
+        d_th = 0.5 * jac[:, ith, :]
+        d_th[:, ith] += 1.0
+        d_v = 0.5 * jac[:, iv, :]
+        d_v[:, iv] += 1.0
+        c, s = np.cos(th_m), np.sin(th_m)
+        h[:, ix], h[:, iy] = T * v_m * c, T * v_m * s
+        jac[:, ix, :] = T * (c[:, None] * d_v - (v_m * s)[:, None] * d_th)
+        jac[:, iy, :] = T * (s[:, None] * d_v + (v_m * c)[:, None] * d_th)
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        x = np.atleast_2d(x)
-        return x + self.posterior.mean(self._inputs(x, u))
+        x, u = np.atleast_2d(x), np.atleast_2d(u)
+        if self.kinematics is None and self.output_index == list(range(self.nx)):
+            return x + self.posterior.mean(self._inputs(x, u))
+        h, _ = self.increment_and_jacobian(x, u)
+        return x + h
 
     def affine(self, x: np.ndarray, u: np.ndarray):
         x, u = np.atleast_2d(x), np.atleast_2d(u)

@@ -13,11 +13,12 @@ from pipeline.dynamics import GPDynamics, SystemDynamics
 from pipeline.errors import ConfigError
 from pipeline.gp.kernel import KernelHypers
 from pipeline.gp.posterior import GPPosterior
-from pipeline.mpc.controller import MPCSettings
+from pipeline.mpc.controller import LTVMPC, MPCSettings
 from pipeline.mpc.qp import QPSettings
 from pipeline.plants.analytic import AnalyticPlant
 from pipeline.plants.base import Plant
 from pipeline.systems import ControlSystem, make_system
+from pipeline.tasks import GoalSequence, HoldTask
 
 
 # --- catalog: where every artifact lives -----------------------------------------------------
@@ -73,6 +74,10 @@ def make_plant(cfg: DictConfig) -> Plant:
         from pipeline.plants.pybullet_pendulum import PyBulletPendulum
 
         return PyBulletPendulum(physics_dt=cfg.system.physics_dt, **params)
+    if kind == "pybullet" and cfg.system.model == "segway":
+        from pipeline.plants.pybullet_segway import PyBulletSegway
+
+        return PyBulletSegway(physics_dt=cfg.system.physics_dt, **params)
     raise ConfigError(f"system '{cfg.system.name}': no plant '{kind}' for model '{cfg.system.model}'")
 
 
@@ -81,6 +86,25 @@ def dataset_config(cfg: DictConfig, name: str) -> DictConfig:
         raise ConfigError(f"system '{cfg.system.name}' has no dataset '{name}' "
                           f"(has: {', '.join(cfg.system.datasets)})")
     return cfg.system.datasets[name]
+
+
+def output_layout(system: ControlSystem, names) -> tuple[list[int], tuple[int, int, int, int] | None]:
+    """State indices the GP learns (``names``; None = all) and the planar-kinematics indices
+    (X, Y, θ, v) when X and Y are left out."""
+    if names is None:
+        return list(range(system.nx)), None
+    states = list(system.state_names)
+    unknown = [n for n in names if n not in states]
+    if unknown:
+        raise ConfigError(f"gp_outputs {unknown} are not states of this system ({states})")
+    left_out = sorted(set(states) - set(names))
+    if not left_out:
+        return [states.index(n) for n in names], None
+    planar = ("X", "Y", "theta", "v")
+    if left_out != ["X", "Y"] or not all(n in states for n in planar) or not {"theta", "v"} <= set(names):
+        raise ConfigError(f"gp_outputs leave out {left_out}: only X, Y may be left out (propagated "
+                          "kinematically from the learned theta and v)")
+    return [states.index(n) for n in names], tuple(states.index(n) for n in planar)
 
 
 def input_index(system: ControlSystem, names) -> list[int]:
@@ -99,12 +123,35 @@ def load_gp_dynamics(path: Path) -> GPDynamics:
     posterior = GPPosterior(artifacts.to_numpy(art.frame, "s"), artifacts.to_numpy(art.frame, "y"),
                             KernelHypers.from_dict(meta["hypers"]), np.array(meta["y_mean"]),
                             np.array(meta["y_std"]))
+    kinematics = tuple(meta["kinematics"]) if meta.get("kinematics") is not None else None
     return GPDynamics(posterior, meta["input_index"], len(meta["state_names"]), len(meta["input_names"]),
-                      meta["period"])
+                      meta["period"], output_index=meta.get("output_index"), kinematics=kinematics)
 
 
-def true_dynamics(cfg: DictConfig, period: float) -> SystemDynamics:
+def analytic_dynamics(cfg: DictConfig, period: float) -> SystemDynamics:
+    """The analytic ("true" / "nominal") model's RK4 map over one hold period."""
     return SystemDynamics(system_model(cfg), period, cfg.system.closed_loop.true_model_substeps)
+
+
+def make_task(cfg: DictConfig, cycle: bool = False):
+    """The closed-loop task of ``system.closed_loop`` (``cycle`` restarts a goal sequence)."""
+    task = cfg.system.closed_loop
+    if task.kind == "hold":
+        return HoldTask(task.target)
+    if task.kind == "goals":
+        system = system_model(cfg)
+        if not task.goals:
+            raise ConfigError("closed_loop.kind=goals needs closed_loop.goals")
+        names = list(system.state_names)
+        pitch = names.index("psi") if "psi" in names else None
+        return GoalSequence(plain(task.goals), task.goal_radius, task.target,
+                            position_index=(names.index("X"), names.index("Y")), pitch_index=pitch,
+                            pitch_limit=task.fall_pitch_limit, cycle=cycle, lookahead=task.goal_lookahead)
+    raise ConfigError(f"closed_loop.kind: unknown task '{task.kind}' (hold | goals)")
+
+
+def make_controller(cfg: DictConfig, dynamics) -> LTVMPC:
+    return LTVMPC(dynamics, mpc_settings(cfg), system_model(cfg).angle_indices)
 
 
 def mpc_settings(cfg: DictConfig) -> MPCSettings:

@@ -19,8 +19,9 @@ def run(cfg) -> None:
         art = artifacts.read_artifact(src, artifacts.TRANSITIONS)
         x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
         index = common.input_index(system, ds.gp_inputs)
+        outputs, kinematics = common.output_layout(system, ds.gp_outputs)
         s = np.concatenate([x, u], axis=1)[:, index]
-        y = x_next - x
+        y = (x_next - x)[:, outputs]
         periodic = [i for i, n in enumerate(ds.gp_inputs) if n in system.angle_states]
         rbf = [i for i, n in enumerate(ds.gp_inputs) if n not in system.angle_states]
         settings = FitSettings(restarts=cfg.model.restarts, max_iter=cfg.model.max_iter,
@@ -30,10 +31,12 @@ def run(cfg) -> None:
         frame = pl.DataFrame({"s": artifacts.array_column(s), "y": artifacts.array_column(y)})
         meta = {"hypers": hypers.to_dict(), "y_mean": y_mean.tolist(), "y_std": y_std.tolist(),
                 "neg_mll_per_point": losses, "gp_inputs": list(ds.gp_inputs), "input_index": index,
+                "output_index": outputs, "kinematics": kinematics,
                 "state_names": list(system.state_names), "input_names": list(system.input_names),
                 "period": ds.period, "dataset": name}
         artifacts.write_artifact(common.fitted(cfg, name), frame, artifacts.GP_MODEL,
                                  config={"model": common.plain(cfg.model), "seed": cfg.seed,
-                                         "gp_inputs": list(ds.gp_inputs)},
+                                         "gp_inputs": list(ds.gp_inputs),
+                                         "gp_outputs": common.plain(ds.gp_outputs)},
                                  inputs=[src], meta=meta)
         print(f"fit: {name}: {len(s)} points, -mll/pt {np.round(losses, 3).tolist()} -> {common.fitted(cfg, name)}")

@@ -238,7 +238,7 @@ def test_gp_dynamics_zero_columns_for_unused_coordinates():
                                dyn.predict(x, u), rtol=0, atol=1e-12)
     B_fd = central_jacobian(lambda uu: dyn.predict(x, uu), u, 1e-5)
     np.testing.assert_allclose(B, B_fd, rtol=1e-5, atol=1e-7)
-    h_, jac_full = dyn.increment_and_jacobian(x, u)
+    _, jac_full = dyn.increment_and_jacobian(x, u)
     np.testing.assert_array_equal(jac_full[:, :, 1], 0.0)
 
 

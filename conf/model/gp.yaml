@@ -1,5 +1,4 @@
 # One exact GP per output: ScaleKernel(Periodic(angles) x RBF-ARD(rest)), fit by L-BFGS.
-kind: gp
 restarts: 5
 max_iter: 200
 noise_floor: 1.0e-8   # on standardised targets (variance)

@@ -56,7 +56,8 @@ def _fit_one(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings
     best = None
     for restart in range(settings.restarts):
         likelihood = gpytorch.likelihoods.GaussianLikelihood(
-            noise_constraint=gpytorch.constraints.GreaterThan(settings.noise_floor))
+            noise_constraint=gpytorch.constraints.GreaterThan(
+                torch.tensor(settings.noise_floor, dtype=torch.float64)))  # float64: no rounding below
         model = _ExactGP(x, y, likelihood, periodic_dims, rbf_dims).double()
         jitter = 0.0 if restart == 0 else 1.0
         draw = lambda n: np.exp(jitter * rng.uniform(-settings.init_log_range, settings.init_log_range, n))  # noqa: E731
@@ -88,7 +89,7 @@ def _fit_one(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings
                 with torch.no_grad():
                     loss = float(-mll(model(x), y))
         except (RuntimeError, ValueError, gpytorch.utils.errors.NotPSDError):
-            continue  # a restart that diverged is dropped; the others decide
+            continue  # a restart whose line search diverged (NaN parameters) is dropped
         if not math.isfinite(loss):
             continue
         if best is None or loss < best[1]:

@@ -79,6 +79,14 @@ class LTVMPC:
     def reset(self) -> None:
         self._plan = None
 
+    def set_reference(self, x_ref) -> None:
+        """Track ``x_ref`` (nx,) from the next step on."""
+        self.x_ref = np.asarray(x_ref, dtype=np.float64)
+
+    def clip_input(self, u: np.ndarray) -> np.ndarray:
+        """``u`` clipped to the input bounds."""
+        return np.clip(u, self._u_lo, self._u_hi)
+
     def _branch_offset(self, x: np.ndarray) -> np.ndarray:
         offset = np.zeros(self.nx)
         for i in self.angles:

@@ -59,7 +59,8 @@ class LTVQP:
                            l=-np.ones(n_con), u=np.ones(n_con), verbose=False,
                            eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
                            polish=settings.polish, warm_starting=True,
-                           adaptive_rho_interval=settings.adaptive_rho_interval)
+                           adaptive_rho_interval=settings.adaptive_rho_interval,
+                           eps_prim_inf=1e-9, eps_dual_inf=1e-9)
 
     def _build_constraint_pattern(self) -> None:
         """COO triplets for [dynamics rows; identity rows] and the map COO → CSC data order."""
@@ -110,7 +111,8 @@ class LTVQP:
         eq = np.concatenate([x0, -C.reshape(-1)])
         lo = np.concatenate([eq, x_lo.reshape(-1), u_lo.reshape(-1)])
         hi = np.concatenate([eq, x_hi.reshape(-1), u_hi.reshape(-1)])
-        self._solver.update(q=q, l=lo, u=hi, Ax=self._constraint_values(A, B))
+        ax = self._constraint_values(A, B)
+        self._solver.update(q=q, l=lo, u=hi, Ax=ax)
         if warm is not None:
             self._solver.warm_start(x=np.concatenate([warm[0].reshape(-1), warm[1].reshape(-1)]))
         result = self._solver.solve()

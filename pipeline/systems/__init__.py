@@ -7,8 +7,9 @@ from collections.abc import Mapping
 from pipeline.errors import ConfigError
 from pipeline.systems.base import ControlSystem, wrap_angle
 from pipeline.systems.pendulum import Pendulum
+from pipeline.systems.segway import Segway
 
-SYSTEMS: dict[str, type[ControlSystem]] = {"pendulum": Pendulum}
+SYSTEMS: dict[str, type[ControlSystem]] = {"pendulum": Pendulum, "segway": Segway}
 
 
 def make_system(model: str, params: Mapping[str, float]) -> ControlSystem:
@@ -21,4 +22,4 @@ def make_system(model: str, params: Mapping[str, float]) -> ControlSystem:
         raise ConfigError(f"system model '{model}': bad parameters {sorted(params)}: {exc}") from None
 
 
-__all__ = ["ControlSystem", "Pendulum", "SYSTEMS", "make_system", "wrap_angle"]
+__all__ = ["ControlSystem", "Pendulum", "Segway", "SYSTEMS", "make_system", "wrap_angle"]

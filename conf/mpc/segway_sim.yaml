@@ -1,0 +1,17 @@
+# The lab's baseline MPC for this segway (shared/reference/segway.md): N = 40 at 0.05 s,
+# weights on [X, Y, theta, v, theta_dot, psi, psi_dot], psi relative to psi_eq.
+horizon: 40
+Q: [10.0, 10.0, 0.0, 0.0, 10.0, 1.0, 10.0]
+R: [0.1, 0.1]
+Q_f: [1000.0, 1000.0, 0.0, 1.0, 100.0, 100.0, 200.0]
+u_lo: [-6.0, -6.0]
+u_hi: [6.0, 6.0]
+trust_u: null
+first_step_iterations: 3
+candidate: shifted            # the shifted optimum: the segway needs no re-simulation (and it is 3x faster)
+qp:
+  eps_abs: 1.0e-6
+  eps_rel: 1.0e-6
+  max_iter: 20000
+  polish: true
+  adaptive_rho_interval: 25

@@ -1,0 +1,43 @@
+# Ninebot segway in simulation (shared/reference/segway.md). State x = [X, Y, theta, v,
+# theta_dot, psi, psi_dot] (see pipeline/systems/segway.py); inputs [u_left, u_right] are wheel
+# commands, torque = K*u (K = 1.26 N*m per unit), bounded |u| <= 6 as in the paper.
+name: segway_sim
+model: segway
+plant: pybullet        # pybullet | analytic (RK4 of the reference model at physics_dt)
+physics_dt: 1.0e-3     # s: 1 kHz physics, control at 20 Hz
+params:
+  m_b: 44.798
+  m_w: 2.485
+  J_w: 0.055936595310797
+  a2: -0.02322718759275
+  c2: 0.166845864363019
+  A2: 3.604960049044268
+  B2: 3.836289730154863
+  C2: 1.069672194414735
+  K: 1.261650363363571
+  r: 0.195
+  L: 0.5
+  gravity: 9.81
+  b: 1.225479467549329
+datasets:
+  goals:               # ~50 s of the nominal MPC driving the goal sequence, input noise for exploration
+    n: 1000
+    period: 0.05
+    method: mpc_task
+    exploration_std: [0.75, 0.75]
+    gp_inputs: [theta, v, theta_dot, psi, psi_dot, u_left, u_right]
+    gp_outputs: [theta, v, theta_dot, psi, psi_dot]   # X, Y: midpoint kinematics from v, theta
+    cluster: agglomerative
+    n_clusters: 180
+closed_loop:
+  kind: goals
+  dataset: goals
+  x0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.1383244236150, 0.0]
+  target: [0.0, 0.0, 0.0, 0.0, 0.0, 0.1383244236150, 0.0]   # (X, Y) replaced by the current goal
+  goals: [[3.0, 0.0], [3.0, 3.0], [0.0, 1.5], [-2.0, -1.0], [0.0, 0.0]]
+  goal_radius: 1.0
+  goal_lookahead: null       # m: a carrot at most this far toward the goal (null: the goal itself)
+  fall_pitch_limit: 0.6      # rad from psi_eq; the body touching the ground is a fall too
+  duration_s: 60.0
+  models: [gp, nominal]
+  true_model_substeps: 5

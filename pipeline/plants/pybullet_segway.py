@@ -1,0 +1,178 @@
+"""The Ninebot segway as a PyBullet rigid-body build: a body on two wheels, on a plane.
+
+Built from the reference parameters (shared/reference/segway.md): the body (mass m_b, inertia
+diag(A₂, B₂, C₂) about its COM, COM at (a₂, 0, c₂) from the axle centre), two wheels (mass m_w,
+spin inertia J_w, radius r, L apart). Each wheel joint gets the torque K·u − b·r·q̇ (motor plus
+the model's viscous friction b on v − rψ̇ = r·q̇), re-sent every physics step; PyBullet's own
+joint motors and damping are off. Wheels collide as spheres of radius r (point contact).
+
+State read back, x = [X, Y, θ, v, θ̇, ψ, ψ̇]:
+- (X, Y): midpoint of the two wheel centres in the world plane;
+- f = ŷ_body × ẑ, the horizontal forward direction; θ = atan2(f_y, f_x), unwrapped over time;
+- v = (ṗ_left + ṗ_right)/2 · f;  θ̇ = ω · ẑ;  ψ = atan2(ẑ_body · f, ẑ_body · ẑ);  ψ̇ = ω · ŷ_body.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from pipeline.plants.base import Plant, substeps_for
+
+
+_URDF = """<?xml version="1.0"?>
+<robot name="segway">
+  <link name="body">
+    <inertial>
+      <origin xyz="{a2} 0 {c2}"/>
+      <mass value="{m_b}"/>
+      <inertia ixx="{A2}" ixy="0" ixz="0" iyy="{B2}" iyz="0" izz="{C2}"/>
+    </inertial>
+    <collision>
+      <origin xyz="0 0 {body_z}"/>
+      <geometry><box size="{body_depth} {body_width} {body_height}"/></geometry>
+    </collision>
+  </link>
+  {wheels}
+</robot>
+"""
+
+_WHEEL = """
+  <link name="{name}">
+    <inertial>
+      <mass value="{m_w}"/>
+      <inertia ixx="{it}" ixy="0" ixz="0" iyy="{J_w}" iyz="0" izz="{it}"/>
+    </inertial>
+    <collision><geometry><sphere radius="{r}"/></geometry></collision>
+  </link>
+  <joint name="{name}_joint" type="continuous">
+    <parent link="body"/>
+    <child link="{name}"/>
+    <origin xyz="0 {y} 0"/>
+    <axis xyz="0 1 0"/>
+    <dynamics damping="0" friction="0"/>
+  </joint>
+"""
+
+
+def _rot(theta: float, psi: float) -> np.ndarray:
+    """R = R_z(θ) R_y(ψ): heading, then pitch about the axle."""
+    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    rz = np.array([[ct, -st, 0], [st, ct, 0], [0, 0, 1]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    return rz @ ry
+
+
+class PyBulletSegway(Plant):
+    """Torque-controlled segway; ``u`` = [left, right] wheel commands, torque K·u per wheel."""
+
+    nx, nu = 7, 2
+
+    def __init__(self, m_b, m_w, J_w, a2, c2, A2, B2, C2, K, r, L, gravity, b, physics_dt: float,
+                 friction: float = 1.5, solver_iterations: int = 50):
+        self.K, self.r, self.L, self.b = float(K), float(r), float(L), float(b)
+        self.a2, self.c2 = float(a2), float(c2)
+        self.physics_dt = physics_dt
+        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        cl = self._client
+        cl.setGravity(0, 0, -gravity)
+        cl.setTimeStep(physics_dt)
+        cl.setPhysicsEngineParameter(numSolverIterations=solver_iterations)
+        self._plane = cl.createMultiBody(0, cl.createCollisionShape(pybullet.GEOM_PLANE))
+        cl.changeDynamics(self._plane, -1, lateralFriction=friction, restitution=0.0)
+        # The model neglects the wheels' transverse inertia; J_w/2 (a thin disc) is the least a
+        # rigid body allows (ixx + izz ≥ iyy), so the build carries that much extra yaw inertia.
+        wheels = "".join(_WHEEL.format(name=n, y=y, m_w=m_w, J_w=J_w, it=J_w / 2, r=r)
+                         for n, y in (("left_wheel", L / 2), ("right_wheel", -L / 2)))
+        urdf_text = _URDF.format(a2=a2, c2=c2, m_b=m_b, A2=A2, B2=B2, C2=C2, body_z=0.45, body_depth=0.25,
+                                 body_width=0.8 * L, body_height=0.7, wheels=wheels)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "segway.urdf"
+            path.write_text(urdf_text)
+            self._body = cl.loadURDF(str(path), flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self._wheels = (0, 1)  # left, right
+        for link in (-1, *self._wheels):
+            cl.changeDynamics(self._body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                              lateralFriction=friction, rollingFriction=0.0, spinningFriction=0.0,
+                              restitution=0.0, maxJointVelocity=1e3)
+        for j in self._wheels:
+            cl.setJointMotorControl2(self._body, j, pybullet.VELOCITY_CONTROL, force=0.0)
+        self._com_offset = np.array(cl.getDynamicsInfo(self._body, -1)[3])
+        self._theta = 0.0
+
+    # --- state ---------------------------------------------------------------------------
+    def _raw_state(self) -> np.ndarray:
+        cl = self._client
+        _, quat = cl.getBasePositionAndOrientation(self._body)
+        R = np.array(cl.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        _, omega = cl.getBaseVelocity(self._body)
+        omega = np.asarray(omega)
+        ls = [cl.getLinkState(self._body, j, computeLinkVelocity=1, computeForwardKinematics=1)
+              for j in self._wheels]
+        centre = 0.5 * (np.asarray(ls[0][0]) + np.asarray(ls[1][0]))
+        velocity = 0.5 * (np.asarray(ls[0][6]) + np.asarray(ls[1][6]))
+        y_body, z_body = R[:, 1], R[:, 2]
+        forward = np.cross(y_body, [0.0, 0.0, 1.0])
+        forward /= np.linalg.norm(forward)
+        heading = math.atan2(forward[1], forward[0])
+        pitch = math.atan2(z_body @ forward, z_body[2])
+        return np.array([centre[0], centre[1], heading, velocity @ forward, omega[2], pitch, omega @ y_body])
+
+    def state(self) -> np.ndarray:
+        x = self._raw_state()
+        # Unwrap the heading against the last reading so Δθ over a step has no 2π jumps.
+        x[2] = self._theta + ((x[2] - self._theta + math.pi) % (2 * math.pi) - math.pi)
+        return x
+
+    def reset(self, x: np.ndarray) -> None:
+        X, Y, theta, v, theta_dot, psi, psi_dot = (float(a) for a in x)
+        cl = self._client
+        R = _rot(theta, psi)
+        axle = np.array([X, Y, self.r])
+        com = axle + R @ self._com_offset
+        omega = np.array([0.0, 0.0, theta_dot]) + psi_dot * R[:, 1]
+        forward = np.array([math.cos(theta), math.sin(theta), 0.0])
+        v_com = v * forward + np.cross(omega, com - axle)
+        cl.resetBasePositionAndOrientation(self._body, com.tolist(), _quat_from_matrix(R))
+        cl.resetBaseVelocity(self._body, v_com.tolist(), omega.tolist())
+        for j, side in zip(self._wheels, (-1.0, 1.0)):
+            wheel_speed = (v + side * theta_dot * self.L / 2) / self.r - psi_dot
+            cl.resetJointState(self._body, j, 0.0, wheel_speed)
+        self._theta = theta
+
+    # --- stepping --------------------------------------------------------------------------
+    def step(self, u: np.ndarray, period: float) -> np.ndarray:
+        u = np.asarray(u, dtype=np.float64).reshape(2)
+        cl = self._client
+        for _ in range(substeps_for(period, self.physics_dt)):
+            for j, command in zip(self._wheels, u):
+                q_dot = cl.getJointState(self._body, j)[1]
+                torque = self.K * command - self.b * self.r * q_dot
+                cl.setJointMotorControl2(self._body, j, pybullet.TORQUE_CONTROL, force=float(torque))
+            cl.stepSimulation()
+        x = self.state()
+        self._theta = x[2]
+        return x
+
+    def body_touches_ground(self) -> bool:
+        """True when the body's collision box is in contact with the plane."""
+        return len(self._client.getContactPoints(self._body, self._plane, linkIndexA=-1)) > 0
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+
+
+def _quat_from_matrix(R: np.ndarray) -> list[float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix."""
+    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    return [x, y, z, w]

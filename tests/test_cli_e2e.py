@@ -1,0 +1,223 @@
+"""End to end through the real CLI: every stage at toy size, errors, help, repeatability."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import compose_config, run_cli
+
+from pipeline import artifacts
+from pipeline.metrics import within_tolerance
+
+# Toy sizes: 12 transitions per dataset, an 8×8 phase grid, 0.5 s (10 steps) of closed loop.
+TINY = ["system.datasets.phase.n=12", "system.datasets.swingup.n=12", "system.phase.grid=8",
+        "system.closed_loop.duration_s=0.5", "model.restarts=1", "model.max_iter=30", "mpc.horizon=8",
+        "mpc.first_step_iterations=2"]
+ORDER = ["collect", "cluster", "fit", "derive", "evaluate", "report"]
+METRIC_KEYS = ["phase.rms_error", "phase.rms_true_field", "phase.rel_rms_error", "swingup.gp.success",
+               "swingup.gp.time_to_upright_s", "swingup.gp.mean_one_step_error", "swingup.true.success",
+               "swingup.true.time_to_upright_s", "n_train.phase", "n_train.swingup"]
+
+
+def _paths(root: Path) -> list[str]:
+    return [f"paths.data={root}/data", f"paths.reports={root}/reports"]
+
+
+def _args(stage: str, root: Path, *extra: str) -> list[str]:
+    return [f"stage={stage}", "system=pendulum", *_paths(root), *TINY, *extra]
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory):
+    """Run the stages in order once; later stages only run if the earlier ones succeeded."""
+    root = tmp_path_factory.mktemp("e2e")
+    procs = {}
+    for stage in ORDER:
+        procs[stage] = run_cli(*_args(stage, root))
+        if procs[stage].returncode != 0:
+            break
+    with compose_config(["stage=collect", "system=pendulum", *_paths(root), *TINY]) as cfg:
+        yield root, cfg, procs
+
+
+def _expected(cfg, stage: str):
+    """(path, schema) of each artifact the stage writes, from the catalog in stages/common.py."""
+    from stages import common
+
+    datasets = list(cfg.system.datasets)
+    models = [str(m).lower() for m in cfg.system.closed_loop.models]
+    return {
+        "collect": [(common.collected(cfg, d), artifacts.TRANSITIONS) for d in datasets],
+        "cluster": [(common.clustered(cfg, d), artifacts.TRANSITIONS) for d in datasets],
+        "fit": [(common.fitted(cfg, d), artifacts.GP_MODEL) for d in datasets],
+        "derive": [(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)],
+        "evaluate": [(common.evaluated(cfg, m), artifacts.CLOSED_LOOP) for m in models]
+                    + [(common.timing(cfg, m), artifacts.STEP_TIMING) for m in models],
+    }[stage]
+
+
+def _ran(procs, stage):
+    if stage not in procs:
+        pytest.fail(f"stage {stage} did not run: an earlier stage failed")
+    proc = procs[stage]
+    assert proc.returncode == 0, f"stage={stage} exited {proc.returncode}:\n{proc.stderr[-3000:]}"
+
+
+@pytest.mark.parametrize("stage", ORDER[:-1])
+def test_stage_writes_its_artifacts(chain, stage):
+    root, cfg, procs = chain
+    _ran(procs, stage)
+    for path, schema in _expected(cfg, stage):
+        assert path.is_file(), path
+        assert str(path).startswith(str(root))
+        art = artifacts.read_artifact(path, schema)
+        assert art.frame.height > 0
+
+
+def test_artifact_contents(chain):
+    root, cfg, procs = chain
+    for stage in ORDER[:-1]:
+        _ran(procs, stage)
+    from stages import common
+
+    for d in ("phase", "swingup"):
+        col = artifacts.read_artifact(common.collected(cfg, d), artifacts.TRANSITIONS)
+        clu = artifacts.read_artifact(common.clustered(cfg, d), artifacts.TRANSITIONS)
+        assert col.frame.height == 12 and clu.frame.height == 12  # passthrough
+        assert col.meta["period"] == cfg.system.datasets[d].period
+        assert clu.provenance["inputs"] == {common.collected(cfg, d).as_posix():
+                                           artifacts.sha256_file(common.collected(cfg, d))}
+        fit = artifacts.read_artifact(common.fitted(cfg, d), artifacts.GP_MODEL)
+        assert artifacts.to_numpy(fit.frame, "s").shape == (12, len(cfg.system.datasets[d].gp_inputs))
+        x, xn = artifacts.to_numpy(clu.frame, "x"), artifacts.to_numpy(clu.frame, "x_next")
+        np.testing.assert_array_equal(artifacts.to_numpy(fit.frame, "y"), xn - x)
+    # the collected phase data really is the pendulum: x_next ≈ RK4 step, unactuated
+    col = artifacts.read_artifact(common.collected(cfg, "phase"), artifacts.TRANSITIONS)
+    x, u, xn = (artifacts.to_numpy(col.frame, c) for c in ("x", "u", "x_next"))
+    np.testing.assert_array_equal(u, 0.0)
+    ode = common.system_model(cfg).step_numpy(x, u, 0.01, 100)
+    np.testing.assert_allclose(xn, ode, rtol=0, atol=2e-4)
+    grid = artifacts.read_artifact(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)
+    assert grid.frame.height == 8 * 8
+    ev = artifacts.read_artifact(common.evaluated(cfg, "true"), artifacts.CLOSED_LOOP)
+    assert ev.frame.height == 10
+    np.testing.assert_allclose(np.abs(artifacts.to_numpy(ev.frame, "u")).max(), 0.6, atol=1e-6)  # saturates
+
+
+def _get(obj, dotted):
+    for part in dotted.split("."):
+        assert isinstance(obj, dict) and part in obj, f"metrics.json lacks '{dotted}'"
+        obj = obj[part]
+    return obj
+
+
+def test_report_metrics(chain):
+    root, cfg, procs = chain
+    _ran(procs, "report")
+    metrics_path = root / "reports" / "pendulum" / "metrics.json"
+    assert metrics_path.is_file()
+    metrics = json.loads(metrics_path.read_text())
+    for key in METRIC_KEYS:
+        _get(metrics, key)
+    assert _get(metrics, "n_train.phase") == 12 and _get(metrics, "n_train.swingup") == 12
+    assert isinstance(_get(metrics, "swingup.gp.success"), bool)
+    # the phase numbers are those of the derive artifact
+    from stages import common
+
+    grid = artifacts.read_artifact(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)
+    for key in ("rms_error", "rms_true_field", "rel_rms_error"):
+        assert _get(metrics, f"phase.{key}") == pytest.approx(grid.meta[key], rel=1e-12)
+    assert _get(metrics, "phase.rel_rms_error") == pytest.approx(
+        _get(metrics, "phase.rms_error") / _get(metrics, "phase.rms_true_field"), rel=1e-12)
+    assert (root / "reports" / "pendulum" / "report.md").is_file()
+
+
+def test_wrong_schema_input_is_a_one_line_error(chain, tmp_path):
+    root, cfg, procs = chain
+    _ran(procs, "fit")
+    from stages import common
+
+    copy = tmp_path / "copy"
+    shutil.copytree(root / "data", copy / "data")
+    with compose_config(["system=pendulum", f"paths.data={copy}/data", *TINY]) as c2:
+        target = common.clustered(c2, "phase")
+        shutil.copyfile(common.fitted(c2, "phase"), target)  # a gp_model where transitions belong
+    proc = run_cli(*_args("fit", copy))
+    assert proc.returncode != 0
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: ") and str(target) in lines[0]
+    assert "transitions" in lines[0] and "gp_model" in lines[0]
+
+
+def test_missing_input_is_a_one_line_error(tmp_path):
+    proc = run_cli(*_args("fit", tmp_path))
+    assert proc.returncode != 0
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "artifact not found" in lines[0]
+
+
+def test_unknown_stage_exits_nonzero(tmp_path):
+    proc = run_cli("stage=nope", "system=pendulum", *_paths(tmp_path))
+    assert proc.returncode != 0
+    assert "nope" in proc.stderr
+    # a stage name that composes but is not a stage: the pipeline's own error
+    proc = run_cli("stage=collect", "stage.name=nope", "system=pendulum", *_paths(tmp_path))
+    assert proc.returncode != 0
+    assert proc.stderr.strip().startswith("error: unknown stage 'nope'")
+    assert not (tmp_path / "data").exists()
+
+
+def test_help_lists_the_stages():
+    from stages import STAGES
+
+    proc = run_cli("--help")
+    assert proc.returncode == 0
+    for stage in (*STAGES, "all"):
+        assert f"  {stage} " in proc.stdout, stage
+
+
+def test_collect_twice_is_byte_identical(tmp_path):
+    """Two runs of stage=collect into two directories (back to back, same code) give the same bytes."""
+    from stages import common
+
+    runs = [tmp_path / "one", tmp_path / "two"]
+    for root in runs:
+        run_cli(*_args("collect", root), check=True)
+    files = []
+    for root in runs:
+        with compose_config(["system=pendulum", *_paths(root), *TINY]) as cfg:
+            files.append({d: common.collected(cfg, d) for d in cfg.system.datasets})
+    assert files[0].keys() == files[1].keys() and len(files[0]) == 2
+    for d, first in files[0].items():
+        second = files[1][d]
+        assert first != second and first.read_bytes() == second.read_bytes(), d
+
+
+@pytest.mark.slow
+def test_default_swingup_with_true_model_succeeds(tmp_path):
+    """The default task (6 s from hanging, horizon 30) with the analytic model swings up and holds."""
+    proc = run_cli("stage=evaluate", "system=pendulum", *_paths(tmp_path), "system.closed_loop.models=[true]",
+                   timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    from stages import common
+
+    with compose_config(["system=pendulum", *_paths(tmp_path)]) as cfg:
+        art = artifacts.read_artifact(common.evaluated(cfg, "true"), artifacts.CLOSED_LOOP)
+        task = cfg.system.closed_loop
+        target, tolerance = list(task.target), list(task.tolerance)
+        assert not common.evaluated(cfg, "gp").exists()
+    assert art.meta["success"] is True
+    t_up = art.meta["time_to_target_s"]
+    assert t_up is not None and 0.5 < t_up < 6.0
+    x_next = artifacts.to_numpy(art.frame, "x_next")
+    inside = within_tolerance(x_next, target, tolerance, [0])
+    t = art.frame["t"].to_numpy()
+    assert inside[t + 0.05 >= t_up - 1e-9].all()  # independent check: holds from t_up to the end
+    assert np.abs(artifacts.to_numpy(art.frame, "u")).max() <= 0.6 + 1e-6  # input bound respected
+    assert art.frame.height == 120

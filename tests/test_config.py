@@ -1,0 +1,239 @@
+"""Hydra composition: every option composes, unknown keys are errors, every key is read."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import itertools
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra.errors import ConfigCompositionException, HydraException
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from conftest import CONF_DIR, ROOT, compose_config
+
+
+def _groups() -> dict[str, list[str]]:
+    """Every config group under conf/ and its options (the YAML files in it)."""
+    return {d.name: sorted(p.stem for p in d.glob("*.yaml"))
+            for d in sorted(CONF_DIR.iterdir()) if d.is_dir() and any(d.glob("*.yaml"))}
+
+
+def _default_groups() -> set[str]:
+    """Groups named in conf/config.yaml's defaults list (selected by ``group=option``)."""
+    defaults = yaml.safe_load((CONF_DIR / "config.yaml").read_text())["defaults"]
+    return {next(iter(d)) for d in defaults if isinstance(d, dict) and not next(iter(d)).startswith("override")}
+
+
+GROUPS = _groups()
+IN_DEFAULTS = _default_groups()
+
+
+def _select(group: str, option: str) -> str:
+    return f"{group}={option}" if group in IN_DEFAULTS else f"+{group}={option}"
+
+
+def test_groups_are_discovered():
+    assert {"stage", "system", "model", "mpc"} <= set(GROUPS)
+    assert {"collect", "cluster", "fit", "derive", "evaluate", "report", "all"} <= set(GROUPS["stage"])
+    assert {"stage", "system", "model", "mpc"} <= IN_DEFAULTS
+
+
+def _default_combos():
+    """stage × system × (every option of the other default groups), each group varied fully."""
+    grouped = [[(g, o) for o in GROUPS[g]] for g in sorted(IN_DEFAULTS & set(GROUPS))]
+    return [tuple(c) for c in itertools.product(*grouped)]
+
+
+@pytest.mark.parametrize("combo", _default_combos(), ids=lambda c: ",".join(f"{g}={o}" for g, o in c))
+def test_every_option_composes(combo):
+    overrides = [_select(g, o) for g, o in combo]
+    with compose_config(overrides) as cfg:
+        plain = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    chosen = dict(combo)
+    assert plain["stage"]["name"] == chosen["stage"]
+    assert plain["system"]["name"] == chosen["system"]
+    assert plain["mpc"]["horizon"] >= 1
+
+
+@pytest.mark.parametrize(("group", "option"),
+                         [(g, o) for g in sorted(set(GROUPS) - IN_DEFAULTS) for o in GROUPS[g]])
+def test_every_optional_group_composes(group, option):
+    """Groups outside the defaults list (e.g. experiment) compose with every system."""
+    for system in GROUPS["system"]:
+        with compose_config([_select(group, option), f"system={system}"]) as cfg:
+            OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+
+
+def test_stage_all_chain_names_real_stages():
+    from stages import STAGES
+
+    with compose_config(["stage=all"]) as cfg:
+        assert list(cfg.stage.chain) and set(cfg.stage.chain) <= set(STAGES)
+
+
+# (`+model.restart=3` is not here: Hydra's explicit "+" force-adds a key even into a
+# structured node, so it composes; that is Hydra's documented semantics for "+".)
+@pytest.mark.parametrize("override", ["model.restart=3", "system.datasets.phase.perod=0.01", "mpc.horizn=5",
+                                      "bogus=1", "mpc.qp.eps=1e-3", "model.restarts=many"])
+def test_unknown_or_bad_override_raises(override):
+    with pytest.raises((ConfigCompositionException, HydraException, OmegaConfBaseException)):
+        with compose_config(["stage=fit", override]) as cfg:
+            OmegaConf.to_container(cfg, resolve=True)
+
+
+def test_known_override_applies():
+    with compose_config(["stage=fit", "model.restarts=3", "system.datasets.phase.n=12"]) as cfg:
+        assert cfg.model.restarts == 3 and cfg.system.datasets.phase.n == 12
+
+
+def _conf_copy(tmp_path: Path) -> Path:
+    dst = tmp_path / "conf"
+    shutil.copytree(CONF_DIR, dst)
+    return dst
+
+
+@pytest.mark.parametrize(("file", "good", "bad"), [
+    ("model/gp.yaml", "restarts: 5", "restart: 5"),
+    ("system/pendulum.yaml", "    period: 0.01", "    perod: 0.01"),
+    ("mpc/pendulum.yaml", "  eps_abs: 1.0e-6", "  eps_absolute: 1.0e-6"),
+    ("stage/fit.yaml", "name: fit", "nme: fit"),
+    ("model/gp.yaml", "max_iter: 200", "max_iter: lots"),
+])
+def test_misspelled_key_in_group_file_fails(tmp_path, file, good, bad):
+    conf = _conf_copy(tmp_path)
+    path = conf / file
+    text = path.read_text()
+    assert good in text, f"fixture out of date: {good!r} not in {file}"
+    # the unchanged copy composes ...
+    with compose_config(["stage=fit"], config_dir=conf) as cfg:
+        OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    # ... the misspelt one does not
+    path.write_text(text.replace(good, bad, 1))
+    with pytest.raises((ConfigCompositionException, HydraException, OmegaConfBaseException)):
+        with compose_config(["stage=fit"], config_dir=conf) as cfg:
+            OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+
+
+# --- every key is read --------------------------------------------------------------------------
+# Allow-list, and why:
+#   stage.description  documentation: shown by `--cfg job` for humans, read by no code.
+# `hydra.*` is not in the composed job config at all (compose without return_hydra_config).
+ALLOW = {"stage.description"}
+
+# The code that may read a key: everything under pipeline/ and stages/ except the schema
+# (pipeline/config.py declares every key, so it would match all of them).
+SOURCES = {p.relative_to(ROOT).as_posix(): p.read_text()
+           for d in ("pipeline", "stages") for p in sorted((ROOT / d).rglob("*.py"))
+           if p != ROOT / "pipeline" / "config.py"}
+
+# Nodes handed over whole as ``Dataclass(**node)``: their keys are read as that dataclass's
+# fields, in the module that defines it (``settings.horizon``, ``self.s.trust_u``).
+SPLAT = {"mpc": ("pipeline.mpc.controller", "MPCSettings"), "mpc.qp": ("pipeline.mpc.qp", "QPSettings")}
+
+
+def _leaves(node, prefix=""):
+    if isinstance(node, DictConfig):
+        for key in node.keys():
+            yield from _leaves(node._get_node(key), f"{prefix}{key}.")
+    else:
+        yield prefix.rstrip(".")
+
+
+def _all_leaf_paths() -> list[str]:
+    paths = set()
+    for stage in GROUPS["stage"]:
+        with compose_config([f"stage={stage}"]) as cfg:
+            paths.update(_leaves(cfg))
+    return sorted(paths)
+
+
+try:
+    LEAVES = _all_leaf_paths()
+except Exception:  # noqa: BLE001 - reported by test_leaves_cover_the_config, not at collection
+    LEAVES = []
+
+
+def _parent(path: str) -> str:
+    """The schema node a leaf belongs to; the entries of system.datasets share one schema."""
+    parts = path.split(".")[:-1]
+    if parts[:2] == ["system", "datasets"] and len(parts) == 3:
+        parts[2] = "*"
+    return ".".join(parts)
+
+
+def _ambiguous() -> set[str]:
+    """Leaf names that occur under two different schema nodes (model.kind, closed_loop.kind, ...)."""
+    owners: dict[str, set[str]] = {}
+    for path in LEAVES:
+        owners.setdefault(path.rsplit(".", 1)[-1], set()).add(_parent(path))
+    return {key for key, parents in owners.items() if len(parents) > 1}
+
+
+def _read_plain(key: str, source: str) -> bool:
+    """Attribute access ``.key`` (not a call) or item access ``["key"]``."""
+    k = re.escape(key)
+    return re.search(rf"\.{k}\b(?!\s*\()|\[\s*[\"']{k}[\"']\s*\]", source) is not None
+
+
+def _aliases(parent: str, source: str) -> set[str]:
+    """Names the source gives the parent node: its own name plus simple (tuple) assignments
+    ``task = cfg.system.closed_loop``, ``phase_cfg, task = cfg.system.phase, ...``,
+    ``ds = common.dataset_config(cfg, name)``."""
+    last = "cfg" if not parent else parent.split(".")[-1]
+    names = {last}
+    for lhs, rhs in re.findall(r"^\s*([\w ,]+?)\s*=\s*(.+?)\s*$", source, flags=re.M):
+        for name, expr in zip([n.strip() for n in lhs.split(",")], [e.strip() for e in rhs.split(",")]):
+            if parent.endswith(".*") and expr.startswith(("dataset_config(", "common.dataset_config(")):
+                names.add(name)
+            elif last != "*" and re.search(rf"(^|\.){re.escape(last)}$", expr):
+                names.add(name)
+    return names
+
+
+def _read_qualified(parent: str, key: str, source: str) -> bool:
+    k = re.escape(key)
+    for alias in _aliases(parent, source):
+        a = re.escape(alias)
+        if re.search(rf"\b{a}\.{k}\b(?!\s*\()|\b{a}\[\s*[\"']{k}[\"']\s*\]", source):
+            return True
+    return False
+
+
+def test_leaves_cover_the_config():
+    assert {"model.restarts", "system.datasets.phase.n", "mpc.qp.eps_abs", "system.params.mass",
+            "paths.data", "seed"} <= set(LEAVES)
+
+
+def test_key_read_check_is_discriminating():
+    """The checker itself: a qualified read counts only for its own node."""
+    src = "task = cfg.system.closed_loop\nif task.kind == 1: pass\nm = cfg.model\n"
+    assert _read_qualified("system.closed_loop", "kind", src)
+    assert not _read_qualified("model", "kind", src)
+    assert _read_qualified("model", "kind", src + "print(m.kind)\n")
+    assert not _read_plain("restarts", "def restarts(): pass\nx.restarts()")
+
+
+@pytest.mark.parametrize("path", LEAVES)
+def test_every_config_key_is_read(path):
+    if path in ALLOW:
+        pytest.skip("allow-listed: " + path)
+    key, parent = path.rsplit(".", 1)[-1], _parent(path)
+    if parent in SPLAT:
+        module, cls = SPLAT[parent]
+        target = getattr(importlib.import_module(module), cls)
+        assert key in {f.name for f in dataclasses.fields(target)}, f"'{path}' is not a field of {cls}"
+        source = Path(inspect.getsourcefile(target)).read_text()
+        assert _read_plain(key, source), f"{cls}.{key} (from config '{path}') is never read in {module}"
+        return
+    if key in _ambiguous():
+        readers = [f for f, src in SOURCES.items() if _read_qualified(parent, key, src)]
+    else:
+        readers = [f for f, src in SOURCES.items() if _read_plain(key, src)]
+    assert readers, f"config key '{path}' is read nowhere in pipeline/ or stages/ (dead key?)"
