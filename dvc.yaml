@@ -141,16 +141,19 @@ stages:
       - data/pendulum_seeds
 
   pendulum_report:
-    cmd: python -m pipeline stage=report system=pendulum report.seed_sweep=data/pendulum_seeds
+    cmd: python -m pipeline stage=report system=pendulum report.sweep=data/pendulum_seeds
     deps:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
       - pipeline/metrics.py
       - pipeline/figures
+      - pipeline/recording.py
       - stages/__init__.py
       - stages/common.py
       - stages/report.py
+      - stages/report_common.py
+      - stages/report_pendulum.py
       - data/pendulum/cluster
       - data/pendulum/derive
       - data/pendulum/evaluate
@@ -176,4 +179,157 @@ stages:
           cache: false
     metrics:
       - reports/pendulum/metrics.json:
+          cache: false
+
+  # --- segway simulation (issue: Fig. 4) ----------------------------------------------------
+  segway_collect:
+    cmd: python -m pipeline stage=collect system=segway_sim
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/closed_loop.py
+      - pipeline/dynamics.py
+      - pipeline/tasks.py
+      - pipeline/mpc
+      - pipeline/sampling.py
+      - pipeline/systems
+      - pipeline/plants
+      - stages/__init__.py
+      - stages/common.py
+      - stages/collect.py
+    params:
+      - conf/config.yaml:
+          - seed
+      - conf/system/segway_sim.yaml:
+          - name
+          - model
+          - plant
+          - physics_dt
+          - params
+          - datasets.goals.n
+          - datasets.goals.period
+          - datasets.goals.method
+          - datasets.goals.exploration_std
+          - closed_loop
+      - conf/mpc/segway_sim.yaml:
+    outs:
+      - data/segway_sim/collect
+
+  segway_cluster:
+    cmd: python -m pipeline stage=cluster system=segway_sim
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/clustering.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/cluster.py
+      - data/segway_sim/collect
+    params:
+      - conf/system/segway_sim.yaml:
+          - datasets.goals.cluster
+          - datasets.goals.n_clusters
+    outs:
+      - data/segway_sim/cluster
+
+  segway_fit:
+    cmd: python -m pipeline stage=fit system=segway_sim
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/gp
+      - stages/__init__.py
+      - stages/common.py
+      - stages/fit.py
+      - data/segway_sim/cluster
+    params:
+      - conf/config.yaml:
+          - seed
+      - conf/model/gp.yaml:
+      - conf/system/segway_sim.yaml:
+          - datasets.goals.gp_inputs
+          - datasets.goals.gp_outputs
+    outs:
+      - data/segway_sim/fit
+
+  segway_evaluate:
+    cmd: python -m pipeline stage=evaluate system=segway_sim
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/closed_loop.py
+      - pipeline/dynamics.py
+      - pipeline/metrics.py
+      - pipeline/tasks.py
+      - pipeline/mpc
+      - pipeline/gp
+      - pipeline/systems
+      - pipeline/plants
+      - stages/__init__.py
+      - stages/common.py
+      - stages/evaluate.py
+      - data/segway_sim/fit
+    params:
+      - conf/system/segway_sim.yaml:
+          - closed_loop
+      - conf/mpc/segway_sim.yaml:
+    outs:
+      - data/segway_sim/evaluate
+      - data/segway_sim/evaluate_timing
+
+  segway_points:
+    cmd: python -m pipeline +experiment=segway_points
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/segway_sim.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/segway_sim.yaml
+      - conf/experiment/segway_points.yaml
+      - data/segway_sim/collect
+    outs:
+      - data/segway_points
+
+  segway_report:
+    cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_points
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/dynamics.py
+      - pipeline/figures
+      - pipeline/recording.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/report.py
+      - stages/report_common.py
+      - stages/report_segway.py
+      - data/segway_sim/collect
+      - data/segway_sim/cluster
+      - data/segway_sim/fit
+      - data/segway_sim/evaluate
+      - data/segway_sim/evaluate_timing
+      - data/segway_points
+    params:
+      - conf/config.yaml:
+          - report
+    outs:
+      - reports/segway_sim/fig4a_path.png:
+          cache: false
+      - reports/segway_sim/fig4b_pitch.png:
+          cache: false
+      - reports/segway_sim/fig4c_one_step_error.png:
+          cache: false
+      - reports/segway_sim/fig4d_points.png:
+          cache: false
+      - reports/segway_sim/report.md:
+          cache: false
+    metrics:
+      - reports/segway_sim/metrics.json:
           cache: false

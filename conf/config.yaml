@@ -43,4 +43,4 @@ hydra:
 report:
   dpi: 120
   rerun: true
-  seed_sweep: null
+  sweep: null

@@ -131,13 +131,15 @@ class MPCConfig:
 class PathsConfig:
     data: str = "data"
     reports: str = "reports"
+    # Read collected transitions from this data root instead of ``data`` (sweeps sharing one dataset).
+    collect_from: Optional[str] = None
 
 
 @dataclass
 class ReportConfig:
     dpi: int = 120
     rerun: bool = True  # also write an .rrd recording of the closed loops (not a DVC output)
-    seed_sweep: Optional[str] = None  # directory of a seed multirun to summarise
+    sweep: Optional[str] = None  # directory of a multirun to summarise (seeds, training-set sizes)
 
 
 @dataclass

@@ -10,7 +10,7 @@ from stages import common
 def run(cfg) -> None:
     for name in cfg.system.datasets:
         ds = common.dataset_config(cfg, name)
-        src = common.collected(cfg, name)
+        src = common.collected(cfg, name, reading=True)
         art = artifacts.read_artifact(src, artifacts.TRANSITIONS)
         x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
         keep = reduce_transitions(x, u, x_next, ds.cluster, ds.n_clusters)

@@ -26,7 +26,10 @@ def stage_dir(cfg: DictConfig, stage: str) -> Path:
     return Path(cfg.paths.data) / cfg.system.name / stage
 
 
-def collected(cfg: DictConfig, dataset: str) -> Path:
+def collected(cfg: DictConfig, dataset: str, *, reading: bool = False) -> Path:
+    """The collect artifact; a reader honours ``paths.collect_from`` (a shared dataset)."""
+    if reading and cfg.paths.collect_from:
+        return Path(cfg.paths.collect_from) / cfg.system.name / "collect" / f"{dataset}.parquet"
     return stage_dir(cfg, "collect") / f"{dataset}.parquet"
 
 

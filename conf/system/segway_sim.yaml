@@ -24,7 +24,7 @@ datasets:
     n: 1000
     period: 0.05
     method: mpc_task
-    exploration_std: [0.75, 0.75]
+    exploration_std: [0.3, 0.3]
     gp_inputs: [theta, v, theta_dot, psi, psi_dot, u_left, u_right]
     gp_outputs: [theta, v, theta_dot, psi, psi_dot]   # X, Y: midpoint kinematics from v, theta
     cluster: agglomerative
@@ -36,7 +36,7 @@ closed_loop:
   target: [0.0, 0.0, 0.0, 0.0, 0.0, 0.1383244236150, 0.0]   # (X, Y) replaced by the current goal
   goals: [[3.0, 0.0], [3.0, 3.0], [0.0, 1.5], [-2.0, -1.0], [0.0, 0.0]]
   goal_radius: 1.0
-  goal_lookahead: null       # m: a carrot at most this far toward the goal (null: the goal itself)
+  goal_lookahead: 1.0        # m: the reference is a carrot at most this far toward the goal
   fall_pitch_limit: 0.6      # rad from psi_eq; the body touching the ground is a fall too
   duration_s: 60.0
   models: [gp, nominal]

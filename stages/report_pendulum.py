@@ -1,0 +1,164 @@
+"""The pendulum report: Figs. 2 and 3, the seed spread, metrics.json and report.md."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from pipeline import artifacts
+from pipeline.figures import pendulum as figs
+from pipeline.metrics import phase_errors
+from stages import common
+from stages.report_common import fmt as _fmt
+from stages.report_common import load_run, timing_metrics, write_outputs
+
+
+def _run_metrics(run: dict) -> dict:
+    return {"success": bool(run["meta"]["success"]), "time_to_upright_s": run["meta"]["time_to_target_s"],
+            "mean_one_step_error": float(np.mean(run["one_step_error"])),
+            "max_one_step_error": float(np.max(run["one_step_error"])),
+            "max_abs_theta_dot": float(np.max(np.abs(run["x_next"][:, 1]))),
+            "qp_not_solved": int(sum(s != "solved" for s in run["status"])),
+            "steps": len(run["t"])}
+
+
+def _seed_sweep(cfg, sweep_dir: Path) -> dict | None:
+    """Per-seed phase error and swing-up outcome from a multirun under ``sweep_dir``/seed_*."""
+    rows = []
+    for seed_dir in sorted(sweep_dir.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
+        sub = copy.deepcopy(cfg)
+        OmegaConf.update(sub, "paths.data", str(seed_dir))
+        phase = artifacts.read_artifact(common.derived(sub, "phase"), artifacts.AFFINE_GRID)
+        row = {"seed": int(seed_dir.name.split("_")[1]), "phase_rel_rms_error": phase.meta["rel_rms_error"]}
+        for name in ("gp", "true"):  # the sweep may run a subset (the true model is seed-independent)
+            path = common.evaluated(sub, name)
+            if path.exists():
+                meta = artifacts.read_artifact(path, artifacts.CLOSED_LOOP).meta
+                row[f"{name}_time_to_upright_s"] = meta["time_to_target_s"]
+        rows.append(row)
+    if not rows:
+        return None
+    rel = np.array([r["phase_rel_rms_error"] for r in rows])
+    out = {"n_seeds": len(rows), "per_seed": rows,
+           "phase_rel_rms_error": {"median": float(np.median(rel)), "min": float(rel.min()),
+                                   "max": float(rel.max()), "fraction_below_0.01": float(np.mean(rel <= 0.01))}}
+    for name in ("gp", "true"):
+        key = f"{name}_time_to_upright_s"
+        if key in rows[0]:
+            times = [r[key] for r in rows]
+            ok = [t for t in times if t is not None]
+            out[f"swingup_{name}"] = {"success_rate": len(ok) / len(times),
+                                      "median_time_s": float(np.median(ok)) if ok else None}
+    return out
+
+
+def build(cfg) -> None:
+    out = common.report_dir(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    dpi = cfg.report.dpi
+    phase_cfg, task = cfg.system.phase, cfg.system.closed_loop
+    data_phase = artifacts.read_artifact(common.clustered(cfg, phase_cfg.dataset), artifacts.TRANSITIONS)
+    data_swing = artifacts.read_artifact(common.clustered(cfg, task.dataset), artifacts.TRANSITIONS)
+    grid = artifacts.read_artifact(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)
+    gx, est, true = (artifacts.to_numpy(grid.frame, c) for c in ("x", "xdot_est", "xdot_true"))
+    phase = {**phase_errors(true, est), "grid": int(grid.meta["grid"]), "period_s": grid.meta["period"]}
+    px, sx = artifacts.to_numpy(data_phase.frame, "x"), artifacts.to_numpy(data_swing.frame, "x")
+    figs.dataset_figure(out / "fig2a_dataset.png", px, sx, artifacts.to_numpy(data_swing.frame, "u"), dpi)
+    figs.phase_figure(out / "fig2b_phase_portrait.png", gx, est, true, px, phase["grid"], dpi)
+    figs.error_figure(out / "fig2c_error_map.png", gx, grid.frame["error"].to_numpy(), px, phase["grid"],
+                      phase["rel_rms_error"], dpi)
+
+    models = [str(m).lower() for m in task.models]
+    runs = {name: load_run(cfg, name) for name in models}
+    figs.swingup_figure(out / "fig3a_swingup.png", runs, dpi)
+    figs.one_step_error_figure(out / "fig3b_one_step_error.png", runs, dpi)
+    swingup = {name: _run_metrics(run) for name, run in runs.items()}
+    if "gp" in swingup and "true" in swingup:
+        tg, tt = swingup["gp"]["time_to_upright_s"], swingup["true"]["time_to_upright_s"]
+        swingup["time_ratio_gp_over_true"] = tg / tt if tg is not None and tt else None
+    period = runs[models[0]]["period"]
+    metrics = {
+        "phase": phase, "swingup": swingup,
+        "n_train": {"phase": data_phase.frame.height, "swingup": data_swing.frame.height},
+        "control_period_s": period,
+        "timing": {name: timing_metrics(cfg, name, period) for name in models},
+    }
+    if cfg.report.sweep:
+        sweep = _seed_sweep(cfg, Path(cfg.report.sweep))
+        if sweep is not None:
+            metrics["seeds"] = sweep
+            figs.seed_figure(out / "seeds.png", [r["seed"] for r in sweep["per_seed"]],
+                             [r["phase_rel_rms_error"] for r in sweep["per_seed"]],
+                             {n: [r[f"{n}_time_to_upright_s"] for r in sweep["per_seed"]]
+                              for n in ("gp", "true") if f"{n}_time_to_upright_s" in sweep["per_seed"][0]}, dpi)
+    write_outputs(cfg, metrics, render_markdown(cfg, metrics), runs)
+    print(f"report: {out}/ (phase rel RMS {phase['rel_rms_error']:.2e}; "
+          + ", ".join(f"{n}: {m['time_to_upright_s']}" for n, m in swingup.items() if isinstance(m, dict)) + ")")
+
+
+def render_markdown(cfg, m: dict) -> str:
+    """The short report: numbers from ``m`` only, no hand-written results."""
+    ph, sw = m["phase"], m["swingup"]
+    lines = [
+        "# Pendulum: reproduction of the paper's Figs. 2 and 3",
+        "",
+        "Generated by `python -m pipeline stage=report system=pendulum` (run by `dvc repro`); do not edit.",
+        "",
+        "## Phase-plot accuracy (Fig. 2)",
+        "",
+        f"{m['n_train']['phase']} unactuated transitions of {ph['period_s']} s; kernel Periodic(θ) × RBF(θ̇). "
+        f"On a {ph['grid']}×{ph['grid']} grid over θ ∈ [−π, π], θ̇ ∈ [−5, 5], the true field ẋ = f(x) against "
+        "the derived continuous affine model A_c x + B_c u + C_c:",
+        "",
+        "| metric | value | target |", "|---|---|---|",
+        f"| RMS error ‖ẋ − ẋ̂‖₂ | {_fmt(ph['rms_error'])} | |",
+        f"| RMS true field | {_fmt(ph['rms_true_field'])} | |",
+        f"| relative RMS error | {_fmt(ph['rel_rms_error'])} | ≤ 0.01 |",
+        f"| max point error | {_fmt(ph['max_error'])} | |",
+        "",
+        "![data](fig2a_dataset.png) ![phase](fig2b_phase_portrait.png) ![error](fig2c_error_map.png)",
+        "",
+        "## Swing-up (Fig. 3)",
+        "",
+        f"{m['n_train']['swingup']} actuated transitions, u ~ U(−0.6, 0.6), at the control period "
+        f"T = {m['control_period_s']} s; LTV-MPC by Algorithm 1, horizon {cfg.mpc.horizon}, |u| ≤ 0.6, "
+        "in PyBullet from (−π, 0). Upright: |wrap(θ)| < 0.05 rad and |θ̇| < 0.2 rad/s held to the end.",
+        "",
+        "| MPC model | success | time to upright [s] | mean one-step error | QP not solved |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in sw.items():
+        if isinstance(r, dict):
+            lines.append(f"| {name} | {r['success']} | {_fmt(r['time_to_upright_s'])} | "
+                         f"{_fmt(r['mean_one_step_error'])} | {r['qp_not_solved']} |")
+    ratio = sw.get("time_ratio_gp_over_true")
+    lines += ["", f"Time ratio GP / true model: {_fmt(ratio)} (target ≤ 1.2).", "",
+              "![swing-up](fig3a_swingup.png) ![one-step error](fig3b_one_step_error.png)", ""]
+    if "seeds" in m:
+        s = m["seeds"]
+        pr = s["phase_rel_rms_error"]
+        lines += ["## Spread across seeds", "",
+                  f"The same pipeline over {s['n_seeds']} seeds (new data, new restarts; Hydra multirun "
+                  "`+experiment=pendulum_seeds`):", "",
+                  f"- phase relative RMS error: median {_fmt(pr['median'])}, min {_fmt(pr['min'])}, "
+                  f"max {_fmt(pr['max'])}; {pr['fraction_below_0.01']:.0%} of seeds ≤ 0.01"]
+        for name in ("gp", "true"):
+            if f"swingup_{name}" in s:
+                r = s[f"swingup_{name}"]
+                lines.append(f"- swing-up with the {name} model: success {r['success_rate']:.0%}, "
+                             f"median time {_fmt(r['median_time_s'])} s")
+        lines += ["", "| seed | phase rel. error | GP time [s] | true time [s] |", "|---|---|---|---|"]
+        for r in s["per_seed"]:
+            lines.append(f"| {r['seed']} | {_fmt(r['phase_rel_rms_error'])} | "
+                         f"{_fmt(r.get('gp_time_to_upright_s'))} | {_fmt(r.get('true_time_to_upright_s'))} |")
+        lines += ["", "![seeds](seeds.png)", ""]
+    t = m["timing"]
+    lines += ["## Controller step time (this machine; varies run to run)", "",
+              "| model | p50 [ms] | p95 [ms] | max [ms] | steps over T |", "|---|---|---|---|---|"]
+    for name, r in t.items():
+        lines.append(f"| {name} | {_fmt(r['p50_ms'])} | {_fmt(r['p95_ms'])} | {_fmt(r['max_ms'])} | "
+                     f"{r['steps_over_period']} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,164 @@
+"""The segway report: Fig. 4 (path, pitch, one-step error), model mismatch, the K sweep."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from pipeline import artifacts
+from pipeline.figures import segway as figs
+from stages import common
+from stages.report_common import fmt, load_run, timing_metrics, write_outputs
+
+
+def _run_metrics(run: dict) -> dict:
+    m = run["meta"]
+    return {"goals_reached": m["goals_reached"], "fell": m["fell"], "success": m["success"],
+            "max_abs_pitch_dev": m["max_abs_pitch_dev"], "duration_s": m["duration_s"],
+            "mean_one_step_error": float(np.mean(run["one_step_error"])),
+            "max_one_step_error": float(np.max(run["one_step_error"])),
+            "qp_not_solved": int(sum(s != "solved" for s in run["status"]))}
+
+
+def _prediction_errors(cfg, dataset: str, model_path: Path) -> dict:
+    """One-step RMS error per state of the nominal model and of the GP on the collected data.
+
+    The GP is scored on the transitions clustering did not keep (held out); "near equilibrium"
+    is |ψ − ψ_eq| < 0.1 rad, |v| < 0.5 m/s, |ψ̇| < 0.5 rad/s.
+    """
+    system = common.system_model(cfg)
+    data = artifacts.read_artifact(common.collected(cfg, dataset, reading=True), artifacts.TRANSITIONS)
+    kept = artifacts.read_artifact(common.clustered(cfg, dataset), artifacts.TRANSITIONS)
+    x, u, x_next = (artifacts.to_numpy(data.frame, c) for c in ("x", "u", "x_next"))
+    period = data.meta["period"]
+    names = list(system.state_names)
+    nominal = common.analytic_dynamics(cfg, period).predict(x, u)
+    held_out = np.setdiff1d(np.arange(len(x)), kept.frame["source_row"].to_numpy())
+    gp = common.load_gp_dynamics(model_path).predict(x[held_out], u[held_out])
+    psi, v, psi_dot = (names.index(n) for n in ("psi", "v", "psi_dot"))
+    near = ((np.abs(x[:, psi] - system.psi_eq) < 0.1) & (np.abs(x[:, v]) < 0.5)
+            & (np.abs(x[:, psi_dot]) < 0.5))
+
+    def rms(err):
+        return {n: float(np.sqrt(np.mean(err[:, i] ** 2))) for i, n in enumerate(names)} if len(err) else None
+
+    return {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
+            "n_near_equilibrium": int(near.sum()), "gp_held_out": rms(gp - x_next[held_out]),
+            "n_held_out": int(len(held_out))}
+
+
+def _points_sweep(cfg, sweep_dir: Path, main_row: dict) -> list[dict]:
+    """GP-MPC outcome per training-set size from a multirun under ``sweep_dir``/k_*, plus the main run."""
+    rows = [main_row]
+    for k_dir in sweep_dir.glob("k_*"):
+        sub = copy.deepcopy(cfg)
+        OmegaConf.update(sub, "paths.data", str(k_dir))
+        meta = artifacts.read_artifact(common.evaluated(sub, "gp"), artifacts.CLOSED_LOOP).meta
+        n_train = artifacts.read_artifact(common.clustered(sub, cfg.system.closed_loop.dataset),
+                                          artifacts.TRANSITIONS).frame.height
+        rows.append({"n_train": n_train, "goals_reached": meta["goals_reached"], "fell": meta["fell"],
+                     "success": meta["success"]})
+    return sorted(rows, key=lambda r: r["n_train"])
+
+
+def build(cfg) -> None:
+    out = common.report_dir(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    dpi, task = cfg.report.dpi, cfg.system.closed_loop
+    system = common.system_model(cfg)
+    model_path = common.fitted(cfg, task.dataset)
+    collected = artifacts.read_artifact(common.collected(cfg, task.dataset, reading=True), artifacts.TRANSITIONS)
+    train = artifacts.read_artifact(common.clustered(cfg, task.dataset), artifacts.TRANSITIONS)
+    models = [str(m).lower() for m in task.models]
+    runs = {name: load_run(cfg, name) for name in models}
+    goals = np.asarray(OmegaConf.to_container(task.goals), dtype=np.float64)
+    psi_index = list(system.state_names).index("psi")
+    figs.path_figure(out / "fig4a_path.png", runs, goals, task.goal_radius, dpi)
+    figs.pitch_figure(out / "fig4b_pitch.png", runs, psi_index, system.psi_eq, dpi)
+    figs.one_step_error_figure(out / "fig4c_one_step_error.png", runs, dpi)
+    period = collected.meta["period"]
+    metrics = {"goals_total": len(goals), "n_transitions": collected.frame.height, "n_train": train.frame.height,
+               "data_seconds": collected.frame.height * period, "control_period_s": period,
+               **{name: _run_metrics(run) for name, run in runs.items()},
+               "prediction_rms": _prediction_errors(cfg, task.dataset, model_path),
+               "timing": {name: timing_metrics(cfg, name, runs[name]["period"]) for name in models}}
+    if "gp" in runs:
+        main_row = {"n_train": train.frame.height, "goals_reached": metrics["gp"]["goals_reached"],
+                    "fell": metrics["gp"]["fell"], "success": metrics["gp"]["success"]}
+        rows = _points_sweep(cfg, Path(cfg.report.sweep), main_row) if cfg.report.sweep else [main_row]
+        metrics["points_sweep"] = rows
+        ok = [r["n_train"] for r in rows if r["success"]]
+        metrics["min_points_all_goals"] = min(ok) if ok else None
+        if len(rows) > 1:
+            figs.points_figure(out / "fig4d_points.png", rows, len(goals), dpi)
+    write_outputs(cfg, metrics, render_markdown(cfg, metrics, system.psi_eq), runs)
+    print(f"report: {out}/ " + ", ".join(f"{n}: {metrics[n]['goals_reached']}/{len(goals)} goals"
+                                         f"{' (fell)' if metrics[n]['fell'] else ''}" for n in models))
+
+
+def render_markdown(cfg, m: dict, psi_eq: float) -> str:
+    """The short report: numbers from ``m`` only."""
+    task = cfg.system.closed_loop
+    ds = cfg.system.datasets[task.dataset]
+    goals = OmegaConf.to_container(task.goals)
+    lines = [
+        "# Segway simulation: reproduction of the paper's Fig. 4",
+        "",
+        "Generated by `python -m pipeline stage=report system=segway_sim` (run by `dvc repro`); do not edit.",
+        "",
+        "## Data and model",
+        "",
+        f"{m['n_transitions']} transitions ({m['data_seconds']:.0f} s at T = {m['control_period_s']} s) of the "
+        f"nominal-model MPC driving the goal sequence in PyBullet, with Gaussian input noise "
+        f"(std {list(ds.exploration_std)}) for exploration; reduced to {m['n_train']} by Ward agglomerative "
+        "clustering of the standardised [x, u, Δx], keeping the real transition nearest each centroid. "
+        f"One GP per learned state ({', '.join(ds.gp_outputs)}) on {', '.join(ds.gp_inputs)}; "
+        "kernel Periodic(θ) × RBF-ARD(rest); X, Y propagated by midpoint kinematics from v and θ.",
+        "",
+        "## Goal reaching (Fig. 4)",
+        "",
+        f"Goals {goals}, the next once within {task.goal_radius} m; the reference is a carrot at most "
+        f"{task.goal_lookahead} m toward the goal. Fall: |ψ − ψ_eq| > {task.fall_pitch_limit} rad "
+        f"(ψ_eq = {psi_eq:.4f}) or the body touching the ground. LTV-MPC (Algorithm 1) with horizon "
+        f"{cfg.mpc.horizon}, |u| ≤ {cfg.mpc.u_hi[0]} (wheel command; torque K·u).",
+        "",
+        "| MPC model | goals reached | fell | max |ψ − ψ_eq| [rad] | mean one-step error | time [s] | QP not solved |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in ("gp", "nominal"):
+        if name in m:
+            r = m[name]
+            lines.append(f"| {name} | {r['goals_reached']}/{m['goals_total']} | {r['fell']} | "
+                         f"{fmt(r['max_abs_pitch_dev'])} | {fmt(r['mean_one_step_error'])} | "
+                         f"{fmt(r['duration_s'])} | {r['qp_not_solved']} |")
+    lines += ["", "![path](fig4a_path.png) ![pitch](fig4b_pitch.png) ![error](fig4c_one_step_error.png)", ""]
+    if "points_sweep" in m:
+        lines += ["## Training-set size", "",
+                  f"Smallest K for which the GP-MPC reaches every goal without falling: "
+                  f"**{fmt(m['min_points_all_goals'])}** (the paper's hardware used 100–130).", "",
+                  "| K | goals reached | fell |", "|---|---|---|"]
+        for r in m["points_sweep"]:
+            lines.append(f"| {r['n_train']} | {r['goals_reached']}/{m['goals_total']} | {r['fell']} |")
+        lines += ["", "![points](fig4d_points.png)" if len(m["points_sweep"]) > 1 else "", ""]
+    p = m["prediction_rms"]
+    names = list(p["nominal_all"])
+    lines += ["## PyBullet plant against the nominal model", "",
+              "One-step RMS prediction error per state on the collected transitions: the nominal (reference) "
+              "model on all of them and near equilibrium, and the GP on the transitions clustering did not keep. "
+              "The PyBullet build differs from the reference model in the wheels' transverse inertia (J_w/2, the "
+              "least a rigid body allows), in the yaw–pitch coupling terms and in contact.", "",
+              "| state | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for key, label in (("nominal_all", "nominal, all"),
+                       ("nominal_near_equilibrium", f"nominal, near eq. (n={p['n_near_equilibrium']})"),
+                       ("gp_held_out", f"GP, held out (n={p['n_held_out']})")):
+        if p[key] is not None:
+            lines.append(f"| {label} | " + " | ".join(fmt(p[key][n]) for n in names) + " |")
+    lines += ["", "## Controller step time (this machine; varies run to run)", "",
+              "| model | p50 [ms] | p95 [ms] | max [ms] | steps over T |", "|---|---|---|---|---|"]
+    for name, r in m["timing"].items():
+        lines.append(f"| {name} | {fmt(r['p50_ms'])} | {fmt(r['p95_ms'])} | {fmt(r['max_ms'])} | "
+                     f"{r['steps_over_period']} |")
+    return "\n".join(lines) + "\n"
