@@ -6,7 +6,7 @@ export PATH := $(CURDIR)/$(BIN):$(PATH)
 export DVC_NO_ANALYTICS := 1
 export PYTHONWARNINGS := ignore
 
-.PHONY: setup reproduce test test-fast clean-data
+.PHONY: setup reproduce test test-fast bench clean-data
 
 setup: $(VENV)/.installed .dvc/config
 
@@ -27,6 +27,10 @@ reproduce: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+# Controller-step and GP-fit timings (needs the segway artifacts: run `make reproduce` first).
+bench: setup
+	$(BIN)/python -m pipeline stage=bench system=segway_sim
 
 test-fast: setup
 	$(BIN)/python -m pytest -m "not slow"

@@ -37,6 +37,7 @@ hydra:
         evaluate  closed loop: LTV-MPC (Algorithm 1) with the GP and with the true model
         report    figures, report.md and metrics.json under reports/<system>/
         all       the stages of stage.chain, in one process (for multirun ablations)
+        bench     time the controller step: fast path against the paper's formulation (make bench)
     footer: |
       Unknown or misspelled keys are errors. Powered by Hydra (https://hydra.cc).
 
@@ -44,3 +45,13 @@ report:
   dpi: 120
   rerun: true
   sweep: null
+
+bench:
+  M: [100, 180, 300, 1000]
+  N: [10, 20, 40]
+  steps: 100
+  paper_steps: 15
+  fit_M: [180, 300]
+  fit_restarts: 3
+  threads: 1
+  output: reports/bench/bench.json

@@ -124,6 +124,7 @@ class MPCConfig:
     trust_x: Optional[list[float]] = None
     first_step_iterations: int = 1
     candidate: str = "rollout"
+    qp_form: str = "sparse"  # sparse: states as variables | condensed: states eliminated
     qp: QPConfig = field(default_factory=QPConfig)
 
 
@@ -143,6 +144,20 @@ class ReportConfig:
 
 
 @dataclass
+class BenchConfig:
+    """The controller-step benchmark (stage=bench): grid of training sizes M and horizons N."""
+
+    M: list[int] = field(default_factory=lambda: [100, 180, 300, 1000])
+    N: list[int] = field(default_factory=lambda: [10, 20, 40])
+    steps: int = 100  # controller steps timed per (M, N) on the fast path
+    paper_steps: int = 15  # and on the paper's formulation (it is ~100x slower)
+    fit_M: list[int] = field(default_factory=lambda: [180, 300])
+    fit_restarts: int = 3
+    threads: int = 1
+    output: str = "reports/bench/bench.json"
+
+
+@dataclass
 class Config:
     stage: StageConfig = field(default_factory=StageConfig)
     system: SystemConfig = field(default_factory=SystemConfig)
@@ -150,6 +165,7 @@ class Config:
     mpc: MPCConfig = field(default_factory=MPCConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
+    bench: BenchConfig = field(default_factory=BenchConfig)
     seed: int = 0
 
 

@@ -11,6 +11,7 @@ from typing import Protocol
 import numpy as np
 
 from pipeline.affine import discrete_affine
+from pipeline.gp.fast import FastMeanJacobian
 from pipeline.gp.posterior import GPPosterior
 from pipeline.systems.base import ControlSystem
 
@@ -34,11 +35,13 @@ class GPDynamics:
 
         ΔX = T v_m cos θ_m,  ΔY = T v_m sin θ_m,  v_m = v + Δv/2,  θ_m = θ + Δθ/2,
 
-    with Δv, Δθ the GP's increments (Jacobians by the chain rule).
+    with Δv, Δθ the GP's increments (Jacobians by the chain rule). Means and Jacobians come
+    from :class:`pipeline.gp.fast.FastMeanJacobian` (cached features, batched products).
     """
 
     def __init__(self, posterior: GPPosterior, input_index: list[int], nx: int, nu: int, period: float,
-                 output_index: list[int] | None = None, kinematics: tuple[int, int, int, int] | None = None):
+                 output_index: list[int] | None = None, kinematics: tuple[int, int, int, int] | None = None,
+                 evaluator=None):
         self.output_index = list(range(nx)) if output_index is None else list(output_index)
         if posterior.n_out != len(self.output_index):
             raise ValueError(f"GP has {posterior.n_out} outputs, expected {len(self.output_index)}")
@@ -47,6 +50,8 @@ class GPDynamics:
             raise ValueError(f"states {missing} are neither learned nor planar kinematics")
         self.posterior, self.input_index, self.kinematics = posterior, list(input_index), kinematics
         self.nx, self.nu, self.period = nx, nu, period
+        # evaluator(s) -> (m (Q, n_out), ∂m/∂s (Q, n_out, d)); also has .mean(s)
+        self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
 
     def _inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self.input_index]
@@ -54,7 +59,7 @@ class GPDynamics:
     def increment_and_jacobian(self, x: np.ndarray, u: np.ndarray):
         """h (n, nx) and ∂h/∂[x; u] (n, nx, nx + nu)."""
         x, u = np.atleast_2d(x), np.atleast_2d(u)
-        m, jac_s = self.posterior.mean_and_jacobian(self._inputs(x, u))
+        m, jac_s = self._fast(self._inputs(x, u))
         n = m.shape[0]
         h = np.zeros((n, self.nx))
         jac = np.zeros((n, self.nx, self.nx + self.nu))
@@ -81,7 +86,7 @@ class GPDynamics:
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x, u = np.atleast_2d(x), np.atleast_2d(u)
         if self.kinematics is None and self.output_index == list(range(self.nx)):
-            return x + self.posterior.mean(self._inputs(x, u))
+            return x + self._fast.mean(self._inputs(x, u))
         h, _ = self.increment_and_jacobian(x, u)
         return x + h
 

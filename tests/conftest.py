@@ -223,3 +223,17 @@ def random_ltv_instance(rng: np.random.Generator, nx: int, nu: int, N: int, edit
     x_lo[mask] = x_feas[mask] - rng.uniform(0.1, 0.8, mask.sum())
     x_hi[mask] = x_feas[mask] + rng.uniform(0.1, 0.8, mask.sum())
     return LTVInstance(nx, nu, N, Q, R, Q_f, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi)
+
+
+# --- Segway -----------------------------------------------------------------------------------
+def segway_params() -> dict:
+    """The 13 physical parameters of conf/system/segway_sim.yaml (shared/reference/segway.md)."""
+    import yaml
+
+    return dict(yaml.safe_load((CONF_DIR / "system" / "segway_sim.yaml").read_text())["params"])
+
+
+def segway():
+    from pipeline.systems import Segway
+
+    return Segway(**segway_params())

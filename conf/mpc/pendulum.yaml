@@ -8,6 +8,7 @@ u_hi: [0.6]
 trust_u: 1.0               # |u_k - u_bar_k| <= 1, as in the authors' code
 first_step_iterations: 10  # SQP iterations from the zero-input guess at t = 0
 candidate: rollout
+qp_form: sparse
 qp:
   eps_abs: 1.0e-6
   eps_rel: 1.0e-6

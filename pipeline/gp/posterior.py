@@ -24,11 +24,11 @@ class GPPosterior:
 
     def __init__(self, inputs: np.ndarray, targets: np.ndarray, hypers: KernelHypers,
                  y_mean: np.ndarray, y_std: np.ndarray):
-        self.inputs = torch.as_tensor(np.asarray(inputs, dtype=np.float64))
+        self.inputs = torch.as_tensor(np.array(inputs, dtype=np.float64))  # a private copy
         self.hypers = hypers
         self.y_mean = torch.as_tensor(np.asarray(y_mean, dtype=np.float64))
         self.y_std = torch.as_tensor(np.asarray(y_std, dtype=np.float64))
-        ystd = (torch.as_tensor(np.asarray(targets, dtype=np.float64)) - self.y_mean) / self.y_std
+        ystd = (torch.as_tensor(np.array(targets, dtype=np.float64)) - self.y_mean) / self.y_std
         K = kernel_matrix(hypers, self.inputs, self.inputs)
         K = K + hypers.noise[:, None, None] * torch.eye(self.inputs.shape[0], dtype=torch.float64)
         self.cholesky = torch.linalg.cholesky(K)  # (n_out, M, M)

@@ -23,7 +23,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.dynamics import DynamicsModel
+from pipeline.mpc.condensed import CondensedLTVQP
 from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution
+
+QP_FORMS = {"sparse": LTVQP, "condensed": CondensedLTVQP}
 
 SOLVED = ("solved", "solved inaccurate")  # OSQP status strings with a usable solution
 
@@ -43,6 +46,7 @@ class MPCSettings:
     trust_x: list[float] | None = None
     first_step_iterations: int = 1
     candidate: str = "rollout"  # "rollout": re-simulate the shifted inputs from x̂; "shifted": shifted plan
+    qp_form: str = "sparse"  # "sparse" (LTVQP) | "condensed" (CondensedLTVQP)
     qp: QPSettings = field(default_factory=QPSettings)
 
 
@@ -62,12 +66,16 @@ class StepResult:
 class LTVMPC:
     """Algorithm 1 around any :class:`pipeline.dynamics.DynamicsModel`."""
 
-    def __init__(self, model: DynamicsModel, settings: MPCSettings, angle_indices: list[int] = ()):
+    def __init__(self, model: DynamicsModel, settings: MPCSettings, angle_indices: list[int] = (), qp_class=None):
         self.model, self.s = model, settings
         nx, nu, N = model.nx, model.nu, settings.horizon
         self.nx, self.nu, self.N = nx, nu, N
         self.angles = list(angle_indices)
-        self.qp = LTVQP(nx, nu, N, np.diag(settings.Q), np.diag(settings.R), np.diag(settings.Q_f), settings.qp)
+        if qp_class is None:
+            if settings.qp_form not in QP_FORMS:
+                raise ValueError(f"unknown qp_form '{settings.qp_form}' ({' | '.join(QP_FORMS)})")
+            qp_class = QP_FORMS[settings.qp_form]
+        self.qp = qp_class(nx, nu, N, np.diag(settings.Q), np.diag(settings.R), np.diag(settings.Q_f), settings.qp)
         self.x_ref = np.asarray(settings.x_ref, dtype=np.float64)
         inf = np.full(nx, np.inf)
         self._x_lo = np.asarray(settings.x_lo, dtype=np.float64) if settings.x_lo is not None else -inf

@@ -113,12 +113,11 @@ class LTVQP:
         hi = np.concatenate([eq, x_hi.reshape(-1), u_hi.reshape(-1)])
         ax = self._constraint_values(A, B)
         self._solver.update(q=q, l=lo, u=hi, Ax=ax)
-        if warm is not None:
+        if warm is not None:  # primal only: shifting the multipliers too measured slower
             self._solver.warm_start(x=np.concatenate([warm[0].reshape(-1), warm[1].reshape(-1)]))
         result = self._solver.solve()
         status = result.info.status
         z = result.x if result.x is not None else np.full(self.n_vars, np.nan)
-        objective = float(result.info.obj_val) + float(
-            sum(x_ref @ self.Q @ x_ref for _ in range(N)) + x_ref @ self.Q_f @ x_ref)
+        objective = float(result.info.obj_val) + float(N * (x_ref @ self.Q @ x_ref) + x_ref @ self.Q_f @ x_ref)
         return QPSolution(x=z[: self.n_x_vars].reshape(N + 1, nx), u=z[self.n_x_vars:].reshape(N, self.nu),
                           status=str(status), iterations=int(result.info.iter), objective=objective)

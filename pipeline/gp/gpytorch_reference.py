@@ -1,0 +1,67 @@
+"""The GP posterior through GPyTorch's prediction code, differentiated by autograd: the reference.
+
+Used by the benchmark (the paper's "generic GP path") and by tests against the closed forms.
+"""
+
+from __future__ import annotations
+
+import gpytorch
+import torch
+
+from pipeline.gp.fit import _ExactGP
+from pipeline.gp.posterior import GPPosterior
+
+
+def gpytorch_models(posterior: GPPosterior) -> list:
+    """One GPyTorch ExactGP per output, in eval mode, with the posterior's hyperparameters."""
+    h = posterior.hypers
+    x = posterior.inputs
+    models = []
+    for o in range(h.n_out):
+        # Standardised targets: ỹ = (y − μ)/σ, recovered from α = K⁻¹ ỹ.
+        y = (posterior.cholesky[o] @ (posterior.cholesky[o].T @ posterior.alpha[o])).detach()
+        likelihood = gpytorch.likelihoods.GaussianLikelihood(
+            noise_constraint=gpytorch.constraints.GreaterThan(torch.tensor(0.0, dtype=torch.float64)))
+        model = _ExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims)).double()
+        with torch.no_grad():
+            likelihood.noise = h.noise[o]
+            model.covar_module.outputscale = h.outputscale[o]
+            if model.periodic is not None:
+                model.periodic.period_length = h.period[o][None]
+                model.periodic.lengthscale = h.periodic_lengthscale[o][None]
+            if model.rbf is not None:
+                model.rbf.lengthscale = h.rbf_lengthscale[o][None]
+        model.eval(); likelihood.eval()
+        models.append(model)
+    return models
+
+
+def autograd_mean_and_jacobian(models: list, posterior: GPPosterior, s: torch.Tensor):
+    """m (Q, n_out) and ∂m/∂s (Q, n_out, d) by backward passes through GPyTorch predictions.
+
+    Each query point's mean depends on its own input only, so one backward of Σ_q m_o(s_q)
+    per output gives every row of ∂m_o/∂s.
+    """
+    s = s.detach().clone().requires_grad_(True)
+    means, jacs = [], []
+    for o, model in enumerate(models):
+        with gpytorch.settings.fast_pred_var(False), gpytorch.settings.max_cholesky_size(10**6):
+            m = model(s).mean * posterior.y_std[o] + posterior.y_mean[o]
+        (grad,) = torch.autograd.grad(m.sum(), s)
+        means.append(m.detach())
+        jacs.append(grad)
+    return torch.stack(means, -1), torch.stack(jacs, 1)
+
+
+class GPyTorchEvaluator:
+    """The evaluator interface of :class:`pipeline.gp.fast.FastMeanJacobian`, through GPyTorch."""
+
+    def __init__(self, posterior: GPPosterior):
+        self.posterior, self.models = posterior, gpytorch_models(posterior)
+
+    def __call__(self, s):
+        m, j = autograd_mean_and_jacobian(self.models, self.posterior, torch.as_tensor(s, dtype=torch.float64))
+        return m.numpy(), j.numpy()
+
+    def mean(self, s):
+        return self(s)[0]

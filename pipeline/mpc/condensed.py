@@ -1,0 +1,102 @@
+"""The LTV-MPC QP with the states eliminated (condensed): a dense QP in the inputs only.
+
+With x_{k+1} = A_k x_k + B_k u_k + C_k from x_0 = x̂, the states are affine in U = [u_0; …]:
+X = s + Γ U, where s_k is the free response (s_0 = x̂, s_{k+1} = A_k s_k + C_k) and Γ is block
+lower-triangular (Γ_{k+1, j} = A_k Γ_{k, j} for j < k, Γ_{k+1, k} = B_k). The cost of
+:mod:`pipeline.mpc.qp` becomes
+
+    ½ Uᵀ P U + qᵀ U,   P = 2 (Γᵀ Q̄ Γ + R̄),   q = 2 Γᵀ Q̄ (s − r̄),
+
+under u_lo ≤ U ≤ u_hi and, for the state coordinates with a finite bound, x_lo − s ≤ Γ U ≤ x_hi − s.
+OSQP then factors a KKT system of size N·nu (+ bound rows) instead of (N+1)·nx + N·nu:
+the same optimum, found faster when nx ≫ nu.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from pipeline.mpc.qp import QPSettings, QPSolution
+
+
+class CondensedLTVQP:
+    """Drop-in for :class:`pipeline.mpc.qp.LTVQP` (same ``solve`` signature and result)."""
+
+    def __init__(self, nx: int, nu: int, horizon: int, Q: np.ndarray, R: np.ndarray, Q_f: np.ndarray,
+                 settings: QPSettings = QPSettings()):
+        self.nx, self.nu, self.N = nx, nu, horizon
+        self.settings = settings
+        q_diag = [np.diag(Q)] * horizon + [np.diag(Q_f)]
+        if not (np.allclose(Q, np.diag(np.diag(Q))) and np.allclose(Q_f, np.diag(np.diag(Q_f)))):
+            raise ValueError("CondensedLTVQP needs diagonal state weights")
+        self.q_bar = np.concatenate(q_diag)  # ((N+1)·nx,)
+        self.R_bar = np.kron(np.eye(horizon), np.asarray(R, dtype=np.float64))
+        self.Q, self.Q_f = np.asarray(Q, dtype=np.float64), np.asarray(Q_f, dtype=np.float64)
+        self._solver = None
+        self._rows: np.ndarray | None = None  # state coordinates with a finite bound (flat index)
+
+    def _setup(self, P: np.ndarray, q: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        n = self.N * self.nu
+        P_csc = sp.csc_matrix(np.triu(np.ones((n, n))))  # dense upper triangle: a fixed pattern
+        P_csc.data = self._upper_values(P, P_csc)
+        A_csc = sp.csc_matrix(np.vstack([np.eye(n), np.ones_like(G)]))
+        self._A_pattern = A_csc
+        A_csc.data = self._constraint_values(G, A_csc)
+        s = self.settings
+        self._solver = osqp.OSQP()
+        self._solver.setup(P=P_csc, q=q, A=A_csc, l=lo, u=hi, verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
+                           max_iter=s.max_iter, polish=s.polish, warm_starting=True,
+                           adaptive_rho_interval=s.adaptive_rho_interval, eps_prim_inf=1e-9, eps_dual_inf=1e-9)
+        self._P_pattern = P_csc
+
+    @staticmethod
+    def _upper_values(P: np.ndarray, pattern: sp.csc_matrix) -> np.ndarray:
+        rows = pattern.indices
+        cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
+        return P[rows, cols]
+
+    def _constraint_values(self, G: np.ndarray, pattern: sp.csc_matrix) -> np.ndarray:
+        n = self.N * self.nu
+        full = np.vstack([np.eye(n), G])
+        rows = pattern.indices
+        cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
+        return full[rows, cols]
+
+    def solve(self, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=None) -> QPSolution:
+        nx, nu, N = self.nx, self.nu, self.N
+        s = np.empty((N + 1, nx))
+        gamma = np.zeros((N + 1, nx, N * nu))
+        s[0] = x0
+        for k in range(N):
+            s[k + 1] = A[k] @ s[k] + C[k]
+            gamma[k + 1] = A[k] @ gamma[k]
+            gamma[k + 1, :, k * nu:(k + 1) * nu] = B[k]
+        G = gamma.reshape((N + 1) * nx, N * nu)
+        s_flat = s.reshape(-1)
+        r_bar = np.tile(x_ref, N + 1)
+        QG = G * self.q_bar[:, None]
+        P = 2 * (G.T @ QG + self.R_bar)
+        q = 2 * QG.T @ (s_flat - r_bar)
+        flat_lo, flat_hi = x_lo.reshape(-1), x_hi.reshape(-1)
+        finite = np.flatnonzero(np.isfinite(flat_lo) | np.isfinite(flat_hi))
+        finite = finite[finite >= nx]  # x_0 is fixed
+        lo = np.concatenate([u_lo.reshape(-1), flat_lo[finite] - s_flat[finite]])
+        hi = np.concatenate([u_hi.reshape(-1), flat_hi[finite] - s_flat[finite]])
+        G_rows = G[finite]
+        if self._solver is None or self._rows is None or not np.array_equal(finite, self._rows):
+            self._rows = finite
+            self._setup(P, q, G_rows, lo, hi)
+        else:
+            self._solver.update(q=q, l=lo, u=hi, Px=self._upper_values(P, self._P_pattern),
+                                Ax=self._constraint_values(G_rows, self._A_pattern))
+        if warm is not None:
+            self._solver.warm_start(x=warm[1].reshape(-1))
+        result = self._solver.solve()
+        U = result.x if result.x is not None else np.full(N * nu, np.nan)
+        X = (s_flat + G @ U).reshape(N + 1, nx)
+        objective = float(result.info.obj_val) + float(
+            (s_flat - r_bar) @ (self.q_bar * (s_flat - r_bar)))
+        return QPSolution(x=X, u=U.reshape(N, nu), status=str(result.info.status),
+                          iterations=int(result.info.iter), objective=objective)
