@@ -31,6 +31,7 @@ hydra:
 
       Stages (stage=...):
         collect   simulate the plant and record (x, u, x_next) transitions
+        ingest    robot logs (CSV, Parquet, MCAP, ROS 2 bag) -> the same transitions as collect
         cluster   reduce the transitions (passthrough, or agglomerative with the nearest real row)
         fit       one exact GPyTorch GP per output (restarts, standardised targets, float64)
         derive    GP Jacobians -> discrete (A, B, C) and continuous (A_c, B_c, C_c) models; phase plot

@@ -21,12 +21,37 @@ class StageConfig:
 
 
 @dataclass
+class LogSignalConfig:
+    """Where one state or input lives in a log (see pipeline/logs/readers.py)."""
+
+    column: Optional[str] = None  # CSV / Parquet column
+    topic: Optional[str] = None  # MCAP / ROS 2 bag topic
+    field: str = "data"  # dotted field path in the message
+    index: Optional[int] = None  # element of an array field
+    scale: float = 1.0  # multiply to SI units
+
+
+@dataclass
+class LogsConfig:
+    """Robot logs for ``stage=ingest``: files, the signal mapping, resampling and sanity limits."""
+
+    files: list[str] = field(default_factory=list)  # CSV, Parquet, MCAP files or ROS 2 bag directories
+    time_column: str = "t"  # tables only; messages use their log time
+    time_scale: float = 1.0  # multiply to seconds
+    signals: dict[str, LogSignalConfig] = field(default_factory=dict)  # every state and input name
+    split_gap_s: float = 0.2  # a longer gap between samples splits the log into segments
+    max_gap_s: float = 2.0  # a longer gap is an error
+    plausible: dict[str, list[float]] = field(default_factory=dict)  # signal -> [lo, hi]
+
+
+@dataclass
 class DatasetConfig:
     """One training set of ``n`` transitions of one hold ``period``.
 
     ``method: uniform`` draws (x, u) uniformly from the boxes; ``method: mpc_task`` records the
     nominal-model MPC doing the system's closed-loop task, with Gaussian input noise of
-    ``exploration_std`` (clipped to the MPC's input bounds).
+    ``exploration_std`` (clipped to the MPC's input bounds); ``method: logs`` is filled by
+    ``stage=ingest`` from ``system.logs`` (then ``n`` is the most transitions kept).
     """
 
     n: int = MISSING
@@ -89,6 +114,7 @@ class SystemConfig:
     datasets: dict[str, DatasetConfig] = field(default_factory=dict)
     phase: Optional[PhaseConfig] = None
     closed_loop: Optional[ClosedLoopConfig] = None
+    logs: Optional[LogsConfig] = None
 
 
 @dataclass

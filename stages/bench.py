@@ -71,7 +71,6 @@ def run(cfg) -> None:
     common.pin_threads(b.threads)
     with threadpool_limits(limits=int(b.threads)):
         system = common.system_model(cfg)
-        ds = common.dataset_config(cfg, task.dataset)
         data = artifacts.read_artifact(common.collected(cfg, task.dataset, reading=True), artifacts.TRANSITIONS)
         model = artifacts.read_artifact(common.fitted(cfg, task.dataset), artifacts.GP_MODEL)
         states = artifacts.to_numpy(

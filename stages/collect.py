@@ -41,6 +41,8 @@ def run(cfg) -> None:
     with common.make_plant(cfg) as plant:
         for name in cfg.system.datasets:
             ds = common.dataset_config(cfg, name)
+            if ds.method == "logs":
+                continue  # filled by stage=ingest
             if ds.method not in METHODS:
                 raise ConfigError(f"dataset '{name}': unknown method '{ds.method}' ({' | '.join(METHODS)})")
             x, u, x_next = METHODS[ds.method](cfg, ds, plant, dataset_rng(cfg.seed, name))

@@ -1,0 +1,2 @@
+name: ingest
+description: read robot logs and write the transitions artifact

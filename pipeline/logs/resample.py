@@ -1,0 +1,70 @@
+"""Signals → transitions on the control grid, with the sample-and-hold convention.
+
+Grid t_k = t_0 + kT from the first instant every signal has started to the last at which every
+signal still runs. At each grid point:
+
+- states are interpolated linearly between their neighbouring samples (angles unwrapped first),
+- inputs take the last command logged at or before t_k (the command held over [t_k, t_{k+1})).
+
+A gap between consecutive samples of any signal longer than ``split_gap`` splits the log:
+no transition spans it. A gap longer than ``max_gap`` is an error (a broken log, not a pause).
+Transitions are (x_k, u_k, x_{k+1}) for consecutive grid points of one segment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from pipeline.logs.signals import LogError, Signal
+
+
+def resample_transitions(signals: Mapping[str, Signal], state_names: Sequence[str], input_names: Sequence[str],
+                         period: float, split_gap: float, max_gap: float, angle_states: Sequence[str] = (),
+                         source: str = "log"):
+    """Returns x (n, nx), u (n, nu), x_next (n, nx), segment (n,) and the grid start time."""
+    names = list(state_names) + list(input_names)
+    for name in names:
+        if name not in signals:
+            raise LogError(f"{source}: missing signal '{name}'")
+    for name in names:
+        t = signals[name].t
+        dt = np.diff(t)
+        if dt.size and dt.max() > max_gap:
+            k = int(np.argmax(dt))
+            raise LogError(f"{source}: {name}: gap of {dt[k]:.3f} s after t = {t[k]:.3f} s exceeds "
+                           f"max_gap_s = {max_gap}")
+    t0 = max(signals[n].t[0] for n in names)
+    t1 = min(signals[n].t[-1] for n in names)
+    if t1 - t0 < period:
+        raise LogError(f"{source}: the signals overlap for {max(t1 - t0, 0.0):.3f} s, less than one period")
+    grid = t0 + period * np.arange(int(np.floor((t1 - t0) / period + 1e-9)) + 1)
+    x = np.column_stack([_interpolate(signals[n], grid, n in angle_states) for n in state_names])
+    u = np.column_stack([_hold(signals[n], grid) for n in input_names])
+    broken = np.zeros(len(grid) - 1, dtype=bool)  # interval [t_k, t_{k+1}] crosses a split gap
+    for name in names:
+        broken |= _crosses_gap(signals[name].t, grid, split_gap)
+    keep = np.flatnonzero(~broken)
+    segment = np.concatenate([[0], np.cumsum(broken)])[keep]
+    return x[keep], u[keep], x[keep + 1], segment, float(t0)
+
+
+def _interpolate(sig: Signal, grid: np.ndarray, angle: bool) -> np.ndarray:
+    values = np.unwrap(sig.values) if angle else sig.values
+    return np.interp(grid, sig.t, values)
+
+
+def _hold(sig: Signal, grid: np.ndarray) -> np.ndarray:
+    idx = np.searchsorted(sig.t, grid + 1e-12, side="right") - 1
+    return sig.values[np.clip(idx, 0, None)]
+
+
+def _crosses_gap(t: np.ndarray, grid: np.ndarray, split_gap: float) -> np.ndarray:
+    """For each grid interval: does it overlap a gap between samples longer than split_gap?"""
+    gaps = np.flatnonzero(np.diff(t) > split_gap)
+    out = np.zeros(len(grid) - 1, dtype=bool)
+    for g in gaps:
+        a, b = t[g], t[g + 1]
+        out |= (grid[1:] > a) & (grid[:-1] < b)
+    return out
