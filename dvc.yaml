@@ -201,12 +201,12 @@ stages:
     params:
       - conf/config.yaml:
           - seed
+      - conf/segway/ninebot.yaml:
       - conf/system/segway_sim.yaml:
           - name
           - model
           - plant
           - physics_dt
-          - params
           - datasets.goals.n
           - datasets.goals.period
           - datasets.goals.method
@@ -332,4 +332,147 @@ stages:
           cache: false
     metrics:
       - reports/segway_sim/metrics.json:
+          cache: false
+
+  # --- segway hardware path: robot logs (here from the simulated twin) ----------------------
+  segway_hw_twin_logs:
+    # The logs are the user's data: committed to git, never rewritten by `dvc repro`
+    # (frozen). `dvc repro -f segway_hw_twin_logs` records them again from the twin.
+    cmd: python -m pipeline stage=twin_logs system=segway_hw
+    frozen: true
+    deps:
+      - stages/twin_logs.py
+      - pipeline/logs/writers.py
+      - pipeline/plants
+    params:
+      - conf/system/segway_hw.yaml:
+          - twin
+    outs:
+      - data/segway_hw/logs/twin.csv:
+          cache: false
+      - data/segway_hw/logs/twin.meta.json:
+          cache: false
+      - data/segway_hw/logs/twin_bag:
+          cache: false
+
+  segway_hw_ingest:
+    cmd: python -m pipeline stage=ingest system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/logs
+      - stages/__init__.py
+      - stages/common.py
+      - stages/ingest.py
+      - data/segway_hw/logs/twin_bag
+    params:
+      - conf/system/segway_hw.yaml:
+          - logs
+          - datasets.move_forward.n
+          - datasets.move_forward.period
+    outs:
+      - data/segway_hw/collect
+
+  segway_hw_cluster:
+    cmd: python -m pipeline stage=cluster system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/clustering.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/cluster.py
+      - data/segway_hw/collect
+    params:
+      - conf/system/segway_hw.yaml:
+          - datasets.move_forward.cluster
+          - datasets.move_forward.n_clusters
+    outs:
+      - data/segway_hw/cluster
+
+  segway_hw_fit:
+    cmd: python -m pipeline stage=fit system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/gp
+      - stages/__init__.py
+      - stages/common.py
+      - stages/fit.py
+      - data/segway_hw/cluster
+    params:
+      - conf/config.yaml:
+          - seed
+      - conf/model/gp.yaml:
+      - conf/system/segway_hw.yaml:
+          - datasets.move_forward.gp_inputs
+          - datasets.move_forward.gp_outputs
+    outs:
+      - data/segway_hw/fit
+
+  segway_hw_evaluate:
+    cmd: python -m pipeline stage=evaluate system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/closed_loop.py
+      - pipeline/dynamics.py
+      - pipeline/metrics.py
+      - pipeline/tasks.py
+      - pipeline/mpc
+      - pipeline/gp
+      - pipeline/systems
+      - pipeline/plants
+      - stages/__init__.py
+      - stages/common.py
+      - stages/evaluate.py
+      - data/segway_hw/fit
+    params:
+      - conf/segway/ninebot.yaml:
+      - conf/system/segway_hw.yaml:
+          - closed_loop
+          - twin
+      - conf/mpc/segway_sim.yaml:
+      - conf/mpc/segway_hw.yaml:
+    outs:
+      - data/segway_hw/evaluate
+      - data/segway_hw/evaluate_timing
+
+  segway_hw_report:
+    cmd: python -m pipeline stage=report system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/dynamics.py
+      - pipeline/figures
+      - pipeline/recording.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/report.py
+      - stages/report_common.py
+      - stages/report_segway.py
+      - data/segway_hw/collect
+      - data/segway_hw/cluster
+      - data/segway_hw/fit
+      - data/segway_hw/evaluate
+      - data/segway_hw/evaluate_timing
+    params:
+      - conf/config.yaml:
+          - report
+    outs:
+      - reports/segway_hw/fig5a_path.png:
+          cache: false
+      - reports/segway_hw/fig5b_pitch.png:
+          cache: false
+      - reports/segway_hw/fig5c_one_step_error.png:
+          cache: false
+      - reports/segway_hw/report.md:
+          cache: false
+    metrics:
+      - reports/segway_hw/metrics.json:
           cache: false

@@ -31,6 +31,7 @@ hydra:
 
       Stages (stage=...):
         collect   simulate the plant and record (x, u, x_next) transitions
+        twin_logs record robot-style logs (CSV, MCAP, ROS 2 bag) from a simulated twin
         ingest    robot logs (CSV, Parquet, MCAP, ROS 2 bag) -> the same transitions as collect
         cluster   reduce the transitions (passthrough, or agglomerative with the nearest real row)
         fit       one exact GPyTorch GP per output (restarts, standardised targets, float64)

@@ -39,6 +39,7 @@ class LogsConfig:
     time_column: str = "t"  # tables only; messages use their log time
     time_scale: float = 1.0  # multiply to seconds
     signals: dict[str, LogSignalConfig] = field(default_factory=dict)  # every state and input name
+    command_latency_s: float = 0.0  # a command stamped up to this long after t_k is the one held from t_k
     split_gap_s: float = 0.2  # a longer gap between samples splits the log into segments
     max_gap_s: float = 2.0  # a longer gap is an error
     plausible: dict[str, list[float]] = field(default_factory=dict)  # signal -> [lo, hi]
@@ -100,8 +101,31 @@ class ClosedLoopConfig:
     goal_radius: float = 1.0
     goal_lookahead: Optional[float] = None  # m: track a carrot at most this far toward the goal
     fall_pitch_limit: Optional[float] = None
+    stop_at_last_goal: bool = True  # False: keep holding the last goal until duration_s
+    final_radius: Optional[float] = None  # success also needs the end within this of the last goal
     models: list[str] = field(default_factory=lambda: ["gp", "true"])
     true_model_substeps: int = 5
+
+
+@dataclass
+class TwinConfig:
+    """The simulated twin of a robot (what it carries, how it senses and acts) and its logger.
+
+    Applies to the plant of every stage of the system; ``stage=twin_logs`` records the
+    nominal MPC doing ``closed_loop`` (goals cycled) with it and writes the logs of ``logs``.
+    """
+
+    payload_mass: float = 0.0  # kg, unmodelled
+    payload_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # body frame from the axle, m
+    payload_swing: bool = False  # True: hangs on a passive joint about the wheel axis
+    payload_arm: float = 0.0  # m, pendulum arm when swinging
+    actuation_delay: float = 0.0  # s
+    noise_std: list[float] = field(default_factory=list)  # per state, sensor noise (empty: none)
+    log_duration_s: float = 60.0
+    log_goals: list[list[float]] = field(default_factory=list)  # goals driven (cycled) while logging
+    exploration_std: list[float] = field(default_factory=list)
+    command_latency_s: float = 0.002  # commands are stamped this long after the state they answer
+    outputs: list[str] = field(default_factory=list)  # log files to write (.csv, .mcap, bag directory)
 
 
 @dataclass
@@ -115,6 +139,7 @@ class SystemConfig:
     phase: Optional[PhaseConfig] = None
     closed_loop: Optional[ClosedLoopConfig] = None
     logs: Optional[LogsConfig] = None
+    twin: Optional[TwinConfig] = None
 
 
 @dataclass

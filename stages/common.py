@@ -80,7 +80,19 @@ def make_plant(cfg: DictConfig) -> Plant:
     if kind == "pybullet" and cfg.system.model == "segway":
         from pipeline.plants.pybullet_segway import PyBulletSegway
 
-        return PyBulletSegway(physics_dt=cfg.system.physics_dt, **params)
+        twin = cfg.system.twin
+        if twin is None:
+            return PyBulletSegway(physics_dt=cfg.system.physics_dt, **params)
+        plant = PyBulletSegway(physics_dt=cfg.system.physics_dt, **params, payload_mass=twin.payload_mass,
+                               payload_offset=tuple(twin.payload_offset), payload_swing=twin.payload_swing,
+                               payload_arm=twin.payload_arm, actuation_delay=twin.actuation_delay)
+        if twin.noise_std:
+            from pipeline.plants.twin import NoisySensor
+            from pipeline.sampling import dataset_rng
+
+            return NoisySensor(plant, np.asarray(twin.noise_std, dtype=np.float64),
+                               dataset_rng(cfg.seed, "sensor_noise"))
+        return plant
     raise ConfigError(f"system '{cfg.system.name}': no plant '{kind}' for model '{cfg.system.model}'")
 
 

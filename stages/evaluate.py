@@ -34,11 +34,17 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
         inside = within_tolerance(roll.x_next, task.target, task.tolerance, system.angle_indices)
         t_hold = time_to_hold(roll.t, inside, period)
         return {"success": t_hold is not None, "time_to_target_s": t_hold}
-    pitch = list(system.state_names).index("psi")
+    names = list(system.state_names)
+    pitch = names.index("psi")
     dev = np.abs(roll.x_next[:, pitch] - task.target[pitch])
+    last_goal = np.asarray(task.goals[-1], dtype=np.float64)
+    final_distance = float(np.linalg.norm(roll.x_next[-1, [names.index("X"), names.index("Y")]] - last_goal))
+    success = roll.goals_total_reached >= len(task.goals) and not roll.fell
+    if task.final_radius is not None:
+        success = success and final_distance <= task.final_radius
     return {"goals_total": len(task.goals), "goals_reached": int(roll.goals_total_reached), "fell": roll.fell,
-            "success": roll.goals_total_reached >= len(task.goals) and not roll.fell,
-            "max_abs_pitch_dev": float(dev.max()), "duration_s": float(len(roll.t) * period)}
+            "success": success, "max_abs_pitch_dev": float(dev.max()), "duration_s": float(len(roll.t) * period),
+            "final_distance_m": final_distance, "final_abs_pitch_dev": float(dev[-1])}
 
 
 def run(cfg) -> None:
@@ -60,7 +66,8 @@ def run(cfg) -> None:
         controller = common.make_controller(cfg, dynamics)
         with common.make_plant(cfg) as plant:
             roll = run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,
-                                   task=common.make_task(cfg), stop_when_finished=task.kind == "goals")
+                                   task=common.make_task(cfg),
+                                   stop_when_finished=task.kind == "goals" and task.stop_at_last_goal)
         read = {"task": common.plain(task), "mpc": common.plain(cfg.mpc), "model": name,
                 "system": common.plain(cfg.system.params), "plant": cfg.system.plant}
         meta = {"model": name, "period": period, "state_names": list(system.state_names),

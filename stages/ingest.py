@@ -39,7 +39,8 @@ def run(cfg) -> None:
     for name in datasets:
         ds = cfg.system.datasets[name]
         parts = [resample_transitions(sig, system.state_names, system.input_names, ds.period, logs.split_gap_s,
-                                      logs.max_gap_s, system.angle_states, source=str(f))
+                                      logs.max_gap_s, system.angle_states, source=str(f),
+                                      command_latency=logs.command_latency_s)
                  for f, sig in zip(files, signals)]
         x = np.concatenate([p[0] for p in parts])[: ds.n]
         u = np.concatenate([p[1] for p in parts])[: ds.n]

@@ -6,6 +6,7 @@ finite differences, Hydra composition, the CLI runner and random LTV-QP instance
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
@@ -226,11 +227,17 @@ def random_ltv_instance(rng: np.random.Generator, nx: int, nu: int, N: int, edit
 
 
 # --- Segway -----------------------------------------------------------------------------------
-def segway_params() -> dict:
-    """The 13 physical parameters of conf/system/segway_sim.yaml (shared/reference/segway.md)."""
-    import yaml
+@functools.lru_cache(maxsize=1)
+def _segway_params() -> tuple:
+    from omegaconf import OmegaConf
 
-    return dict(yaml.safe_load((CONF_DIR / "system" / "segway_sim.yaml").read_text())["params"])
+    with compose_config(["system=segway_sim"]) as cfg:
+        return tuple(OmegaConf.to_container(cfg.system.params, resolve=True).items())
+
+
+def segway_params() -> dict:
+    """The 13 physical parameters of the composed ``system=segway_sim`` (shared/reference/segway.md)."""
+    return dict(_segway_params())
 
 
 def segway():

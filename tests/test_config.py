@@ -31,8 +31,20 @@ def _default_groups() -> set[str]:
     return {next(iter(d)) for d in defaults if isinstance(d, dict) and not next(iter(d)).startswith("override")}
 
 
+def _included_groups() -> set[str]:
+    """Groups only ever included by other configs (``- /segway@params: ninebot``), never selected."""
+    found = set()
+    for path in CONF_DIR.rglob("*.yaml"):
+        for entry in (yaml.safe_load(path.read_text()) or {}).get("defaults", []) or []:
+            key = next(iter(entry)) if isinstance(entry, dict) else entry
+            if isinstance(key, str) and key.startswith("/") and "@" in key:
+                found.add(key[1:].split("@")[0])
+    return found
+
+
 GROUPS = _groups()
 IN_DEFAULTS = _default_groups()
+INCLUDED = _included_groups()
 
 
 def _select(group: str, option: str) -> str:
@@ -63,12 +75,21 @@ def test_every_option_composes(combo):
 
 
 @pytest.mark.parametrize(("group", "option"),
-                         [(g, o) for g in sorted(set(GROUPS) - IN_DEFAULTS) for o in GROUPS[g]])
+                         [(g, o) for g in sorted(set(GROUPS) - IN_DEFAULTS - INCLUDED) for o in GROUPS[g]])
 def test_every_optional_group_composes(group, option):
-    """Groups outside the defaults list (e.g. experiment) compose with every system."""
-    for system in GROUPS["system"]:
-        with compose_config([_select(group, option), f"system={system}"]) as cfg:
-            OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    """Groups outside the defaults list (experiment) compose; an experiment pins its own system."""
+    with compose_config([_select(group, option)]) as cfg:
+        OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+
+
+def test_included_groups_are_used_by_a_system():
+    """Every include-only group (segway parameters) is pulled in by some system that composes."""
+    assert "segway" in INCLUDED
+    users = [s for s in GROUPS["system"] if "/segway@params" in (CONF_DIR / "system" / f"{s}.yaml").read_text()]
+    assert users
+    for system in users:
+        with compose_config([f"system={system}"]) as cfg:
+            assert cfg.system.params.m_b == pytest.approx(44.798)
 
 
 def test_stage_all_chain_names_real_stages():

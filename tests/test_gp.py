@@ -207,11 +207,15 @@ def test_gp_dynamics_affine_phase(pendulum_gp):
     u = rng.uniform(-0.5, 0.5, (8, 1))
     A, B, C = dyn.affine(x, u)
     _, jac = post.mean_and_jacobian(x)
-    np.testing.assert_allclose(A, np.eye(2)[None] + jac, rtol=0, atol=1e-14)
+    # GPDynamics evaluates through the product expansion of pipeline/gp/fast.py: equal to the
+    # direct closed form up to rounding (measured 9e-14), hence 1e-10 relative, not exact.
+    np.testing.assert_allclose(A, np.eye(2)[None] + jac, rtol=1e-10, atol=1e-12)
     np.testing.assert_array_equal(B, 0.0)
     np.testing.assert_allclose(np.einsum("nij,nj->ni", A, x) + np.einsum("nij,nj->ni", B, u) + C,
                                dyn.predict(x, u), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(dyn.predict(x, u), x + post.mean(x), rtol=0, atol=0)
+    # This fitted posterior (outputscale ~1e6, α large and alternating) carries ~1e-8 of
+    # rounding in m; the expansion and the direct form differ by that much (measured 7.4e-8).
+    np.testing.assert_allclose(dyn.predict(x, u), x + post.mean(x), rtol=0, atol=1e-6)
     # A against central differences of predict; h = 1e-3 because this fitted posterior
     # (outputscale ~1e6) carries ~1e-8 rounding noise in m (see moderate_gp)
     A_fd = central_jacobian(lambda xx: dyn.predict(xx, u), x, 1e-3)
@@ -231,8 +235,8 @@ def test_gp_dynamics_zero_columns_for_unused_coordinates():
     A, B, C = dyn.affine(x, u)
     _, jac = post.mean_and_jacobian(np.column_stack([x[:, 0], u[:, 0]]))
     np.testing.assert_array_equal(A[:, :, 1], np.broadcast_to([0.0, 1.0], (6, 2)))  # I's column, no GP part
-    np.testing.assert_allclose(A[:, :, 0], np.eye(2)[:, 0] + jac[:, :, 0], rtol=0, atol=1e-14)
-    np.testing.assert_allclose(B[:, :, 0], jac[:, :, 1], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(A[:, :, 0], np.eye(2)[:, 0] + jac[:, :, 0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(B[:, :, 0], jac[:, :, 1], rtol=1e-10, atol=1e-12)
     assert np.abs(B).max() > 0.1
     np.testing.assert_allclose(np.einsum("nij,nj->ni", A, x) + np.einsum("nij,nj->ni", B, u) + C,
                                dyn.predict(x, u), rtol=0, atol=1e-12)

@@ -178,12 +178,13 @@ def test_plant_falls_without_control(plant):
 
 
 # Contact settling after a reset makes the build yaw and drift sideways a little whatever
-# the command (measured at θ = 0: Δθ = −1.7e-6, ΔY = +4.4e-7 after 0.2 s at u = 0 and at u = ±1;
-# the wheels start exactly touching the plane and sink ~1e-5 m). The command's own effect is
-# the difference to the u = 0 run (measured ≤ 6e-8 rad); a swapped or sign-flipped wheel would
-# turn it by ~0.04 rad in the same time. At headings off the world axes PyBullet's friction adds
-# a heading-dependent yaw jitter (measured up to 3e-4 rad in 0.2 s at θ = 0.8), so the heading
-# here is axis-aligned.
+# the command (measured at θ = 0 and π/2: Δθ = −1.7e-6, sideways 4.5e-7 after 0.2 s at u = 0 and
+# at u = ±1; the wheels start exactly touching the plane and sink ~1e-5 m). The command's own
+# effect is the difference to the u = 0 run (measured ≤ 5.8e-8 rad, ≤ 2.9e-8 m sideways); a
+# swapped or sign-flipped wheel turns it by ~0.04 rad in the same time. At headings off the
+# world axes PyBullet's default cone friction adds a heading-dependent yaw jitter (measured
+# Δθ = −2.9e-4 in 0.2 s at θ = 0.8, u = −1; 2.8e-7 with enableConeFriction=0), so the headings
+# here are axis-aligned.
 @pytest.mark.parametrize("theta", [0.0, math.pi / 2])
 @pytest.mark.parametrize("w", [1.0, -1.0])
 def test_plant_symmetric_commands_drive_straight(plant, theta, w):
@@ -236,7 +237,7 @@ def test_plant_antisymmetric_commands_turn_as_the_model_predicts(plant, sign):
     assert np.sign(model_thdd) == sign
     assert np.sign(x[THD]) == sign and np.sign(x[TH]) == sign
     assert x[THD] == pytest.approx(model_thdd * 0.2, rel=0.15)
-    # a pure turn: no forward motion, no pitching (measured |v| 1.8e-4, |Δψ| 1e-5)
+    # a pure turn: no forward motion, no pitching (measured |v| 1.2e-4, |Δψ| 4.2e-5)
     assert abs(x[V]) < 2e-3 and abs(x[PSI] - PSI_EQ) < 1e-3
 
 
@@ -253,7 +254,8 @@ def discrete_lqr():
 
 @pytest.mark.parametrize("x0", [equilibrium(psi=0.05), equilibrium(psi=-0.08, psi_dot=0.2, theta=0.3)])
 def test_plant_balanced_by_discrete_lqr(plant, x0):
-    """5 s of LQR from a pitch perturbation: measured |ψ − ψ_eq| ≤ 9e-4 at the end, |u| ≤ 2.9."""
+    """5 s of LQR from a pitch perturbation. Measured (the two cases): max |ψ − ψ_eq| 0.049, 0.070;
+    at 5 s 4.3e-4, 1.3e-4; θ 1.5e-5, 0.013 (from 0.3); |v|, |θ̇|, |ψ̇| ≤ 0.021; max |u| 1.8."""
     K, idx, rho = discrete_lqr()
     assert rho < 0.99  # the design is stable on the model (measured 0.984)
     plant.reset(x0)
@@ -269,41 +271,39 @@ def test_plant_balanced_by_discrete_lqr(plant, x0):
     assert np.abs(traj[-1, [V, THD, PSID]]).max() < 0.05
 
 
-class _BuildLikeSegway:
+def build_like_segway():
     """The reference model plus the two yaw terms the PyBullet build has and the model lacks:
     the wheels' transverse inertia (2 · J_w/2 about z) and the viscous friction b acting on each
     wheel's own speed, whose differential part is a yaw damping torque b·L²/(2r)·θ̇."""
+    import torch
 
-    def __new__(cls):
-        import torch
+    from pipeline.systems import Segway
 
-        from pipeline.systems import Segway
+    class BuildLike(Segway):
+        def f(self, x, u):
+            out = super().f(x, u)
+            c, s = torch.cos(x[..., 5]), torch.sin(x[..., 5])
+            i_z = (0.5 * self.L**2 * self.m_w + self.J_w * self.L**2 / (2 * self.r**2)
+                   + (self.C2 + self.m_b * self.a2**2) * c**2 + (self.A2 + self.m_b * self.c2**2) * s**2
+                   + 2 * self.a2 * self.c2 * self.m_b * s * c)
+            damping = self.b * self.L**2 / (2 * self.r) * x[..., 4]
+            thdd = (out[..., 4] * i_z - damping) / (i_z + self.J_w)
+            return torch.cat([out[..., :4], thdd[..., None], out[..., 5:]], dim=-1)
 
-        class Build(Segway):
-            def f(self, x, u):
-                out = super().f(x, u)
-                c, s = torch.cos(x[..., 5]), torch.sin(x[..., 5])
-                i_z = (0.5 * self.L**2 * self.m_w + self.J_w * self.L**2 / (2 * self.r**2)
-                       + (self.C2 + self.m_b * self.a2**2) * c**2 + (self.A2 + self.m_b * self.c2**2) * s**2
-                       + 2 * self.a2 * self.c2 * self.m_b * s * c)
-                damping = self.b * self.L**2 / (2 * self.r) * x[..., 4]
-                thdd = (out[..., 4] * i_z - damping) / (i_z + self.J_w)
-                return torch.cat([out[..., :4], thdd[..., None], out[..., 5:]], dim=-1)
-
-        return Build(**segway_params())
+    return BuildLike(**segway_params())
 
 
 # (perturbation from equilibrium, input): pitch-plane cases (θ̇ = 0, u_l = u_r) and yawing ones.
 PITCH_PLANE = [
-    (dict(psi=0.05), [0.0, 0.0]),
-    (dict(v=0.2, psi=-0.03, psi_dot=0.1), [0.5, 0.5]),
-    (dict(), [1.0, 1.0]),
-    (dict(v=-0.1, psi=0.02, psi_dot=-0.2), [-0.4, -0.4]),
+    ({"psi": 0.05}, [0.0, 0.0]),
+    ({"v": 0.2, "psi": -0.03, "psi_dot": 0.1}, [0.5, 0.5]),
+    ({}, [1.0, 1.0]),
+    ({"v": -0.1, "psi": 0.02, "psi_dot": -0.2}, [-0.4, -0.4]),
 ]
 YAWING = [
-    (dict(X=0.5, Y=-0.3, theta=0.7, v=0.1, theta_dot=0.2, psi=0.02, psi_dot=-0.1), [0.3, -0.2]),
-    (dict(theta=-1.2, v=-0.2, theta_dot=-0.3, psi=-0.04, psi_dot=0.2), [-0.5, 0.4]),
-    (dict(), [-1.0, 1.0]),
+    ({"X": 0.5, "Y": -0.3, "theta": 0.7, "v": 0.1, "theta_dot": 0.2, "psi": 0.02, "psi_dot": -0.1}, [0.3, -0.2]),
+    ({"theta": -1.2, "v": -0.2, "theta_dot": -0.3, "psi": -0.04, "psi_dot": 0.2}, [-0.5, 0.4]),
+    ({}, [-1.0, 1.0]),
 ]
 
 
@@ -311,25 +311,26 @@ def test_plant_matches_model_one_step_near_equilibrium(plant):
     """One 0.05 s hold from small perturbations, PyBullet against the reference model's RK4.
 
     Measured |PyBullet − model| (max over the cases below):
-    - pitch-plane cases, all 7 coordinates: 2.7e-5 (ψ), while the state moves ≥ 0.04 in the
-      step; tolerance 1e-4.
+    - pitch-plane cases, all 7 coordinates: 9.6e-5 (ψ̇; ψ 2.7e-5), while the state moves ≥ 0.03
+      in the step. It is PyBullet's first-order integration error (halves with physics_dt, see
+      the next test); tolerance 3e-4.
     - yawing cases: θ̇ differs by up to 5.4e-3 (the pure turn: 4.5e-3 of a 0.100 rad/s change)
       because the build has extra yaw inertia J_w and a yaw damping b·L²/(2r) = 0.79 N·m·s the
-      model lacks (see _BuildLikeSegway); with those two terms added the θ̇ gap is 4.3e-4 and θ's
+      model lacks (see build_like_segway); with those two terms added the θ̇ gap is 4.3e-4 and θ's
       4.5e-5. The other coordinates agree to 3.9e-4 (ψ̇, from the yaw–pitch coupling terms that
       the reference says are not energy-consistent) and 6e-5 (v). Tolerances: 1e-3, θ̇ 1e-2.
     """
     model = SystemDynamics(segway(), T, substeps=50)
-    build = SystemDynamics(_BuildLikeSegway(), T, substeps=50)
+    build = SystemDynamics(build_like_segway(), T, substeps=50)
     for kind, cases in (("pitch", PITCH_PLANE), ("yaw", YAWING)):
         for perturbation, u in cases:
             x0, u = equilibrium(**perturbation), np.array(u)
             plant.reset(x0)
             x_pb = plant.step(u, T)
             x_model = model.predict(x0, u)[0]
-            assert np.abs(x_model - x0).max() > 0.02  # the step moves the state
+            assert np.abs(x_model - x0).max() > 0.02  # the step moves the state (≥ 0.025 measured)
             if kind == "pitch":
-                np.testing.assert_allclose(x_pb, x_model, rtol=0, atol=1e-4)
+                np.testing.assert_allclose(x_pb, x_model, rtol=0, atol=3e-4)
             else:
                 others = [X_, Y_, TH, V, PSI, PSID]
                 np.testing.assert_allclose(x_pb[others], x_model[others], rtol=0, atol=1e-3)
@@ -337,6 +338,23 @@ def test_plant_matches_model_one_step_near_equilibrium(plant):
                 x_build = build.predict(x0, u)[0]
                 assert abs(x_pb[TH] - x_build[TH]) < 1e-4
                 assert abs(x_pb[THD] - x_build[THD]) < 1e-3
+
+
+def test_plant_pitch_plane_mismatch_is_first_order_in_physics_dt():
+    """Without yaw the build is the model: halving physics_dt halves the gap (measured 2.10)."""
+    from pipeline.plants.pybullet_segway import PyBulletSegway
+
+    model = SystemDynamics(segway(), T, substeps=50)
+    errors = []
+    for dt in (1e-3, 5e-4):
+        with PyBulletSegway(physics_dt=dt, **segway_params()) as p:
+            gap = 0.0
+            for perturbation, u in PITCH_PLANE:
+                x0, u = equilibrium(**perturbation), np.array(u)
+                p.reset(x0)
+                gap = max(gap, np.abs(p.step(u, T) - model.predict(x0, u)[0]).max())
+            errors.append(gap)
+    assert 1.7 < errors[0] / errors[1] < 2.4
 
 
 # ============================================================================================
@@ -446,17 +464,17 @@ def test_segway_gp_affine_against_finite_differences(segway_gp):
     """A, B of all 7 rows (X, Y by the chain rule) against central differences of predict().
 
     The fit is nearly linear here (lengthscales up to 1e6, outputscales up to 2e5), so predict()
-    carries ~2e-9 of round-off: the difference error is 2e-3 at eps = 1e-6 and falls as 1/eps to
-    2.6e-6 at eps = 1e-3 (measured), where the truncation error is still smaller. Tolerance 2e-5;
-    a wrong midpoint factor in the X/Y rows would be off by ~6e-4.
+    carries ~1e-8 of round-off: the difference error is 9e-3 at eps = 1e-6 and falls as 1/eps to
+    6.5e-6 at eps = 1e-3 (measured), about where the truncation error takes over (7.5e-6 at
+    3e-3). Tolerance 3e-5; a wrong midpoint factor in the X/Y rows would be off by ~6e-4.
     """
     x, u = _gp_points()
     A, B, _ = segway_gp.affine(x, u)
     eps = 1e-3
     A_fd = central_jacobian(lambda xx: segway_gp.predict(xx, u), x, eps)
     B_fd = central_jacobian(lambda uu: segway_gp.predict(x, uu), u, eps)
-    np.testing.assert_allclose(A, A_fd, rtol=0, atol=2e-5)
-    np.testing.assert_allclose(B, B_fd, rtol=0, atol=2e-5)
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=3e-5)
+    np.testing.assert_allclose(B, B_fd, rtol=0, atol=3e-5)
     # the X, Y rows really depend on θ, v, θ̇ and the inputs (the test is not trivially zero there)
     assert np.abs(A[:, [X_, Y_]][:, :, [TH, V]]).max() > 1e-2
     assert np.abs(B[:, [X_, Y_]]).max() > 1e-4
@@ -472,27 +490,23 @@ def test_segway_gp_planar_rows_are_midpoint_kinematics(segway_gp):
     th_m, v_m = x[:, TH] + d_th / 2, x[:, V] + d_v / 2
     np.testing.assert_allclose(x_next[:, X_], x[:, X_] + T * v_m * np.cos(th_m), rtol=0, atol=1e-14)
     np.testing.assert_allclose(x_next[:, Y_], x[:, Y_] + T * v_m * np.sin(th_m), rtol=0, atol=1e-14)
-    # the learned rows are x + the GP mean at s = [x; u][input_index]. This fit is nearly linear
-    # (outputscales up to 2e5, |α| up to 5e3), so the mean carries ~1e-8 of round-off that depends
-    # on the summation order: s is built exactly as GPDynamics builds it (a contiguous copy).
+    # the learned rows are x + the GP posterior mean at s = [x; u][input_index]. This fit is
+    # nearly linear (outputscales up to 2e5, |α| up to 5e3), so an evaluation carries ~1e-8 of
+    # round-off that depends on the arithmetic: GPDynamics' batched evaluator and the posterior's
+    # own mean differ by 7.9e-9 (mean) and 2e-11 (Jacobian), measured.
     s = np.hstack([x, u])[:, segway_gp.input_index]
     m, jac = segway_gp.posterior.mean_and_jacobian(s)
-    np.testing.assert_allclose(x_next[:, 2:], x[:, 2:] + m, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(m, segway_gp.posterior.mean(np.hstack([x, u])[:, 2:]), rtol=0, atol=1e-7)
-    # the X, Y Jacobian rows by the chain rule from the GP's own Jacobian (columns of [x; u])
+    np.testing.assert_allclose(x_next[:, 2:], x[:, 2:] + m, rtol=0, atol=1e-7)
     A, B, _ = segway_gp.affine(x, u)
-    J = np.zeros((len(x), 7, 9))
-    J[:, 2:, 2:] = jac
-    d_thm = 0.5 * J[:, TH]
-    d_thm[:, TH] += 1
-    d_vm = 0.5 * J[:, V]
-    d_vm[:, V] += 1
-    jx = T * (np.cos(th_m)[:, None] * d_vm - (v_m * np.sin(th_m))[:, None] * d_thm)
-    jy = T * (np.sin(th_m)[:, None] * d_vm + (v_m * np.cos(th_m))[:, None] * d_thm)
-    jx[:, X_] += 1
-    jy[:, Y_] += 1
-    np.testing.assert_allclose(np.hstack([A[:, X_], B[:, X_]]), jx, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(np.hstack([A[:, Y_], B[:, Y_]]), jy, rtol=0, atol=1e-14)
+    J = np.concatenate([A, B], axis=2)  # ∂x⁺/∂[x; u] (n, 7, 9)
+    np.testing.assert_allclose(J[:, 2:, 2:], np.eye(5, 7) + jac, rtol=0, atol=1e-8)
+    # the X, Y rows by the chain rule from the model's own θ⁺, v⁺ rows: θ_m = (θ + θ⁺)/2, …
+    d_thm = 0.5 * (J[:, TH] + np.eye(9)[TH])
+    d_vm = 0.5 * (J[:, V] + np.eye(9)[V])
+    jx = np.eye(9)[X_] + T * (np.cos(th_m)[:, None] * d_vm - (v_m * np.sin(th_m))[:, None] * d_thm)
+    jy = np.eye(9)[Y_] + T * (np.sin(th_m)[:, None] * d_vm + (v_m * np.cos(th_m))[:, None] * d_thm)
+    np.testing.assert_allclose(J[:, X_], jx, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(J[:, Y_], jy, rtol=0, atol=1e-14)
 
 
 def test_segway_gp_affine_reproduces_prediction_and_learned_the_model(segway_gp):
@@ -569,10 +583,9 @@ def _analytic_loop(horizon: int, warm: bool, d_psi: float = 0.01):
     return np.array(traj)
 
 
-@pytest.mark.xfail(strict=True, reason="LTVMPC cold start: the first linearisation is along the zero-input "
-                   "rollout, which for N = 40 (2 s) has the body fallen through several radians; the plan "
-                   "never recovers (measured: falls, |ψ − ψ_eq| = 0.92 at 3 s from ψ_eq + 0.01)")
 def test_configured_mpc_cold_start_balances_small_perturbation():
+    """Regression: a cold start once linearised along the zero-input rollout, which for N = 40
+    (2 s) falls through radians; the plan never recovered (|ψ − ψ_eq| = 0.92 at 3 s)."""
     traj = _analytic_loop(40, warm=False)
     assert np.abs(traj[:, PSI] - PSI_EQ).max() < 0.1
 

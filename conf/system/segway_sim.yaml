@@ -1,24 +1,14 @@
 # Ninebot segway in simulation (shared/reference/segway.md). State x = [X, Y, theta, v,
 # theta_dot, psi, psi_dot] (see pipeline/systems/segway.py); inputs [u_left, u_right] are wheel
 # commands, torque = K*u (K = 1.26 N*m per unit), bounded |u| <= 6 as in the paper.
+defaults:
+  - /segway@params: ninebot    # the 13 physical parameters, shared with segway_hw
+  - _self_
+
 name: segway_sim
 model: segway
 plant: pybullet        # pybullet | analytic (RK4 of the reference model at physics_dt)
 physics_dt: 1.0e-3     # s: 1 kHz physics, control at 20 Hz
-params:
-  m_b: 44.798
-  m_w: 2.485
-  J_w: 0.055936595310797
-  a2: -0.02322718759275
-  c2: 0.166845864363019
-  A2: 3.604960049044268
-  B2: 3.836289730154863
-  C2: 1.069672194414735
-  K: 1.261650363363571
-  r: 0.195
-  L: 0.5
-  gravity: 9.81
-  b: 1.225479467549329
 datasets:
   goals:               # ~50 s of the nominal MPC driving the goal sequence, input noise for exploration
     n: 1000

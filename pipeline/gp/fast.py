@@ -62,7 +62,8 @@ class FastMeanJacobian:
 
     def mean(self, s: np.ndarray) -> np.ndarray:
         k, *_ = self._kernel(np.atleast_2d(np.asarray(s, dtype=np.float64)))
-        return self.y_mean + self.y_std * (k @ self.alpha[:, :, None])[..., 0].T
+        # The same summation as __call__: predictions and affine models agree to the last bit.
+        return self.y_mean + self.y_std * (k * self.alpha[:, None, :]).sum(-1).T
 
     def __call__(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = np.atleast_2d(np.asarray(s, dtype=np.float64))

@@ -4,7 +4,9 @@ Grid t_k = t_0 + kT from the first instant every signal has started to the last 
 signal still runs. At each grid point:
 
 - states are interpolated linearly between their neighbouring samples (angles unwrapped first),
-- inputs take the last command logged at or before t_k (the command held over [t_k, t_{k+1})).
+- inputs take the last command logged at or before t_k + latency (the command held over
+  [t_k, t_{k+1}); ``command_latency`` covers loggers that stamp a command when it is sent,
+  a little after the state it answers).
 
 A gap between consecutive samples of any signal longer than ``split_gap`` splits the log:
 no transition spans it. A gap longer than ``max_gap`` is an error (a broken log, not a pause).
@@ -22,7 +24,7 @@ from pipeline.logs.signals import LogError, Signal
 
 def resample_transitions(signals: Mapping[str, Signal], state_names: Sequence[str], input_names: Sequence[str],
                          period: float, split_gap: float, max_gap: float, angle_states: Sequence[str] = (),
-                         source: str = "log"):
+                         source: str = "log", command_latency: float = 0.0):
     """Returns x (n, nx), u (n, nu), x_next (n, nx), segment (n,) and the grid start time."""
     names = list(state_names) + list(input_names)
     for name in names:
@@ -41,7 +43,7 @@ def resample_transitions(signals: Mapping[str, Signal], state_names: Sequence[st
         raise LogError(f"{source}: the signals overlap for {max(t1 - t0, 0.0):.3f} s, less than one period")
     grid = t0 + period * np.arange(int(np.floor((t1 - t0) / period + 1e-9)) + 1)
     x = np.column_stack([_interpolate(signals[n], grid, n in angle_states) for n in state_names])
-    u = np.column_stack([_hold(signals[n], grid) for n in input_names])
+    u = np.column_stack([_hold(signals[n], grid + command_latency) for n in input_names])
     broken = np.zeros(len(grid) - 1, dtype=bool)  # interval [t_k, t_{k+1}] crosses a split gap
     for name in names:
         broken |= _crosses_gap(signals[name].t, grid, split_gap)

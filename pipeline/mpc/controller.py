@@ -109,10 +109,15 @@ class LTVMPC:
         return x_bar
 
     def _candidate(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Shifted previous optimum (states re-simulated from x̂ for "rollout"); zero input at first."""
+        """Shifted previous optimum (states re-simulated from x̂ for "rollout").
+
+        At the first step: x̂ held over the horizon with zero input. (A zero-input rollout of an
+        unstable system falls through radians over a long horizon and makes a poor first
+        linearisation: the N = 40 segway MPC then fell from a 0.01 rad perturbation.)
+        """
         if self._plan is None:
             u_bar = np.tile(np.clip(0.0, self._u_lo, self._u_hi), (self.N, 1))
-            return self._rollout(x0, u_bar), u_bar
+            return np.tile(x0, (self.N + 1, 1)), u_bar
         px, pu = self._plan
         u_bar = np.vstack([pu[1:], pu[-1:]])
         if self.s.candidate == "rollout":

@@ -10,12 +10,24 @@ State read back, x = [X, Y, θ, v, θ̇, ψ, ψ̇]:
 - (X, Y): midpoint of the two wheel centres in the world plane;
 - f = ŷ_body × ẑ, the horizontal forward direction; θ = atan2(f_y, f_x), unwrapped over time;
 - v = (ṗ_left + ṗ_right)/2 · f;  θ̇ = ω · ẑ;  ψ = atan2(ẑ_body · f, ẑ_body · ẑ);  ψ̇ = ω · ŷ_body.
+
+Optional disturbances for robustness tests (keyword-only, all off by default; off, the build and
+its trajectories are exactly those without them):
+- payload: a point-like mass m_p (a sphere of radius 0.05 m: inertia ⅖·m_p·0.05² per axis, same
+  collision sphere) at ``payload_offset`` (body frame, from the axle centre) on a fixed joint; or,
+  with ``payload_swing``, hanging ``payload_arm`` below that pivot on a massless arm, a passive,
+  undamped revolute joint about ŷ_body (joint angle q = 0: arm along −ẑ_body).
+- actuation delay: each wheel command takes effect ``actuation_delay`` seconds (whole physics
+  steps) after it is given; before that the previous one is applied (a FIFO of substeps).
+- pushes: ``push(J, Δt)`` applies a force J/Δt [N] at the body COM along f for the next Δt
+  seconds of physics steps.
 """
 
 from __future__ import annotations
 
 import math
 import tempfile
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +72,30 @@ _WHEEL = """
 """
 
 
+_PAYLOAD_RADIUS = 0.05  # m: the payload's collision sphere and the radius its inertia is that of
+
+_PAYLOAD = """
+  <link name="payload">
+    <inertial>
+      <origin xyz="0 0 {z}"/>
+      <mass value="{m}"/>
+      <inertia ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" izz="{i}"/>
+    </inertial>
+    <collision>
+      <origin xyz="0 0 {z}"/>
+      <geometry><sphere radius="{rho}"/></geometry>
+    </collision>
+  </link>
+  <joint name="payload_joint" type="{kind}">
+    <parent link="body"/>
+    <child link="payload"/>
+    <origin xyz="{x0} {y0} {z0}"/>
+    <axis xyz="0 1 0"/>
+    <dynamics damping="0" friction="0"/>
+  </joint>
+"""
+
+
 def _rot(theta: float, psi: float) -> np.ndarray:
     """R = R_z(θ) R_y(ψ): heading, then pitch about the axle."""
     ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
@@ -74,10 +110,33 @@ class PyBulletSegway(Plant):
     nx, nu = 7, 2
 
     def __init__(self, m_b, m_w, J_w, a2, c2, A2, B2, C2, K, r, L, gravity, b, physics_dt: float,
-                 friction: float = 1.5, solver_iterations: int = 50):
+                 friction: float = 1.5, solver_iterations: int = 50, *, payload_mass: float = 0.0,
+                 payload_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), payload_swing: bool = False,
+                 payload_arm: float = 0.0, actuation_delay: float = 0.0):
+        """The 13 model parameters (shared/reference/segway.md), physics step [s], wheel–ground
+        friction coefficient, solver iterations; then the optional disturbances (module docstring):
+
+        payload_mass [kg] (0: no payload link), payload_offset [m] (the mass, or with
+        payload_swing the pivot, in the body frame from the axle centre), payload_swing (a free
+        pendulum instead of a rigid mount), payload_arm [m] (pendulum length, > 0 when swinging),
+        actuation_delay [s] (a multiple of physics_dt).
+        """
         self.K, self.r, self.L, self.b = float(K), float(r), float(L), float(b)
         self.a2, self.c2 = float(a2), float(c2)
         self.physics_dt = physics_dt
+        self.payload_mass, self.payload_swing = float(payload_mass), bool(payload_swing)
+        self.payload_offset = tuple(float(c) for c in payload_offset)
+        self.payload_arm = float(payload_arm)
+        if self.payload_mass < 0 or len(self.payload_offset) != 3:
+            raise ValueError("payload_mass must be ≥ 0 and payload_offset a 3-vector")
+        if self.payload_mass > 0 and self.payload_swing and self.payload_arm <= 0:
+            raise ValueError("a swinging payload needs payload_arm > 0")
+        self._delay_steps = round(actuation_delay / physics_dt)
+        off_grid = abs(self._delay_steps * physics_dt - actuation_delay) > 1e-9 * max(1.0, actuation_delay)
+        if self._delay_steps < 0 or off_grid:
+            raise ValueError(f"actuation_delay {actuation_delay} s is not a whole number of physics steps "
+                             f"of {physics_dt} s")
+        self.actuation_delay = self._delay_steps * physics_dt
         self._client = BulletClient(connection_mode=pybullet.DIRECT)
         cl = self._client
         cl.setGravity(0, 0, -gravity)
@@ -89,21 +148,36 @@ class PyBulletSegway(Plant):
         # rigid body allows (ixx + izz ≥ iyy), so the build carries that much extra yaw inertia.
         wheels = "".join(_WHEEL.format(name=n, y=y, m_w=m_w, J_w=J_w, it=J_w / 2, r=r)
                          for n, y in (("left_wheel", L / 2), ("right_wheel", -L / 2)))
+        if self.payload_mass > 0:
+            x0, y0, z0 = self.payload_offset
+            wheels += _PAYLOAD.format(
+                m=self.payload_mass, i=0.4 * self.payload_mass * _PAYLOAD_RADIUS**2, rho=_PAYLOAD_RADIUS,
+                z=-self.payload_arm if self.payload_swing else 0.0,
+                kind="continuous" if self.payload_swing else "fixed", x0=x0, y0=y0, z0=z0)
         urdf_text = _URDF.format(a2=a2, c2=c2, m_b=m_b, A2=A2, B2=B2, C2=C2, body_z=0.45, body_depth=0.25,
                                  body_width=0.8 * L, body_height=0.7, wheels=wheels)
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "segway.urdf"
             path.write_text(urdf_text)
             self._body = cl.loadURDF(str(path), flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
-        self._wheels = (0, 1)  # left, right
-        for link in (-1, *self._wheels):
+        joints = {cl.getJointInfo(self._body, j)[1].decode(): j for j in range(cl.getNumJoints(self._body))}
+        self._wheels = (joints["left_wheel_joint"], joints["right_wheel_joint"])  # left, right
+        # the payload's link index (its joint's child), None without one
+        self._payload = joints["payload_joint"] if self.payload_mass > 0 else None
+        links = (-1, *self._wheels) if self._payload is None else (-1, *self._wheels, self._payload)
+        for link in links:
             cl.changeDynamics(self._body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
                               lateralFriction=friction, rollingFriction=0.0, spinningFriction=0.0,
                               restitution=0.0, maxJointVelocity=1e3)
-        for j in self._wheels:
+        swinging = self.payload_swing and self._payload is not None
+        for j in (*self._wheels, self._payload) if swinging else self._wheels:  # passive joints
             cl.setJointMotorControl2(self._body, j, pybullet.VELOCITY_CONTROL, force=0.0)
         self._com_offset = np.array(cl.getDynamicsInfo(self._body, -1)[3])
         self._theta = 0.0
+        # commands given but not yet applied, one per physics step (oldest first), and active
+        # pushes as [force along f in N, physics steps left]
+        self._pending = deque(np.zeros(2) for _ in range(self._delay_steps))
+        self._pushes: list[list] = []
 
     # --- state ---------------------------------------------------------------------------
     def _raw_state(self) -> np.ndarray:
@@ -143,25 +217,89 @@ class PyBulletSegway(Plant):
         for j, side in zip(self._wheels, (-1.0, 1.0)):
             wheel_speed = (v + side * theta_dot * self.L / 2) / self.r - psi_dot
             cl.resetJointState(self._body, j, 0.0, wheel_speed)
+        if self.payload_swing and self._payload is not None:
+            # hanging straight down in the world, not rotating in the world (q + ψ = 0, q̇ + ψ̇ = 0)
+            cl.resetJointState(self._body, self._payload, -psi, -psi_dot)
         self._theta = theta
+        self._pending = deque(np.zeros(2) for _ in range(self._delay_steps))
+        self._pushes = []
 
     # --- stepping --------------------------------------------------------------------------
     def step(self, u: np.ndarray, period: float) -> np.ndarray:
         u = np.asarray(u, dtype=np.float64).reshape(2)
         cl = self._client
         for _ in range(substeps_for(period, self.physics_dt)):
-            for j, command in zip(self._wheels, u):
+            applied = u
+            if self._delay_steps:
+                self._pending.append(u)
+                applied = self._pending.popleft()
+            for j, command in zip(self._wheels, applied):
                 q_dot = cl.getJointState(self._body, j)[1]
                 torque = self.K * command - self.b * self.r * q_dot
                 cl.setJointMotorControl2(self._body, j, pybullet.TORQUE_CONTROL, force=float(torque))
+            if self._pushes:
+                self._apply_pushes()
             cl.stepSimulation()
         x = self.state()
         self._theta = x[2]
         return x
 
     def body_touches_ground(self) -> bool:
-        """True when the body's collision box is in contact with the plane."""
-        return len(self._client.getContactPoints(self._body, self._plane, linkIndexA=-1)) > 0
+        """True when the body's collision box, or the payload's sphere if there is one, is in
+        contact with the plane (a fall either way; the wheels are not counted)."""
+        cl = self._client
+        if len(cl.getContactPoints(self._body, self._plane, linkIndexA=-1)) > 0:
+            return True
+        return self._payload is not None and len(cl.getContactPoints(self._body, self._plane,
+                                                                     linkIndexA=self._payload)) > 0
+
+    # --- disturbances ----------------------------------------------------------------------
+    def push(self, impulse: float, duration: float = 0.1) -> None:
+        """Push the body at its COM along the forward direction f = ŷ_body × ẑ (normalised,
+        re-evaluated every physics step; negative: backward): a force of impulse/duration [N]
+        during the next round(duration/physics_dt) physics steps, whatever step() calls they
+        fall in, so the impulse delivered is ``impulse`` [N·s]. Pushes add up; reset() cancels them.
+        """
+        if duration <= 0:
+            raise ValueError("push duration must be > 0")
+        n = max(1, round(duration / self.physics_dt))
+        self._pushes.append([float(impulse) / (n * self.physics_dt), n])
+
+    def _apply_pushes(self) -> None:
+        cl = self._client
+        com, quat = cl.getBasePositionAndOrientation(self._body)
+        y_body = np.array(cl.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 1]
+        forward = np.cross(y_body, [0.0, 0.0, 1.0])
+        forward /= np.linalg.norm(forward)
+        force = sum(f for f, _ in self._pushes) * forward
+        cl.applyExternalForce(self._body, -1, force.tolist(), list(com), pybullet.WORLD_FRAME)
+        for push in self._pushes:
+            push[1] -= 1
+        self._pushes = [push for push in self._pushes if push[1] > 0]
+
+    # --- read-outs beyond the state ----------------------------------------------------------
+    def swing_angle(self) -> tuple[float, float]:
+        """The swinging payload's joint angle q [rad] relative to the body (about ŷ_body; 0 = arm
+        along −ẑ_body) and its rate q̇ [rad/s]. The arm's angle from the world vertical is q + ψ;
+        positive moves the mass backward (−f)."""
+        if not (self.payload_swing and self._payload is not None):
+            raise AttributeError("this build has no swinging payload")
+        q, q_dot = self._client.getJointState(self._body, self._payload)[:2]
+        return float(q), float(q_dot)
+
+    def total_mass(self) -> float:
+        """The multibody's mass [kg]: body, wheels and payload, as PyBullet holds it."""
+        cl = self._client
+        return float(sum(cl.getDynamicsInfo(self._body, link)[0] for link in range(-1, cl.getNumJoints(self._body))))
+
+    def linear_momentum(self) -> np.ndarray:
+        """Σ mᵢ·vᵢ over the links' COM velocities [kg·m/s], world frame (3,)."""
+        cl = self._client
+        p = cl.getDynamicsInfo(self._body, -1)[0] * np.asarray(cl.getBaseVelocity(self._body)[0])
+        for link in range(cl.getNumJoints(self._body)):
+            v = cl.getLinkState(self._body, link, computeLinkVelocity=1)[6]
+            p = p + cl.getDynamicsInfo(self._body, link)[0] * np.asarray(v)
+        return p
 
     def close(self) -> None:
         if self._client is not None:

@@ -1,0 +1,14 @@
+# Ninebot segway parameters (shared/reference/segway.md); units SI, K in N*m per command unit.
+m_b: 44.798
+m_w: 2.485
+J_w: 0.055936595310797
+a2: -0.02322718759275
+c2: 0.166845864363019
+A2: 3.604960049044268
+B2: 3.836289730154863
+C2: 1.069672194414735
+K: 1.261650363363571
+r: 0.195
+L: 0.5
+gravity: 9.81
+b: 1.225479467549329

@@ -1,0 +1,2 @@
+name: twin_logs
+description: record logs from the simulated twin

@@ -1,0 +1,77 @@
+# The hardware path: the pipeline fed by robot logs (data/segway_hw/logs/, git-tracked).
+# No real log ships with the project: the logs are recorded from a simulated twin
+# (`python -m pipeline stage=twin_logs system=segway_hw`): the PyBullet segway carrying an
+# unmodelled 2 kg weight off centre, with sensor noise and a 10 ms actuation delay, at 20 Hz.
+# The same twin is the plant the learned controller is then tested on.
+defaults:
+  - /segway@params: ninebot
+  - _self_
+
+name: segway_hw
+model: segway
+plant: pybullet
+physics_dt: 1.0e-3
+twin:
+  payload_mass: 2.0
+  payload_offset: [0.0, 0.20, 0.30]       # m, body frame from the axle: ahead, left (off centre), up
+  payload_swing: false
+  payload_arm: 0.0
+  actuation_delay: 0.01                   # s
+  noise_std: [0.001, 0.001, 0.001, 0.005, 0.002, 0.001, 0.005]   # per state, SI units (encoders + IMU)
+  log_duration_s: 60.0
+  log_goals: [[3.0, 0.0], [3.0, 2.0], [0.0, 2.0], [0.0, 0.0]]   # a loop: forward, left turns
+  exploration_std: [0.3, 0.3]
+  command_latency_s: 0.002
+  outputs:
+    - data/segway_hw/logs/twin.csv
+    - data/segway_hw/logs/twin_bag
+logs:
+  files: [data/segway_hw/logs/twin_bag]   # a ROS 2 bag; the CSV holds the same log
+  time_column: t
+  time_scale: 1.0
+  signals:
+    X: {column: X, topic: /segway/state, field: data, index: 0}
+    Y: {column: Y, topic: /segway/state, field: data, index: 1}
+    theta: {column: theta, topic: /segway/state, field: data, index: 2}
+    v: {column: v, topic: /segway/state, field: data, index: 3}
+    theta_dot: {column: theta_dot, topic: /segway/state, field: data, index: 4}
+    psi: {column: psi, topic: /segway/state, field: data, index: 5}
+    psi_dot: {column: psi_dot, topic: /segway/state, field: data, index: 6}
+    u_left: {column: u_left, topic: /segway/cmd, field: data, index: 0}
+    u_right: {column: u_right, topic: /segway/cmd, field: data, index: 1}
+  command_latency_s: 0.01
+  split_gap_s: 0.2
+  max_gap_s: 2.0
+  plausible:
+    X: [-100.0, 100.0]
+    Y: [-100.0, 100.0]
+    theta: [-1000.0, 1000.0]
+    v: [-5.0, 5.0]
+    theta_dot: [-10.0, 10.0]
+    psi: [-1.2, 1.5]
+    psi_dot: [-20.0, 20.0]
+    u_left: [-6.5, 6.5]
+    u_right: [-6.5, 6.5]
+datasets:
+  move_forward:                # paper Fig. 5: 130 points
+    n: 100000
+    period: 0.05
+    method: logs
+    gp_inputs: [theta, v, theta_dot, psi, psi_dot, u_left, u_right]
+    gp_outputs: [theta, v, theta_dot, psi, psi_dot]
+    cluster: agglomerative
+    n_clusters: 130
+closed_loop:                   # move forward 3 m, stabilise there
+  kind: goals
+  dataset: move_forward
+  x0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.1383244236150, 0.0]
+  target: [0.0, 0.0, 0.0, 0.0, 0.0, 0.1383244236150, 0.0]
+  goals: [[3.0, 0.0]]
+  goal_radius: 0.5
+  goal_lookahead: 0.6          # m: gentler than segway_sim; the nominal MPC fell on the twin at 1.0 with sensor noise
+  fall_pitch_limit: 0.6
+  stop_at_last_goal: false
+  final_radius: 0.3
+  duration_s: 15.0
+  models: [gp, nominal]
+  true_model_substeps: 5
