@@ -371,6 +371,8 @@ stages:
           - logs
           - datasets.move_forward.n
           - datasets.move_forward.period
+          - datasets.robustness.n
+          - datasets.robustness.period
     outs:
       - data/segway_hw/collect
 
@@ -389,6 +391,8 @@ stages:
       - conf/system/segway_hw.yaml:
           - datasets.move_forward.cluster
           - datasets.move_forward.n_clusters
+          - datasets.robustness.cluster
+          - datasets.robustness.n_clusters
     outs:
       - data/segway_hw/cluster
 
@@ -410,6 +414,8 @@ stages:
       - conf/system/segway_hw.yaml:
           - datasets.move_forward.gp_inputs
           - datasets.move_forward.gp_outputs
+          - datasets.robustness.gp_inputs
+          - datasets.robustness.gp_outputs
     outs:
       - data/segway_hw/fit
 
@@ -442,6 +448,35 @@ stages:
       - data/segway_hw/evaluate
       - data/segway_hw/evaluate_timing
 
+  segway_hw_robustness:
+    cmd: python -m pipeline stage=robustness system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/closed_loop.py
+      - pipeline/dynamics.py
+      - pipeline/tasks.py
+      - pipeline/mpc
+      - pipeline/gp
+      - pipeline/systems
+      - pipeline/plants
+      - stages/__init__.py
+      - stages/common.py
+      - stages/evaluate.py
+      - stages/robustness.py
+      - data/segway_hw/fit
+    params:
+      - conf/segway/ninebot.yaml:
+      - conf/system/segway_hw.yaml:
+          - robustness
+          - closed_loop
+          - twin
+      - conf/mpc/segway_sim.yaml:
+      - conf/mpc/segway_hw.yaml:
+    outs:
+      - data/segway_hw/robustness
+
   segway_hw_report:
     cmd: python -m pipeline stage=report system=segway_hw
     deps:
@@ -456,6 +491,8 @@ stages:
       - stages/report.py
       - stages/report_common.py
       - stages/report_segway.py
+      - stages/report_robustness.py
+      - data/segway_hw/robustness
       - data/segway_hw/collect
       - data/segway_hw/cluster
       - data/segway_hw/fit
@@ -470,6 +507,10 @@ stages:
       - reports/segway_hw/fig5b_pitch.png:
           cache: false
       - reports/segway_hw/fig5c_one_step_error.png:
+          cache: false
+      - reports/segway_hw/fig6_7_pushes.png:
+          cache: false
+      - reports/segway_hw/fig7b_impulse_sweep.png:
           cache: false
       - reports/segway_hw/report.md:
           cache: false

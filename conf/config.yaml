@@ -37,6 +37,7 @@ hydra:
         fit       one exact GPyTorch GP per output (restarts, standardised targets, float64)
         derive    GP Jacobians -> discrete (A, B, C) and continuous (A_c, B_c, C_c) models; phase plot
         evaluate  closed loop: LTV-MPC (Algorithm 1) with the GP and with the true model
+        robustness pushes under an unmodelled swinging weight: GP-MPC against the nominal MPC
         report    figures, report.md and metrics.json under reports/<system>/
         all       the stages of stage.chain, in one process (for multirun ablations)
         bench     time the controller step: fast path against the paper's formulation (make bench)

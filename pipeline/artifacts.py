@@ -88,6 +88,8 @@ CLOSED_LOOP = Schema(
      "plan_x": "matrix", "plan_u": "matrix",
      "status": "str"},
 )
+PUSH_SWEEP = Schema("push_sweep", 1, {"impulse": "f64", "model": "str", "pushes": "i64",
+                                      "pushes_survived": "i64", "fell": "bool"})
 STEP_TIMING = Schema("step_timing", 1, {"step": "i64", "linearize_s": "f64", "solve_s": "f64", "step_s": "f64"})
 
 

@@ -40,11 +40,12 @@ class Rollout:
 
 def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: float, steps: int,
                     task=None, input_noise: Callable[[], np.ndarray] | None = None,
-                    stop_when_finished: bool = False) -> Rollout:
+                    stop_when_finished: bool = False, events: Callable[[float, Plant], None] | None = None) -> Rollout:
     """Reset the plant to ``x0`` and apply the controller's first input every ``period`` s.
 
     ``task`` sets the reference each step and detects falls (a fall ends the run);
-    ``input_noise()`` is added to the applied input, clipped to the controller's bounds.
+    ``input_noise()`` is added to the applied input, clipped to the controller's bounds;
+    ``events(t, plant)`` runs before each step (pushes).
     """
     task = task if task is not None else HoldTask(controller.x_ref)
     plant.reset(np.asarray(x0, dtype=np.float64))
@@ -54,7 +55,9 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
             "step")
     rec = {k: [] for k in keys}
     fell = False
-    for _ in range(steps):
+    for k in range(steps):
+        if events is not None:
+            events(k * period, plant)
         ref = task.reference(x)
         if stop_when_finished and task.finished:
             break

@@ -129,6 +129,30 @@ class TwinConfig:
 
 
 @dataclass
+class RobustnessConfig:
+    """Pushes under an unmodelled swinging weight (paper Figs. 6-7), for ``stage=robustness``.
+
+    The GP of ``dataset`` and the nominal model each hold the robot at ``closed_loop.x0``
+    while the test plant (the twin with this payload instead of its own) is pushed
+    perpendicular to the wheel axis at ``push_times`` with ``push_impulse``; then every
+    impulse of ``impulse_sweep`` is tried the same way.
+    """
+
+    dataset: str = MISSING
+    payload_mass: float = 4.0
+    payload_offset: list[float] = field(default_factory=lambda: [0.0, 0.2, 0.5])
+    payload_swing: bool = True
+    payload_arm: float = 0.3
+    push_times: list[float] = field(default_factory=lambda: [2.0, 5.0, 8.0, 11.0, 14.0])
+    push_impulse: float = 20.0  # N*s
+    push_duration: float = 0.1  # s
+    duration_s: float = 17.0
+    recovery_window_s: float = 1.0  # input asymmetry is measured this long after each push
+    impulse_sweep: list[float] = field(default_factory=list)
+    models: list[str] = field(default_factory=lambda: ["gp", "nominal"])
+
+
+@dataclass
 class SystemConfig:
     name: str = MISSING
     model: str = MISSING  # analytic model class (pipeline.systems.SYSTEMS)
@@ -140,6 +164,7 @@ class SystemConfig:
     closed_loop: Optional[ClosedLoopConfig] = None
     logs: Optional[LogsConfig] = None
     twin: Optional[TwinConfig] = None
+    robustness: Optional[RobustnessConfig] = None
 
 
 @dataclass

@@ -66,3 +66,23 @@ class GoalSequence:
                 return True
         touches = getattr(plant, "body_touches_ground", None)
         return bool(touches()) if touches is not None else False
+
+
+class PushSchedule:
+    """Pushes at given times: before the control step at t ≥ t_push, ``plant.push(impulse, duration)``."""
+
+    def __init__(self, times, impulse: float, duration: float):
+        self.times, self.impulse, self.duration = sorted(float(t) for t in times), float(impulse), float(duration)
+        self.applied: list[float] = []
+
+    def __call__(self, t: float, plant) -> None:
+        while len(self.applied) < len(self.times) and t + 1e-9 >= self.times[len(self.applied)]:
+            plant.push(self.impulse, self.duration)
+            self.applied.append(t)
+
+    def survived(self, fell: bool, end_time: float) -> int:
+        """Pushes after which the run went on, without a fall, to the next push or the end."""
+        if not fell:
+            return len(self.applied)
+        return sum(1 for k, _ in enumerate(self.applied)
+                   if (self.times[k + 1] if k + 1 < len(self.times) else float("inf")) <= end_time)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-STAGES = ("collect", "twin_logs", "ingest", "cluster", "fit", "derive", "evaluate", "report", "bench")
+STAGES = ("collect", "twin_logs", "ingest", "cluster", "fit", "derive", "evaluate", "robustness", "report", "bench")
 
 
 def run_stage(name: str, cfg) -> None:

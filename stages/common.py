@@ -68,8 +68,8 @@ def system_model(cfg: DictConfig) -> ControlSystem:
     return make_system(cfg.system.model, plain(cfg.system.params))
 
 
-def make_plant(cfg: DictConfig) -> Plant:
-    """The simulator named by ``system.plant``."""
+def make_plant(cfg: DictConfig, payload: dict | None = None) -> Plant:
+    """The simulator named by ``system.plant`` (``payload`` replaces the twin's payload keys)."""
     kind, params = cfg.system.plant, plain(cfg.system.params)
     if kind == "analytic":
         return AnalyticPlant(system_model(cfg), cfg.system.physics_dt)
@@ -83,9 +83,10 @@ def make_plant(cfg: DictConfig) -> Plant:
         twin = cfg.system.twin
         if twin is None:
             return PyBulletSegway(physics_dt=cfg.system.physics_dt, **params)
-        plant = PyBulletSegway(physics_dt=cfg.system.physics_dt, **params, payload_mass=twin.payload_mass,
-                               payload_offset=tuple(twin.payload_offset), payload_swing=twin.payload_swing,
-                               payload_arm=twin.payload_arm, actuation_delay=twin.actuation_delay)
+        load = {"payload_mass": twin.payload_mass, "payload_offset": tuple(twin.payload_offset),
+                "payload_swing": twin.payload_swing, "payload_arm": twin.payload_arm, **(payload or {})}
+        plant = PyBulletSegway(physics_dt=cfg.system.physics_dt, **params, **load,
+                               actuation_delay=twin.actuation_delay)
         if twin.noise_std:
             from pipeline.plants.twin import NoisySensor
             from pipeline.sampling import dataset_rng

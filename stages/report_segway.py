@@ -100,9 +100,17 @@ def build(cfg) -> None:
         metrics["min_points_all_goals"] = min(ok) if ok else None
         if len(rows) > 1:
             figs.points_figure(out / f"fig{fig}d_points.png", rows, len(goals), dpi)
-    write_outputs(cfg, metrics, render_markdown(cfg, metrics, system.psi_eq), runs)
-    print(f"report: {out}/ " + ", ".join(f"{n}: {metrics[n]['goals_reached']}/{len(goals)} goals"
-                                         f"{' (fell)' if metrics[n]['fell'] else ''}" for n in models))
+    markdown = render_markdown(cfg, metrics, system.psi_eq)
+    if cfg.system.logs is not None:  # the hardware report's keys: move_forward.*, robustness.*
+        metrics["move_forward"] = {"success": metrics["gp"]["success"],
+                                   **{name: metrics.pop(name) for name in models}}
+    if cfg.system.robustness is not None:
+        from stages import report_robustness
+
+        metrics["robustness"], lines = report_robustness.section(cfg, out, dpi)
+        markdown += "\n" + "\n".join(lines) + "\n"
+    write_outputs(cfg, metrics, markdown, runs)
+    print(f"report: {out}/")
 
 
 def render_markdown(cfg, m: dict, psi_eq: float) -> str:

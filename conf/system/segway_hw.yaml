@@ -61,6 +61,27 @@ datasets:
     gp_outputs: [theta, v, theta_dot, psi, psi_dot]
     cluster: agglomerative
     n_clusters: 130
+  robustness:                  # paper Figs. 6-7: 100 points from the same logs (2 kg fixed weight)
+    n: 100000
+    period: 0.05
+    method: logs
+    gp_inputs: [theta, v, theta_dot, psi, psi_dot, u_left, u_right]
+    gp_outputs: [theta, v, theta_dot, psi, psi_dot]
+    cluster: agglomerative
+    n_clusters: 100
+robustness:                    # test: a 4 kg weight off centre, free to swing; five pushes
+  dataset: robustness
+  payload_mass: 4.0
+  payload_offset: [0.0, 0.2, 0.5]          # pivot, body frame from the axle (m): left of centre, high
+  payload_swing: true
+  payload_arm: 0.3
+  push_times: [2.0, 5.0, 8.0, 11.0, 14.0]  # s
+  push_impulse: 30.0                       # N*s, perpendicular to the wheel axis (forward)
+  push_duration: 0.1
+  duration_s: 17.0
+  recovery_window_s: 1.0
+  impulse_sweep: [10.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0, 60.0]
+  models: [gp, nominal]
 closed_loop:                   # move forward 3 m, stabilise there
   kind: goals
   dataset: move_forward

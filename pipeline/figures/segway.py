@@ -61,3 +61,39 @@ def points_figure(path: Path, rows: list[dict], goals_total: int, dpi: int) -> N
     ax.set(xlabel="training points K (clusters of the 1000 transitions)", ylabel="goals reached",
            title="GP-MPC against training-set size (x: fell)")
     _save(fig, path, dpi)
+
+
+def push_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: float, torque_constant: float,
+                push_times: list[float], dpi: int) -> None:
+    """Figs. 6-7: wheel torques T_l, T_r, pitch and one-step error of each controller under pushes."""
+    fig, axes = plt.subplots(3, len(runs), figsize=(5.5 * len(runs), 7), sharex=True, squeeze=False)
+    for col, (name, run) in enumerate(runs.items()):
+        t = run["t"]
+        ax = axes[0, col]
+        ax.step(t, torque_constant * run["u"][:, 0], where="post", label="T_l")
+        ax.step(t, torque_constant * run["u"][:, 1], where="post", label="T_r")
+        fell = " (fell)" if run["meta"]["fell"] else ""
+        ax.set(title=f"{name}: {run['meta']['pushes_survived']}/{len(push_times)} pushes survived{fell}",
+               ylabel="wheel torque [N·m]")
+        ax.legend(fontsize=8)
+        axes[1, col].plot(t + run["period"], run["x_next"][:, psi_index])
+        axes[1, col].axhline(psi_eq, color="k", lw=0.6, ls="--")
+        axes[1, col].set(ylabel="ψ [rad]")
+        axes[2, col].semilogy(t, np.maximum(run["one_step_error"], 1e-12))
+        axes[2, col].set(ylabel="one-step error", xlabel="t [s]")
+        for row in axes[:, col]:
+            for tp in push_times:
+                row.axvline(tp, color="r", lw=0.6, alpha=0.5)
+    _save(fig, path, dpi)
+
+
+def sweep_figure(path: Path, rows: list[dict], dpi: int) -> None:
+    """Fraction of the pushes each controller survives against the push impulse."""
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    for model in sorted({r["model"] for r in rows}):
+        mine = sorted((r for r in rows if r["model"] == model), key=lambda r: r["impulse"])
+        ax.plot([r["impulse"] for r in mine], [r["pushes_survived"] / r["pushes"] for r in mine], "o-", label=model)
+    ax.set(xlabel="push impulse [N·s]", ylabel="fraction of pushes survived", ylim=(-0.05, 1.05),
+           title="Pushes under a swinging 4 kg weight")
+    ax.legend()
+    _save(fig, path, dpi)

@@ -3,7 +3,8 @@
 Per output o the model is ỹ_o ~ GP(0, σ² Periodic_P · RBF_R) + N(0, σ_n²) on standardised
 targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, period fixed.
 Each restart draws initial lengthscales log-uniformly around the data's spread and runs
-L-BFGS on the negative exact marginal log likelihood (per data point).
+L-BFGS on the negative exact marginal log likelihood (per data point); a restart whose line
+search steps into NaN keeps its best finite iterate.
 """
 
 from __future__ import annotations
@@ -77,21 +78,28 @@ def _fit_one(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings
         mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
         model.train(); likelihood.train()
 
+        best_seen = {"loss": math.inf, "params": None}
+
         def closure():
             optimizer.zero_grad()
             loss = -mll(model(x), y)
             loss.backward()
+            value = float(loss)
+            if math.isfinite(value) and value < best_seen["loss"]:  # the best iterate so far
+                best_seen.update(loss=value, params=[p.detach().clone() for p in params])
             return loss
 
         try:
             with gpytorch.settings.cholesky_jitter(float_value=1e-6, double_value=1e-10):
                 optimizer.step(closure)
-                with torch.no_grad():
-                    loss = float(-mll(model(x), y))
         except (RuntimeError, ValueError, gpytorch.utils.errors.NotPSDError):
-            continue  # a restart whose line search diverged (NaN parameters) is dropped
-        if not math.isfinite(loss):
-            continue
+            pass  # the line search stepped into NaN parameters: fall back to the best iterate
+        if best_seen["params"] is None:
+            continue  # not one finite evaluation: the restart is dropped
+        with torch.no_grad():
+            for p, value in zip(params, best_seen["params"]):
+                p.copy_(value)
+        loss = best_seen["loss"]
         if best is None or loss < best[1]:
             best = (_read_hypers(model, likelihood), loss)
     if best is None:

@@ -1,0 +1,68 @@
+"""The robustness part of the hardware report: Figs. 6-7, the impulse sweep, its metrics and text."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline import artifacts
+from pipeline.figures import segway as figs
+from stages import common
+from stages.report_common import fmt
+
+
+def _load(cfg, name: str) -> dict:
+    art = artifacts.read_artifact(common.stage_dir(cfg, "robustness") / f"{name}.parquet", artifacts.CLOSED_LOOP)
+    run = {c: artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next")}
+    run.update(t=art.frame["t"].to_numpy(), one_step_error=art.frame["one_step_error"].to_numpy(),
+               period=art.meta["period"], meta=art.meta)
+    return run
+
+
+def first_failure(rows: list[dict], model: str) -> float | None:
+    """The smallest swept impulse at which ``model`` did not survive every push."""
+    failed = [r["impulse"] for r in rows if r["model"] == model and r["pushes_survived"] < r["pushes"]]
+    return min(failed) if failed else None
+
+
+def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
+    rb = cfg.system.robustness
+    system = common.system_model(cfg)
+    models = [str(m).lower() for m in rb.models]
+    runs = {name: _load(cfg, name) for name in models}
+    K = float(cfg.system.params.K)
+    figs.push_figure(out / "fig6_7_pushes.png", runs, list(system.state_names).index("psi"), system.psi_eq, K,
+                     list(rb.push_times), dpi)
+    sweep = artifacts.read_artifact(common.stage_dir(cfg, "robustness") / "sweep.parquet", artifacts.PUSH_SWEEP)
+    rows = sweep.frame.to_dicts()
+    if rows:
+        figs.sweep_figure(out / "fig7b_impulse_sweep.png", rows, dpi)
+    metrics = {name: {"pushes_survived": r["meta"]["pushes_survived"], "pushes": r["meta"]["pushes"],
+                      "fell": r["meta"]["fell"], "mean_one_step_error": float(np.mean(r["one_step_error"]))}
+               for name, r in runs.items()}
+    metrics.update(impulse_Ns=rb.push_impulse,
+                   input_asymmetry={name: r["meta"]["input_asymmetry_Nm"] for name, r in runs.items()},
+                   sweep=rows, first_failing_impulse={m: first_failure(rows, m) for m in models})
+    lines = ["## Robustness (Figs. 6-7)", "",
+             f"Data: {cfg.system.datasets[rb.dataset].n_clusters} points clustered from the same logs (2 kg fixed "
+             f"weight). Test: a {rb.payload_mass} kg weight on a {rb.payload_arm} m arm, free to swing about the wheel "
+             f"axis, pivot at {list(rb.payload_offset)} m in the body frame; pushes of {rb.push_impulse} N·s "
+             f"over {rb.push_duration} s perpendicular to the wheel axis at t = {list(rb.push_times)} s while "
+             "each controller holds the start position.", "",
+             "| controller | pushes survived | fell | mean \\|T_l − T_r\\| after pushes [N·m] | mean one-step error |",
+             "|---|---|---|---|---|"]
+    for name in models:
+        r = metrics[name]
+        lines.append(f"| {name} | {r['pushes_survived']}/{r['pushes']} | {r['fell']} | "
+                     f"{fmt(metrics['input_asymmetry'][name])} | {fmt(r['mean_one_step_error'])} |")
+    lines += ["", "![pushes](fig6_7_pushes.png)", ""]
+    if rows:
+        lines += ["Impulse sweep: fraction of the pushes survived.", "",
+                  "| impulse [N·s] | " + " | ".join(models) + " |", "|---|" + "---|" * len(models)]
+        for impulse in sorted({r["impulse"] for r in rows}):
+            cells = [next((f"{r['pushes_survived']}/{r['pushes']}" for r in rows
+                           if r["impulse"] == impulse and r["model"] == m), "—") for m in models]
+            lines.append(f"| {impulse:g} | " + " | ".join(cells) + " |")
+        lines += ["", "First impulse at which a controller loses a push: "
+                  + ", ".join(f"{m}: {fmt(metrics['first_failing_impulse'][m])} N·s" for m in models) + ".", "",
+                  "![sweep](fig7b_impulse_sweep.png)", ""]
+    return metrics, lines
