@@ -45,7 +45,7 @@ def run(cfg) -> None:
         x = np.concatenate([p[0] for p in parts])[: ds.n]
         u = np.concatenate([p[1] for p in parts])[: ds.n]
         x_next = np.concatenate([p[2] for p in parts])[: ds.n]
-        segments = sum(int(p[3].max()) + 1 if len(p[3]) else 0 for p in parts)
+        segments = sum(len(np.unique(p[3])) for p in parts)
         frame = artifacts.transitions_frame(x, u, x_next, np.arange(len(x)))
         meta = {"system": cfg.system.name, "dataset": name, "period": ds.period, "method": "logs",
                 "state_names": list(system.state_names), "input_names": list(system.input_names),

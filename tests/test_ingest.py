@@ -418,13 +418,9 @@ def cli_runs(request, tmp_path_factory):
 
 
 # --- 1. bad inputs through the CLI ------------------------------------------------------------
-TRUNCATED_CSV_BUG = ("BUG pipeline/logs/readers.py:71 _read_table: pl.read_csv pads a short (truncated or "
-                     "ragged) row with nulls, which the reader takes for 'no sample': a CSV cut mid-row "
-                     "ingests with exit 0")
 
 
-@pytest.mark.parametrize("cli_case", [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=TRUNCATED_CSV_BUG))
-                                      if c == "truncated_csv" else c for c in BAD_CASES])
+@pytest.mark.parametrize("cli_case", BAD_CASES)
 def test_bad_log_is_refused_with_one_error_line_and_no_artifact(cli_runs, cli_case):
     ran = cli_runs[cli_case]
     proc = ran.proc()
@@ -447,33 +443,27 @@ def test_bad_log_is_refused_with_one_error_line_and_no_artifact(cli_runs, cli_ca
 # --- bad inputs in process: the same reader, cases the CLI list leaves out --------------------
 @pytest.mark.parametrize("name", ["log.csv", "log.parquet", "bag"])
 def test_the_logs_the_bad_cases_break_ingest_when_whole(tmp_path, name):
-    """The control: unedited, the bad cases' logs give all n - 1 transitions."""
+    """The control: unedited, the bad cases' logs give all n transitions."""
     log = simulated_log()
     p = good_csv(tmp_path / name) if name == "log.csv" else write_log(tmp_path / name, log)
     x, u, x_next, segment, t0 = ingest(p)
-    assert len(x) == log.n - 1 and t0 == pytest.approx(0.002, abs=1e-12)
-    np.testing.assert_array_equal(u, log.cmds[:-1])
+    assert len(x) == log.n and t0 == 0.0  # commands 2 ms late, within command_latency_s
+    np.testing.assert_array_equal(u, log.cmds)
     np.testing.assert_array_equal(segment, 0)
     if name == "log.csv":  # the extension is matched case-blind
-        assert len(ingest(p.rename(tmp_path / "log.CSV"))[0]) == log.n - 1
+        assert len(ingest(p.rename(tmp_path / "log.CSV"))[0]) == log.n
 
 
 @pytest.mark.parametrize("text", [
-    pytest.param("nan", marks=pytest.mark.xfail(strict=True, reason=(
-        "BUG pipeline/logs/readers.py:87-89 _numeric_column: polars infers the column as String, yet "
-        "cast(strict=False) turns 'nan' into NaN (not null), so no bad cell is found and the message "
-        "names row 0 and its valid value '0.138…'"))),
-    pytest.param("Inf", marks=pytest.mark.xfail(strict=True, reason="BUG readers.py:87-89, as for 'nan'")),
-    "NaN", "-inf", "x1"])
+    "nan", "Inf", "NaN", "-inf", "x1"])
 def test_a_bad_cell_is_reported_at_its_own_row(tmp_path, text):
     p = good_csv(tmp_path / "log.csv")
     _set_cell(p, 8, "psi", text)
     with pytest.raises(LogError) as err:
         ingest(p)
-    assert f"psi row 8:" in str(err.value) and text.lower() in str(err.value).lower(), str(err.value)
+    assert "psi row 8:" in str(err.value) and text.lower() in str(err.value).lower(), str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason=TRUNCATED_CSV_BUG)
 def test_a_short_row_in_the_middle_is_refused(tmp_path):
     p = good_csv(tmp_path / "log.csv")
     lines = _lines(p)
@@ -483,10 +473,6 @@ def test_a_short_row_in_the_middle_is_refused(tmp_path):
         ingest(p)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG pipeline/logs/readers.py:86-90: an all-empty CSV column is inferred as String, so the reader "
-    "says \"psi row 0: expected a number, found None (column dtype String)\" instead of reaching its "
-    "own \"psi: no samples\" (line 108), which a Parquet file with the same column does get"))
 def test_a_signal_without_samples_says_so(tmp_path):
     p = good_csv(tmp_path / "log.csv")
     pl.read_csv(p).with_columns(pl.lit(None, dtype=pl.Float64).alias("psi")).write_csv(p)
@@ -501,9 +487,6 @@ def test_a_parquet_signal_without_samples_says_so(tmp_path):
         ingest(p)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (cosmetic) pipeline/logs/signals.py:43,46-47,52: numbers formatted with !r print as "
-    "'np.float64(0.5)' under numpy 2"))
 def test_error_messages_print_plain_numbers(tmp_path):
     p = good_csv(tmp_path / "log.csv")
     _set_cell(p, 10, "psi", "1.6")
@@ -549,8 +532,8 @@ def _assert_same_transitions(x, u, x_next, log: Log, count: int, atol=1e-12):
 @pytest.mark.parametrize("name", FORMATS)
 def test_round_trip_gives_back_the_simulated_transitions(tmp_path, name, heading):
     """Commands stamped with their states: states at the exact grid times come back to 1e-12, the
-    commands held exactly, θ continuous though the log wraps it. The last command (u_{n-1}) has no
-    later stamp to hold it to, so n - 1 of the n transitions come back."""
+    commands held exactly, θ continuous though the log wraps it; n + 1 states and n commands
+    give all n transitions (a command holds for one period past its stamp)."""
     wrap = heading == "wraps"
     log = simulated_log(*HEADINGS[heading], cmd_offset=0.0)
     if wrap:  # the log really does jump by 2π
@@ -561,9 +544,9 @@ def test_round_trip_gives_back_the_simulated_transitions(tmp_path, name, heading
     p = write_log(tmp_path / name, log, wrap=wrap)
     x, u, x_next, segment, t0 = ingest(p)
     assert t0 == 0.0
-    assert len(x) == log.n - 1
+    assert len(x) == log.n
     np.testing.assert_array_equal(segment, 0)
-    _assert_same_transitions(x, u, x_next, log, log.n - 1)
+    _assert_same_transitions(x, u, x_next, log, log.n)
     assert np.abs(x_next[:, TH] - x[:, TH]).max() < 0.1  # no 2π jump
     np.testing.assert_array_equal(x_next[:-1], x[1:])
 
@@ -574,22 +557,17 @@ def test_commands_stamped_after_their_states_are_held(tmp_path, name):
     with its own interval."""
     log = simulated_log(cmd_offset=0.002)
     x, u, x_next, segment, t0 = ingest(write_log(tmp_path / name, log))
-    assert len(x) == log.n - 1
-    np.testing.assert_array_equal(u, log.cmds[: log.n - 1])
+    assert len(x) == log.n
+    np.testing.assert_array_equal(u, log.cmds)
     np.testing.assert_array_equal(segment, 0)
-    np.testing.assert_allclose(x, log.states[: log.n - 1], rtol=0, atol=0.02)  # close; exact: below
+    np.testing.assert_allclose(x, log.states[:-1], rtol=0, atol=0.02)  # close; exact: below
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG pipeline/logs/resample.py:40: the grid starts at max(first sample) over every signal, inputs "
-    "included, without the command_latency allowance: commands stamped 2 ms after their states shift the "
-    "grid to t_k + 2 ms, so every logged state comes back interpolated 4 % towards the next one (twin log: "
-    "up to 0.022 rad/s on theta_dot, 0.012 on psi_dot) instead of exactly"))
 def test_states_at_the_grid_times_come_back_exactly_when_commands_are_stamped_after_them(tmp_path):
     log = simulated_log(cmd_offset=0.002)
     x, u, x_next, segment, t0 = ingest(write_log(tmp_path / "log.csv", log))
     assert t0 == 0.0
-    _assert_same_transitions(x, u, x_next, log, log.n - 1)
+    _assert_same_transitions(x, u, x_next, log, log.n)
 
 
 @pytest.mark.parametrize("cli_case", ["roundtrip_bag"])
@@ -598,13 +576,13 @@ def test_ingest_stage_round_trips_a_bag(cli_runs, cli_case):
     proc = ran.proc()
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
-    assert f"{DATASET}: 99 transitions of 0.05 s in 1 segment(s)" in proc.stdout
+    assert f"{DATASET}: 100 transitions of 0.05 s in 1 segment(s)" in proc.stdout
     art = artifacts.read_artifact(ran.collected, artifacts.TRANSITIONS)
     log = simulated_log(*HEADINGS["wraps"], cmd_offset=0.0)
     x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
-    _assert_same_transitions(x, u, x_next, log, log.n - 1)
+    _assert_same_transitions(x, u, x_next, log, log.n)
     assert np.abs(x_next[:, TH] - x[:, TH]).max() < 0.1
-    np.testing.assert_array_equal(art.frame["source_row"].to_numpy(), np.arange(log.n - 1))
+    np.testing.assert_array_equal(art.frame["source_row"].to_numpy(), np.arange(log.n))
     assert art.meta["segments"] == 1 and art.meta["method"] == "logs" and art.meta["period"] == T
     assert art.meta["state_names"] == list(STATES) and art.meta["input_names"] == list(INPUTS)
     assert art.meta["angle_states"] == ["theta"]
@@ -629,6 +607,15 @@ T_CMD = 0.05 * np.arange(101)  # 20 Hz, 0 .. 5 s
 CMD = {"u_left": 0.01 * np.arange(101) - 0.5, "u_right": 0.5 - 0.02 * np.arange(101)}
 T0 = 0.013  # the body signals start last: the grid t_k = 0.013 + kT falls between c_k and c_{k+1}
 GAP = (2.0, 2.5)
+
+
+def _n_intervals(sig: dict, latency: float) -> int:
+    """Grid intervals [t_k, t_{k+1}] (t_k = T0 + kT) with a state sample at or after t_{k+1} in every
+    state signal and a command in force at t_k: the last one holds one period past its stamp."""
+    last_state = min(sig[n][0][-1] for n in STATES)
+    k = np.arange(1000)
+    ok = (T0 + (k + 1) * T <= last_state + 1e-12) & (T0 + k * T + latency < T_CMD[-1] + T)
+    return int(ok.sum())
 
 
 def irregular_signals(rng, gap_in: str | None = None) -> dict:
@@ -663,7 +650,7 @@ def test_irregular_rates_interpolate_states_and_hold_commands(tmp_path, latency,
     x, u, x_next, segment, t0 = ingest(p, latency=latency)
     assert t0 == T0
     grid = T0 + T * np.arange(len(x) + 1)
-    assert len(x) == 99 and grid[-1] <= T_CMD[-1] < grid[-1] + T  # up to the last command
+    assert len(x) == _n_intervals(sig, latency)
     np.testing.assert_array_equal(segment, 0)
     xs = np.vstack([x, x_next[-1:]])
     np.testing.assert_array_equal(x_next[:-1], x[1:])
@@ -679,9 +666,10 @@ def test_irregular_rates_interpolate_states_and_hold_commands(tmp_path, latency,
         assert err.max() > 0.1 * bound.max()  # really interpolated, not sampled at the grid
         np.testing.assert_allclose(xs[:, STATES.index(name)], np.interp(grid, t_imu, f(t_imu)), rtol=0, atol=1e-15)
     k = np.arange(len(x))
-    assert np.all((T_CMD[k] < grid[:-1]) & (grid[:-1] < T_CMD[k + 1]))  # each t_k between two commands
-    for j, name in enumerate(INPUTS):
-        np.testing.assert_array_equal(u[:, j], CMD[name][k + shift])
+    inner = k + 1 < len(T_CMD)
+    assert np.all((T_CMD[k[inner]] < grid[:-1][inner]) & (grid[:-1][inner] < T_CMD[k[inner] + 1]))
+    for j, name in enumerate(INPUTS):  # past the last command, it is held
+        np.testing.assert_array_equal(u[:, j], CMD[name][np.minimum(k + shift, len(T_CMD) - 1)])
 
 
 @pytest.mark.parametrize("gap_in", ["body", "imu", "cmd"])
@@ -696,7 +684,8 @@ def test_a_gap_between_split_gap_and_max_gap_splits_the_log(tmp_path, gap_in):
     t_k = x[:, 0] / 0.2  # X = 0.2 t: each transition's grid time
     np.testing.assert_allclose(x_next[:, 0] / 0.2 - t_k, T, rtol=0, atol=1e-9)
     assert np.all((t_k + T <= a + 1e-9) | (t_k >= b - 1e-9))  # no transition spans the gap
-    grid = t0 + T * np.arange(100)
+    full = dict(irregular_signals(np.random.default_rng(2)))  # the same log without the gap
+    grid = t0 + T * np.arange(_n_intervals(full, c.latency) + 1)
     expected = (grid[1:] <= a) | (grid[:-1] >= b)  # every interval that does not
     np.testing.assert_allclose(t_k, grid[:-1][expected], rtol=0, atol=1e-9)
     before = t_k < a
@@ -708,19 +697,14 @@ def test_a_gap_between_split_gap_and_max_gap_splits_the_log(tmp_path, gap_in):
     np.testing.assert_array_equal(u[:, 0], CMD["u_left"][np.searchsorted(T_CMD, t_k + c.latency + 1e-12) - 1])
 
 
-SEGMENT_BUG = ("BUG pipeline/logs/resample.py:51: segment = concatenate([[0], cumsum(broken)])[keep] numbers a "
-               "segment by the count of dropped intervals before it (0, 11 for one 0.5 s gap), not 0, 1; "
-               "stages/ingest.py:48 counts segments as max + 1, so its meta and message say 12 segments")
 
 
-@pytest.mark.xfail(strict=True, reason=SEGMENT_BUG)
 def test_segments_are_numbered_consecutively(tmp_path):
     x, u, x_next, segment, t0 = ingest(write_table(tmp_path / "log.csv",
                                                    irregular_signals(np.random.default_rng(2), gap_in="body")))
     assert set(segment) == {0, 1}
 
 
-@pytest.mark.xfail(strict=True, reason=SEGMENT_BUG)
 def test_ingest_stage_counts_the_segments(tmp_path, capsys):
     log = write_table(tmp_path / "log.csv", irregular_signals(np.random.default_rng(3), gap_in="body"))
     art = run_ingest_stage(log, tmp_path)
@@ -761,7 +745,7 @@ def test_twin_csv_and_bag_ingest_to_the_same_transitions(twin_ingested):
     root, out, before, after = twin_ingested
     csv, bag = out["twin.csv"], out["twin_bag"]
     for art in (csv, bag):
-        assert art.frame.height == 1199  # 60 s at 20 Hz: 1201 states, 1200 commands
+        assert art.frame.height == 1200  # 60 s at 20 Hz: 1201 states, 1200 commands
         assert art.meta["segments"] == 1 and art.meta["period"] == T
     for col in ("x", "u", "x_next"):
         np.testing.assert_allclose(artifacts.to_numpy(csv.frame, col), artifacts.to_numpy(bag.frame, col),

@@ -7,16 +7,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.artifacts import write_atomic
+from pipeline.figures.common import one_step_error_figure, save as _save  # noqa: F401 (re-export)
 from pipeline.systems.base import wrap_angle
-
-_META = {"Software": None}  # no version stamp: identical data give identical PNG bytes
-
-
-def _save(fig, path: Path, dpi: int) -> None:
-    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png", metadata=_META))
-    plt.close(fig)
-
 
 def dataset_figure(path: Path, phase_x: np.ndarray, swing_x: np.ndarray, swing_u: np.ndarray, dpi: int) -> None:
     """Fig. 2a: the training states (phase set, unactuated; swing-up set coloured by u)."""
@@ -76,16 +68,6 @@ def swingup_figure(path: Path, runs: dict[str, dict], dpi: int) -> None:
     axes[2].set(ylabel="u [N·m]", xlabel="t [s]")
     axes[0].legend(title="MPC model")
     axes[0].set_title("Swing-up from (−π, 0), |u| ≤ 0.6")
-    _save(fig, path, dpi)
-
-
-def one_step_error_figure(path: Path, runs: dict[str, dict], dpi: int) -> None:
-    """Fig. 3b: ‖x̂_{t+1|t} − x_{t+1}‖₂ over time for each model."""
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    for name, run in runs.items():
-        ax.semilogy(run["t"], np.maximum(run["one_step_error"], 1e-12), label=name)
-    ax.set(xlabel="t [s]", ylabel="one-step prediction error", title="First predicted state vs realised")
-    ax.legend(title="MPC model")
     _save(fig, path, dpi)
 
 

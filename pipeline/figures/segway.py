@@ -7,7 +7,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.figures.pendulum import _save
+from pipeline.figures.common import one_step_error_figure, save as _save  # noqa: F401 (re-export)
 
 
 def path_figure(path: Path, runs: dict[str, dict], goals: np.ndarray, radius: float, dpi: int) -> None:
@@ -35,16 +35,6 @@ def pitch_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: floa
         ax.plot(run["t"] + run["period"], run["x_next"][:, psi_index], label=name)
     ax.axhline(psi_eq, color="k", lw=0.6, ls="--", label="ψ_eq")
     ax.set(xlabel="t [s]", ylabel="ψ [rad]", title="Body pitch")
-    ax.legend(fontsize=8)
-    _save(fig, path, dpi)
-
-
-def one_step_error_figure(path: Path, runs: dict[str, dict], dpi: int) -> None:
-    """‖x̂_{t+1|t} − x_{t+1}‖₂ over time for each controller's model."""
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    for name, run in runs.items():
-        ax.semilogy(run["t"], np.maximum(run["one_step_error"], 1e-12), label=name)
-    ax.set(xlabel="t [s]", ylabel="one-step prediction error", title="First predicted state vs realised")
     ax.legend(fontsize=8)
     _save(fig, path, dpi)
 

@@ -65,7 +65,22 @@ def read_signals(path: str | Path, mapping: Mapping[str, SignalSource], *, time_
 
 
 # --- tables ----------------------------------------------------------------------------------
+def _check_csv_rows(path: Path) -> None:
+    """Every line has the header's number of fields (polars pads a short, truncated row)."""
+    with open(path, "rb") as stream:
+        lines = stream.read().decode("utf-8", errors="replace").splitlines()
+    if not lines:
+        return
+    width = lines[0].count(",")
+    for k, line in enumerate(lines[1:]):
+        if line.strip() and line.count(",") != width:
+            raise LogError(f"{path}: row {k}: {line.count(',') + 1} fields, the header has {width + 1} "
+                           "(truncated or malformed line)")
+
+
 def _read_table(path: Path, fmt: str) -> pl.DataFrame:
+    if fmt == "csv":
+        _check_csv_rows(path)
     try:
         if fmt == "csv":
             frame = pl.read_csv(path, infer_schema_length=None)
@@ -83,11 +98,17 @@ def _numeric_column(path: Path, frame: pl.DataFrame, column: str) -> np.ndarray:
     if column not in frame.columns:
         raise LogError(f"{path}: missing column '{column}' (has: {', '.join(frame.columns)})")
     series = frame[column]
+    if series.null_count() == len(series):
+        return np.full(len(series), np.nan)  # an empty column: no samples (reported by the caller)
     if not series.dtype.is_numeric():
-        bad = series.cast(pl.Float64, strict=False).is_null() & series.is_not_null()
-        row = int(np.flatnonzero(bad.to_numpy())[0]) if bad.any() else 0
-        raise LogError(f"{path}: {column} row {row}: expected a number, found {series[row]!r} "
-                       f"(column dtype {series.dtype})")
+        # Text: either numbers spelled as polars does not parse them ("nan", "Inf"), which the
+        # finiteness check then reports at their row, or a cell that is not a number at all.
+        as_float = series.cast(pl.Float64, strict=False)
+        bad = (as_float.is_null() & series.is_not_null()).to_numpy()
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise LogError(f"{path}: {column} row {row}: expected a number, found {series[row]!r}")
+        series = as_float
     return series.cast(pl.Float64).to_numpy()  # nulls become NaN
 
 

@@ -37,18 +37,27 @@ def resample_transitions(signals: Mapping[str, Signal], state_names: Sequence[st
             k = int(np.argmax(dt))
             raise LogError(f"{source}: {name}: gap of {dt[k]:.3f} s after t = {t[k]:.3f} s exceeds "
                            f"max_gap_s = {max_gap}")
-    t0 = max(signals[n].t[0] for n in names)
-    t1 = min(signals[n].t[-1] for n in names)
+    # The grid starts when every state has a sample and every input a command for t_0; it ends
+    # at the last instant every state has reached. A command holds for one period past its stamp.
+    t0 = max([signals[n].t[0] for n in state_names] + [signals[n].t[0] - command_latency for n in input_names])
+    t1 = min(signals[n].t[-1] for n in state_names)
     if t1 - t0 < period:
         raise LogError(f"{source}: the signals overlap for {max(t1 - t0, 0.0):.3f} s, less than one period")
     grid = t0 + period * np.arange(int(np.floor((t1 - t0) / period + 1e-9)) + 1)
     x = np.column_stack([_interpolate(signals[n], grid, n in angle_states) for n in state_names])
     u = np.column_stack([_hold(signals[n], grid + command_latency) for n in input_names])
     broken = np.zeros(len(grid) - 1, dtype=bool)  # interval [t_k, t_{k+1}] crosses a split gap
-    for name in names:
+    for name in state_names:
         broken |= _crosses_gap(signals[name].t, grid, split_gap)
+    for name in input_names:
+        broken |= _crosses_gap(signals[name].t - command_latency, grid, split_gap)
+        broken |= grid[:-1] + command_latency >= signals[name].t[-1] + period  # past the last command
     keep = np.flatnonzero(~broken)
-    segment = np.concatenate([[0], np.cumsum(broken)])[keep]
+    # Segment k: the number of runs of broken intervals before it (a run is one gap).
+    run_starts = np.cumsum(broken & ~np.concatenate([[False], broken[:-1]]))
+    segment = run_starts[keep]
+    if segment.size:
+        segment = np.unique(segment, return_inverse=True)[1]  # 0, 1, 2, ... in order
     return x[keep], u[keep], x[keep + 1], segment, float(t0)
 
 

@@ -33,22 +33,22 @@ def check_signal(source: str, name: str, t: np.ndarray, values: np.ndarray, wher
         raise LogError(f"{source}: {name}: no samples")
     bad_t = np.flatnonzero(~np.isfinite(t))
     if bad_t.size:
-        raise LogError(f"{source}: time {where} {bad_t[0]}: not finite ({t[bad_t[0]]})")
+        raise LogError(f"{source}: time {where} {bad_t[0]}: not finite ({float(t[bad_t[0]])})")
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
-        raise LogError(f"{source}: {name} {where} {bad[0]}: value {values[bad[0]]} is not finite")
+        raise LogError(f"{source}: {name} {where} {bad[0]}: value {float(values[bad[0]])} is not finite")
     dt = np.diff(t)
     dup = np.flatnonzero(dt == 0)
     if dup.size:
-        raise LogError(f"{source}: {name} {where} {dup[0] + 1}: duplicate timestamp {t[dup[0] + 1]!r}")
+        raise LogError(f"{source}: {name} {where} {dup[0] + 1}: duplicate timestamp {float(t[dup[0] + 1])}")
     back = np.flatnonzero(dt < 0)
     if back.size:
-        raise LogError(f"{source}: {name} {where} {back[0] + 1}: timestamp {t[back[0] + 1]!r} goes back "
-                       f"(previous {t[back[0]]!r}); timestamps must increase")
+        raise LogError(f"{source}: {name} {where} {back[0] + 1}: timestamp {float(t[back[0] + 1])} goes back "
+                       f"(previous {float(t[back[0]])}); timestamps must increase")
     if plausible is not None:
         lo, hi = plausible
         out = np.flatnonzero((values < lo) | (values > hi))
         if out.size:
-            raise LogError(f"{source}: {name} {where} {out[0]}: value {values[out[0]]!r} outside the "
+            raise LogError(f"{source}: {name} {where} {out[0]}: value {float(values[out[0]])} outside the "
                            f"plausible range [{lo}, {hi}]")
     return Signal(t=t, values=values)
