@@ -6,7 +6,7 @@ An unknown or misspelled key anywhere (file or command line) is a composition er
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
@@ -256,10 +256,3 @@ def validate(cfg: DictConfig) -> None:
     Raises ``omegaconf.errors.ConfigKeyError`` naming the unknown key.
     """
     OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.to_container(cfg, resolve=False))
-
-
-def to_container(cfg: Any) -> Any:
-    """A resolved plain-Python copy of a config node (for hashing and metadata)."""
-    if isinstance(cfg, DictConfig) or OmegaConf.is_config(cfg):
-        return OmegaConf.to_container(cfg, resolve=True)
-    return cfg

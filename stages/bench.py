@@ -29,19 +29,12 @@ from pipeline.clustering import reduce_transitions
 from pipeline.dynamics import GPDynamics
 from pipeline.gp.fit import FitSettings, fit_gps
 from pipeline.gp.gpytorch_reference import GPyTorchEvaluator
-from pipeline.gp.kernel import KernelHypers
-from pipeline.gp.posterior import GPPosterior
 from pipeline.mpc.condensed import CondensedLTVQP
 from pipeline.mpc.controller import LTVMPC
 from pipeline.mpc.cvxpy_reference import CvxpyLTVQP
 from stages import common
 
 PACKAGES = ("numpy", "scipy", "torch", "gpytorch", "osqp", "cvxpy", "polars", "pyarrow")
-
-
-def _posterior(s: np.ndarray, y: np.ndarray, meta: dict) -> GPPosterior:
-    return GPPosterior(s, y, KernelHypers.from_dict(meta["hypers"]), np.array(meta["y_mean"]),
-                       np.array(meta["y_std"]))
 
 
 def _time_steps(controller: LTVMPC, states: np.ndarray, steps: int) -> np.ndarray:
@@ -86,7 +79,7 @@ def run(cfg) -> None:
               f"{'paper p50 ms':>13} {'ratio':>7}")
         for M in b.M:
             keep = np.arange(len(x)) if M >= len(x) else reduce_transitions(x, u, x_next, "agglomerative", M)
-            posterior = _posterior(s_all[keep], y_all[keep], meta)
+            posterior = common.posterior_from(s_all[keep], y_all[keep], meta)
             fast_model = GPDynamics(posterior, meta["input_index"], system.nx, system.nu, meta["period"],
                                     meta["output_index"], kin)
             paper_model = GPDynamics(posterior, meta["input_index"], system.nx, system.nu, meta["period"],

@@ -132,13 +132,17 @@ def input_index(system: ControlSystem, names) -> list[int]:
     return [coords.index(n) for n in names]
 
 
+def posterior_from(s: np.ndarray, y: np.ndarray, meta: dict) -> GPPosterior:
+    """The posterior on inputs s, targets y with the hyperparameters of a ``gp_model`` meta."""
+    return GPPosterior(s, y, KernelHypers.from_dict(meta["hypers"]), np.array(meta["y_mean"]),
+                       np.array(meta["y_std"]))
+
+
 def load_gp_dynamics(path: Path) -> GPDynamics:
     """Rebuild the posterior exactly from a ``gp_model`` artifact."""
     art = artifacts.read_artifact(path, artifacts.GP_MODEL)
     meta = art.meta
-    posterior = GPPosterior(artifacts.to_numpy(art.frame, "s"), artifacts.to_numpy(art.frame, "y"),
-                            KernelHypers.from_dict(meta["hypers"]), np.array(meta["y_mean"]),
-                            np.array(meta["y_std"]))
+    posterior = posterior_from(artifacts.to_numpy(art.frame, "s"), artifacts.to_numpy(art.frame, "y"), meta)
     kinematics = tuple(meta["kinematics"]) if meta.get("kinematics") is not None else None
     return GPDynamics(posterior, meta["input_index"], len(meta["state_names"]), len(meta["input_names"]),
                       meta["period"], output_index=meta.get("output_index"), kinematics=kinematics)
@@ -147,6 +151,21 @@ def load_gp_dynamics(path: Path) -> GPDynamics:
 def analytic_dynamics(cfg: DictConfig, period: float) -> SystemDynamics:
     """The analytic ("true" / "nominal") model's RK4 map over one hold period."""
     return SystemDynamics(system_model(cfg), period, cfg.system.closed_loop.true_model_substeps)
+
+
+ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each paper figure uses
+
+
+def dynamics_for(cfg: DictConfig, name: str, model_path: Path, period: float, key: str):
+    """The MPC model called ``name``: the GP of ``model_path``, or the analytic model.
+
+    ``key`` names the config list the name came from, for the error message.
+    """
+    if name == "gp":
+        return load_gp_dynamics(model_path)
+    if name in ANALYTIC_NAMES:
+        return analytic_dynamics(cfg, period)
+    raise ConfigError(f"{key}: unknown model '{name}' (gp | {' | '.join(ANALYTIC_NAMES)})")
 
 
 def make_task(cfg: DictConfig, cycle: bool = False):

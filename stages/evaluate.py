@@ -11,9 +11,6 @@ from pipeline.errors import ConfigError
 from pipeline.metrics import time_to_hold, within_tolerance
 from stages import common
 
-ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each paper figure uses
-
-
 def rollout_frame(roll: Rollout) -> pl.DataFrame:
     n = len(roll.t)
     return pl.DataFrame({
@@ -57,12 +54,8 @@ def run(cfg) -> None:
     period = common.dataset_config(cfg, task.dataset).period
     steps = int(round(task.duration_s / period))
     for name in (str(m).lower() for m in task.models):  # YAML may read true as a bool
-        if name == "gp":
-            dynamics, inputs = common.load_gp_dynamics(model_path), [model_path]
-        elif name in ANALYTIC_NAMES:
-            dynamics, inputs = common.analytic_dynamics(cfg, period), []
-        else:
-            raise ConfigError(f"closed_loop.models: unknown model '{name}' (gp | {' | '.join(ANALYTIC_NAMES)})")
+        dynamics = common.dynamics_for(cfg, name, model_path, period, "closed_loop.models")
+        inputs = [model_path] if name == "gp" else []
         controller = common.make_controller(cfg, dynamics)
         with common.make_plant(cfg) as plant:
             roll = run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,

@@ -10,7 +10,13 @@ from stages import common
 
 
 def load_run(cfg, name: str) -> dict:
-    art = artifacts.read_artifact(common.evaluated(cfg, name), artifacts.CLOSED_LOOP)
+    """The ``evaluate`` rollout of model ``name``."""
+    return load_rollout(common.evaluated(cfg, name))
+
+
+def load_rollout(path) -> dict:
+    """A ``closed_loop`` artifact as arrays, with its meta and period."""
+    art = artifacts.read_artifact(path, artifacts.CLOSED_LOOP)
     run = {c: artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next", "x_pred_next", "x_ref", "plan_x")}
     run.update(t=art.frame["t"].to_numpy(), one_step_error=art.frame["one_step_error"].to_numpy(),
                status=art.frame["status"].to_list(), period=art.meta["period"], meta=art.meta)

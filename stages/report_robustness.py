@@ -7,15 +7,7 @@ import numpy as np
 from pipeline import artifacts
 from pipeline.figures import segway as figs
 from stages import common
-from stages.report_common import fmt
-
-
-def _load(cfg, name: str) -> dict:
-    art = artifacts.read_artifact(common.stage_dir(cfg, "robustness") / f"{name}.parquet", artifacts.CLOSED_LOOP)
-    run = {c: artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next")}
-    run.update(t=art.frame["t"].to_numpy(), one_step_error=art.frame["one_step_error"].to_numpy(),
-               period=art.meta["period"], meta=art.meta)
-    return run
+from stages.report_common import fmt, load_rollout
 
 
 def first_failure(rows: list[dict], model: str) -> float | None:
@@ -28,7 +20,7 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
     rb = cfg.system.robustness
     system = common.system_model(cfg)
     models = [str(m).lower() for m in rb.models]
-    runs = {name: _load(cfg, name) for name in models}
+    runs = {name: load_rollout(common.stage_dir(cfg, "robustness") / f"{name}.parquet") for name in models}
     K = float(cfg.system.params.K)
     figs.push_figure(out / "fig6_7_pushes.png", runs, list(system.state_names).index("psi"), system.psi_eq, K,
                      list(rb.push_times), dpi)

@@ -17,16 +17,7 @@ from pipeline.closed_loop import run_closed_loop
 from pipeline.errors import ConfigError
 from pipeline.tasks import GoalSequence, PushSchedule
 from stages import common
-from stages.evaluate import ANALYTIC_NAMES, rollout_frame
-
-
-def _controller(cfg, name: str, period: float):
-    rb = cfg.system.robustness
-    if name == "gp":
-        return common.make_controller(cfg, common.load_gp_dynamics(common.fitted(cfg, rb.dataset)))
-    if name in ANALYTIC_NAMES:
-        return common.make_controller(cfg, common.analytic_dynamics(cfg, period))
-    raise ConfigError(f"robustness.models: unknown model '{name}' (gp | {' | '.join(ANALYTIC_NAMES)})")
+from stages.evaluate import rollout_frame
 
 
 def push_run(cfg, name: str, impulse: float):
@@ -41,7 +32,8 @@ def push_run(cfg, name: str, impulse: float):
     payload = {"payload_mass": rb.payload_mass, "payload_offset": tuple(rb.payload_offset),
                "payload_swing": rb.payload_swing, "payload_arm": rb.payload_arm}
     with common.make_plant(cfg, payload=payload) as plant:
-        roll = run_closed_loop(plant, _controller(cfg, name, period), np.asarray(task.x0, dtype=np.float64), period,
+        dynamics = common.dynamics_for(cfg, name, common.fitted(cfg, rb.dataset), period, "robustness.models")
+        roll = run_closed_loop(plant, common.make_controller(cfg, dynamics), np.asarray(task.x0, dtype=np.float64), period,
                                int(round(rb.duration_s / period)), task=hold, events=pushes)
     return roll, pushes, pushes.survived(roll.fell, len(roll.t) * period)
 

@@ -40,29 +40,19 @@ class CondensedLTVQP:
     def _setup(self, P: np.ndarray, q: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
         n = self.N * self.nu
         P_csc = sp.csc_matrix(np.triu(np.ones((n, n))))  # dense upper triangle: a fixed pattern
-        P_csc.data = self._upper_values(P, P_csc)
         A_csc = sp.csc_matrix(np.vstack([np.eye(n), np.ones_like(G)]))
-        self._A_pattern = A_csc
-        A_csc.data = self._constraint_values(G, A_csc)
+        self._P_entries, self._A_entries = _csc_entries(P_csc), _csc_entries(A_csc)
+        P_csc.data = P[self._P_entries]
+        A_csc.data = self._constraint_matrix(G)[self._A_entries]
         s = self.settings
         self._solver = osqp.OSQP()
         self._solver.setup(P=P_csc, q=q, A=A_csc, l=lo, u=hi, verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
                            max_iter=s.max_iter, polish=s.polish, warm_starting=True,
                            adaptive_rho_interval=s.adaptive_rho_interval, eps_prim_inf=1e-9, eps_dual_inf=1e-9)
-        self._P_pattern = P_csc
 
-    @staticmethod
-    def _upper_values(P: np.ndarray, pattern: sp.csc_matrix) -> np.ndarray:
-        rows = pattern.indices
-        cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
-        return P[rows, cols]
-
-    def _constraint_values(self, G: np.ndarray, pattern: sp.csc_matrix) -> np.ndarray:
-        n = self.N * self.nu
-        full = np.vstack([np.eye(n), G])
-        rows = pattern.indices
-        cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
-        return full[rows, cols]
+    def _constraint_matrix(self, G: np.ndarray) -> np.ndarray:
+        """[I; G]: the input boxes, then the rows of the finitely bounded states."""
+        return np.vstack([np.eye(self.N * self.nu), G])
 
     def solve(self, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=None) -> QPSolution:
         nx, nu, N = self.nx, self.nu, self.N
@@ -89,8 +79,8 @@ class CondensedLTVQP:
             self._rows = finite
             self._setup(P, q, G_rows, lo, hi)
         else:
-            self._solver.update(q=q, l=lo, u=hi, Px=self._upper_values(P, self._P_pattern),
-                                Ax=self._constraint_values(G_rows, self._A_pattern))
+            self._solver.update(q=q, l=lo, u=hi, Px=P[self._P_entries],
+                                Ax=self._constraint_matrix(G_rows)[self._A_entries])
         if warm is not None:
             self._solver.warm_start(x=warm[1].reshape(-1))
         result = self._solver.solve()
@@ -100,3 +90,9 @@ class CondensedLTVQP:
             (s_flat - r_bar) @ (self.q_bar * (s_flat - r_bar)))
         return QPSolution(x=X, u=U.reshape(N, nu), status=str(result.info.status),
                           iterations=int(result.info.iter), objective=objective)
+
+
+def _csc_entries(pattern: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """(row, column) of every stored entry of ``pattern``, in its data order."""
+    cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
+    return pattern.indices.copy(), cols
