@@ -57,4 +57,5 @@ bench:
   fit_M: [180, 300]
   fit_restarts: 3
   threads: 1
+  fast_form: condensed   # the fast path's QP form; the sparse form is timed beside it
   output: reports/bench/bench.json

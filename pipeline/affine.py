@@ -25,7 +25,7 @@ def discrete_affine(x: np.ndarray, u: np.ndarray, h: np.ndarray, jac_x: np.ndarr
     nx = x.shape[-1]
     A = np.eye(nx)[None] + jac_x
     B = jac_u
-    C = h + x - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
+    C = h + x - (A @ x[..., None])[..., 0] - (B @ u[..., None])[..., 0]
     return A, B, C
 
 

@@ -175,6 +175,7 @@ class ModelConfig:
     noise_init: float = 1e-4
     periodic_period: float = 6.283185307179586  # 2π on raw radians
     threads: int = 1
+    workers: int = 2  # processes for the independent (output, restart) fits; results do not depend on it
 
 
 @dataclass
@@ -230,6 +231,7 @@ class BenchConfig:
     fit_M: list[int] = field(default_factory=lambda: [180, 300])
     fit_restarts: int = 3
     threads: int = 1
+    fast_form: str = "condensed"  # the QP form of the fast-path columns (pipeline.mpc.controller.QP_FORMS)
     output: str = "reports/bench/bench.json"
 
 

@@ -52,6 +52,14 @@ class GPDynamics:
         self.nx, self.nu, self.period = nx, nu, period
         # evaluator(s) -> (m (Q, n_out), ∂m/∂s (Q, n_out, d)); also has .mean(s)
         self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
+        self._rows = np.array(self.output_index)[:, None]
+        self._cols = np.array(self.input_index)[None, :]
+        if kinematics is not None:
+            ix, iy, ith, iv = kinematics
+            self._planar_rows = np.array([ith, iv])
+            self._planar_out = np.array([ix, iy])
+            self._planar_eye = np.zeros((2, nx + nu))
+            self._planar_eye[0, ith] = self._planar_eye[1, iv] = 1.0
 
     def _inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self.input_index]
@@ -64,7 +72,7 @@ class GPDynamics:
         h = np.zeros((n, self.nx))
         jac = np.zeros((n, self.nx, self.nx + self.nu))
         h[:, self.output_index] = m
-        jac[:, np.array(self.output_index)[:, None], np.array(self.input_index)[None, :]] = jac_s
+        jac[:, self._rows, self._cols] = jac_s
         if self.kinematics is not None:
             self._planar(x, h, jac)
         return h, jac
@@ -74,14 +82,12 @@ class GPDynamics:
         T = self.period
         th_m = x[:, ith] + 0.5 * h[:, ith]
         v_m = x[:, iv] + 0.5 * h[:, iv]
-        d_th = 0.5 * jac[:, ith, :]
-        d_th[:, ith] += 1.0
-        d_v = 0.5 * jac[:, iv, :]
-        d_v[:, iv] += 1.0
         c, s = np.cos(th_m), np.sin(th_m)
+        # ∂[θ_m, v_m]/∂[x; u] (n, 2, nx + nu), then ∂[ΔX, ΔY] = T [[−v_m s, c], [v_m c, s]] ∂[θ_m, v_m].
+        d_mid = 0.5 * jac[:, self._planar_rows, :] + self._planar_eye
+        chain = T * np.stack([np.stack([-v_m * s, c], -1), np.stack([v_m * c, s], -1)], 1)
         h[:, ix], h[:, iy] = T * v_m * c, T * v_m * s
-        jac[:, ix, :] = T * (c[:, None] * d_v - (v_m * s)[:, None] * d_th)
-        jac[:, iy, :] = T * (s[:, None] * d_v + (v_m * c)[:, None] * d_th)
+        jac[:, self._planar_out, :] = chain @ d_mid
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x, u = np.atleast_2d(x), np.atleast_2d(u)

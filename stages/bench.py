@@ -4,13 +4,14 @@ For each training size M and horizon N, the GP-MPC replays the states of the sys
 closed loop (``data/<system>/evaluate/gp.parquet``), one controller step per state, with
 
 - fast: closed-form batched mean + Jacobian on cached features, OSQP called directly on a
-  fixed sparsity pattern with warm start, in the configured ``mpc.qp_form`` (and, as a second
-  column, the condensed form :class:`pipeline.mpc.condensed.CondensedLTVQP`);
+  fixed sparsity pattern with warm start, in the form ``bench.fast_form`` (every form of
+  ``QP_FORMS`` is timed and recorded: ``<form>_median_ms``, ``<form>_p99_ms``);
 - paper: Jacobians by autograd through GPyTorch predictions, CVXPY problem rebuilt per step.
 
 Both start from the same inputs and the same hyperparameters; the posterior for M points uses
 the M transitions kept by agglomerative clustering of the collected set (all of them for M =
-len(data)). Also times the GP hyperparameter fit. Prints a table, writes ``bench.output``.
+len(data)). Also times the GP hyperparameter fit, with one worker and with ``model.workers``
+(and records whether both gave the same fit). Prints a table, writes ``bench.output``.
 """
 
 from __future__ import annotations
@@ -25,12 +26,12 @@ import torch
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from pipeline import artifacts
+from pipeline.errors import PipelineError
 from pipeline.clustering import reduce_transitions
 from pipeline.dynamics import GPDynamics
 from pipeline.gp.fit import FitSettings, fit_gps
 from pipeline.gp.gpytorch_reference import GPyTorchEvaluator
-from pipeline.mpc.condensed import CondensedLTVQP
-from pipeline.mpc.controller import LTVMPC
+from pipeline.mpc.controller import LTVMPC, QP_FORMS
 from pipeline.mpc.cvxpy_reference import CvxpyLTVQP
 from stages import common
 
@@ -60,6 +61,8 @@ def _machine(threads: int) -> dict:
 
 def run(cfg) -> None:
     b = cfg.bench
+    if b.fast_form not in QP_FORMS:
+        raise PipelineError(f"bench.fast_form '{b.fast_form}' is not a QP form ({' | '.join(QP_FORMS)})")
     task = cfg.system.closed_loop
     common.pin_threads(b.threads)
     with threadpool_limits(limits=int(b.threads)):
@@ -75,7 +78,8 @@ def run(cfg) -> None:
         kin = tuple(meta["kinematics"]) if meta.get("kinematics") else None
         rows = []
         print(f"bench: {cfg.system.name}, {len(states)} replayed states, threads {b.threads}")
-        print(f"{'M':>5} {'N':>4} {'fast p50 ms':>12} {'fast p99 ms':>12} {'condensed p50':>14} "
+        print(f"fast path: the {b.fast_form} QP; also timed: every form of pipeline.mpc.controller.QP_FORMS")
+        print(f"{'M':>5} {'N':>4} {'fast p50 ms':>12} {'fast p99 ms':>12} {'sparse p50':>12} "
               f"{'paper p50 ms':>13} {'ratio':>7}")
         for M in b.M:
             keep = np.arange(len(x)) if M >= len(x) else reduce_transitions(x, u, x_next, "agglomerative", M)
@@ -87,35 +91,37 @@ def run(cfg) -> None:
             for N in b.N:
                 settings = common.mpc_settings(cfg)
                 settings = type(settings)(**{**settings.__dict__, "horizon": int(N), "first_step_iterations": 1})
-                fast = _time_steps(LTVMPC(fast_model, settings, system.angle_indices), states, b.steps)
-                condensed = _time_steps(LTVMPC(fast_model, settings, system.angle_indices,
-                                               qp_class=CondensedLTVQP), states, b.steps)[1:]
+                # the first step of each includes one-off set-up: dropped
+                times = {form: _time_steps(LTVMPC(fast_model, settings, system.angle_indices, qp_class=QP_FORMS[form]),
+                                           states, b.steps)[1:] for form in QP_FORMS}
                 paper = _time_steps(LTVMPC(paper_model, settings, system.angle_indices, qp_class=CvxpyLTVQP),
-                                    states, b.paper_steps)
-                fast, paper = fast[1:], paper[1:]  # the first step includes one-off set-up
+                                    states, b.paper_steps)[1:]
+                fast = times[b.fast_form]
                 row = {"M": int(len(keep)), "N": int(N), "fast_median_ms": float(np.median(fast)),
                        "fast_p99_ms": float(np.percentile(fast, 99)), "paper_median_ms": float(np.median(paper)),
-                       "ratio": float(np.median(paper) / np.median(fast)), "fast_form": settings.qp_form,
-                       "condensed_median_ms": float(np.median(condensed)),
-                       "condensed_p99_ms": float(np.percentile(condensed, 99))}
+                       "ratio": float(np.median(paper) / np.median(fast)), "fast_form": b.fast_form,
+                       **{f"{form}_{stat}_ms": float(fn(t)) for form, t in times.items()
+                          for stat, fn in (("median", np.median), ("p99", lambda a: np.percentile(a, 99)))}}
                 rows.append(row)
                 print(f"{row['M']:>5} {N:>4} {row['fast_median_ms']:>12.3f} {row['fast_p99_ms']:>12.3f} "
-                      f"{row['condensed_median_ms']:>14.3f} {row['paper_median_ms']:>13.2f} {row['ratio']:>7.1f}")
+                      f"{row['sparse_median_ms']:>12.3f} {row['paper_median_ms']:>13.2f} {row['ratio']:>7.1f}")
         fits = []
         for M in b.fit_M:
             keep = reduce_transitions(x, u, x_next, "agglomerative", min(M, len(x)))
-            settings = FitSettings(restarts=b.fit_restarts, max_iter=cfg.model.max_iter,
-                                   noise_floor=cfg.model.noise_floor, noise_init=cfg.model.noise_init,
-                                   period=cfg.model.periodic_period, seed=cfg.seed)
-            periodic = meta["hypers"]["periodic_dims"]
-            rbf = meta["hypers"]["rbf_dims"]
-            t0 = time.perf_counter()
-            fit_gps(s_all[keep], y_all[keep], periodic, rbf, settings)
-            seconds = time.perf_counter() - t0
-            fits.append({"M": int(len(keep)), "restarts": int(b.fit_restarts), "seconds": seconds,
-                         "outputs": len(meta["output_index"])})
-            print(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts): "
-                  f"{seconds:.2f} s")
+            losses = {}
+            for workers in sorted({1, int(cfg.model.workers)}):
+                settings = FitSettings(restarts=b.fit_restarts, max_iter=cfg.model.max_iter,
+                                       noise_floor=cfg.model.noise_floor, noise_init=cfg.model.noise_init,
+                                       period=cfg.model.periodic_period, seed=cfg.seed, workers=workers)
+                t0 = time.perf_counter()
+                *_, losses[workers] = fit_gps(s_all[keep], y_all[keep], meta["hypers"]["periodic_dims"],
+                                              meta["hypers"]["rbf_dims"], settings)
+                seconds = time.perf_counter() - t0
+                fits.append({"M": int(len(keep)), "restarts": int(b.fit_restarts), "seconds": seconds,
+                             "outputs": len(meta["output_index"]), "workers": workers,
+                             "same_as_one_worker": losses[workers] == losses[1]})
+                print(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts, "
+                      f"{workers} worker{'s' if workers > 1 else ''}): {seconds:.2f} s")
     result = {"system": cfg.system.name, "steps": rows, "fit": fits, "machine": _machine(int(b.threads)),
               "settings": {"qp": common.plain(cfg.mpc.qp), "candidate": cfg.mpc.candidate,
                            "timed_steps": int(b.steps) - 1, "paper_timed_steps": int(b.paper_steps) - 1,

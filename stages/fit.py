@@ -26,7 +26,8 @@ def run(cfg) -> None:
         rbf = [i for i, n in enumerate(ds.gp_inputs) if n not in system.angle_states]
         settings = FitSettings(restarts=cfg.model.restarts, max_iter=cfg.model.max_iter,
                                noise_floor=cfg.model.noise_floor, noise_init=cfg.model.noise_init,
-                               period=cfg.model.periodic_period, seed=cfg.seed)
+                               period=cfg.model.periodic_period, seed=cfg.seed,
+                               workers=cfg.model.workers)
         hypers, y_mean, y_std, losses = fit_gps(s, y, periodic, rbf, settings)
         frame = pl.DataFrame({"s": artifacts.array_column(s), "y": artifacts.array_column(y)})
         meta = {"hypers": hypers.to_dict(), "y_mean": y_mean.tolist(), "y_std": y_std.tolist(),

@@ -270,6 +270,16 @@ def test_fit_gps_is_deterministic_for_a_seed():
     assert other[0].to_dict() != first[0].to_dict()
 
 
+def test_fit_gps_is_the_same_for_any_worker_count():
+    """The (output, restart) fits run in forked workers: the result must not depend on how many."""
+    s, y = _synthetic(30, 5)
+    y = np.column_stack([y, np.sin(s[:, 0]) * s[:, 1]])  # two outputs, so tasks interleave
+    one = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=30, seed=3, workers=1))
+    two = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=30, seed=3, workers=2))
+    assert one[0].to_dict() == two[0].to_dict()
+    assert one[3] == two[3]
+
+
 @pytest.mark.parametrize("floor", [1e-3, 1e-8])
 def test_fit_gps_respects_noise_floor(floor):
     """Noise-free smooth targets drive the noise to its floor; it must not go below.

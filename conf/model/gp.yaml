@@ -5,3 +5,4 @@ noise_floor: 1.0e-8   # on standardised targets (variance)
 noise_init: 1.0e-4
 periodic_period: 6.283185307179586
 threads: 1
+workers: 2            # forked processes for the independent (output, restart) fits; same result for any count

@@ -1,21 +1,25 @@
-"""The posterior mean and its Jacobian as a few batched matrix products (numpy, no torch).
+"""The posterior mean and its Jacobian as two batched matrix products (numpy, no torch).
 
 With a_i = 2π s_i / p_i on periodic inputs and z_j = s_j / ℓ_j on RBF inputs, for one output
 
 .. math::
 
-    \\sin^2(π Δ_i / p_i) = \\tfrac12 (1 − \\cos a_i \\cos a'_i − \\sin a_i \\sin a'_i),
-    \\qquad ‖z − z'‖² = ‖z‖² + ‖z'‖² − 2 z·z'
+    \\log \\frac{k(s, s')}{σ²} = − \\sum_i \\frac{1 − \\cos a_i \\cos a'_i − \\sin a_i \\sin a'_i}{λ_i}
+                    − \\tfrac12 ‖z‖² − \\tfrac12 ‖z'‖² + z·z' = φ(s) · ψ(s')
 
-so K(s, S) comes from products with cached training features.  With w_m = α_m k(s, s_m):
+with query features φ = [cos a / λ, sin a / λ, z, −½‖z‖², 1] and training features
+ψ = [cos a', sin a', z', 1, − Σ 1/λ − ½‖z'‖²], so K(s, S) = σ² exp(Φ Ψᵀ): one product.
+With w_m = α_m k(s, s_m), a second product exp(Φ Ψᵀ) [σ²α cos a', σ²α sin a', σ²α z', σ²α] gives every sum
+the mean and the Jacobian need:
 
 .. math::
 
+    m = Σ_m w_m,  \\quad
     ∂m/∂s_i = −σ_y \\frac{2π}{p_i λ_i} \\big(\\sin a_i \\, (w · \\cos a'_i) − \\cos a_i \\, (w · \\sin a'_i)\\big),
-    \\qquad ∂m/∂s_j = −σ_y \\big(z_j (w · 1) − w · z'_j\\big) / ℓ_j
+    \\quad ∂m/∂s_j = −σ_y \\big(z_j (w · 1) − w · z'_j\\big) / ℓ_j
 
 Everything is cached from a :class:`pipeline.gp.posterior.GPPosterior` once; a call costs
-O(n_out · Q · M · d) in BLAS, batched over the Q query points (the horizon).
+two batched BLAS products of O(n_out · Q · M · d) and one exponential of n_out · Q · M numbers.
 """
 
 from __future__ import annotations
@@ -35,47 +39,60 @@ class FastMeanJacobian:
         self.P, self.R = list(h.periodic_dims), list(h.rbf_dims)
         S = posterior.inputs.numpy()
         self.d = S.shape[1]
-        self.alpha = posterior.alpha.numpy()  # (o, M)
-        self.outputscale = h.outputscale.numpy()  # (o,)
+        alpha = posterior.alpha.numpy()  # (o, M)
+        n_out, M = alpha.shape
         self.y_mean, self.y_std = posterior.y_mean.numpy(), posterior.y_std.numpy()
         self.omega = 2 * math.pi / h.period.numpy()  # (o, |P|)
         self.per_scale = 1.0 / h.periodic_lengthscale.numpy()  # 1/λ (o, |P|)
         self.inv_ls = 1.0 / h.rbf_lengthscale.numpy()  # (o, |R|)
+        nP, nR = len(self.P), len(self.R)
         a = S[None, :, self.P] * self.omega[:, None, :]  # (o, M, |P|)
-        self.cos_t, self.sin_t = np.cos(a), np.sin(a)
-        self.z_t = S[None, :, self.R] * self.inv_ls[:, None, :]  # (o, M, |R|)
-        self.z_t_sq = (self.z_t**2).sum(-1)  # (o, M)
-        # Transposed copies for the batched products: (o, |·|, M).
-        self.cos_tT, self.sin_tT = self.cos_t.transpose(0, 2, 1).copy(), self.sin_t.transpose(0, 2, 1).copy()
-        self.z_tT = self.z_t.transpose(0, 2, 1).copy()
+        z = S[None, :, self.R] * self.inv_ls[:, None, :]  # (o, M, |R|)
+        const = -self.per_scale.sum(-1)[:, None] - 0.5 * (z**2).sum(-1)  # (o, M)
+        # ψᵀ, (o, F, M) with F = 2|P| + |R| + 2, for the exponent product Φ Ψᵀ.
+        self._psi_T = np.concatenate([np.cos(a), np.sin(a), z, np.ones((n_out, M, 1)), const[..., None]],
+                                     axis=-1).transpose(0, 2, 1).copy()
+        # σ²α-weighted training features (o, M, 2|P| + |R| + 1): K/σ² times this gives every sum.
+        # (σ² scales α rather than entering the exponent: exp(log σ² + …) would round ~10x worse.)
+        alpha = alpha * h.outputscale.numpy()[:, None]
+        self._alpha_feats = alpha[..., None] * np.concatenate([np.cos(a), np.sin(a), z, np.ones((n_out, M, 1))],
+                                                              axis=-1)
+        self._slices = (slice(0, nP), slice(nP, 2 * nP), slice(2 * nP, 2 * nP + nR))
+        self._n_feat = 2 * nP + nR + 2
 
-    def _kernel(self, s: np.ndarray):
+    def _sums(self, s: np.ndarray):
+        """K α-weighted sums (o, Q, 2|P| + |R| + 1) and the query's cos a, sin a, z."""
+        n_out, Q = self.y_std.shape[0], s.shape[0]
         a = s[None, :, self.P] * self.omega[:, None, :]  # (o, Q, |P|)
         cos_q, sin_q = np.cos(a), np.sin(a)
         z_q = s[None, :, self.R] * self.inv_ls[:, None, :]  # (o, Q, |R|)
-        # −2 Σ_i sin²(πΔ_i/p_i)/λ_i = −Σ_i (1 − cos cos' − sin sin')/λ_i
-        scale = self.per_scale[:, None, :]
-        per = (cos_q * scale) @ self.cos_tT + (sin_q * scale) @ self.sin_tT - self.per_scale.sum(-1)[:, None, None]
-        sq = (z_q**2).sum(-1)[:, :, None] + self.z_t_sq[:, None, :] - 2 * (z_q @ self.z_tT)
-        k = self.outputscale[:, None, None] * np.exp(per - 0.5 * np.maximum(sq, 0.0))
-        return k, cos_q, sin_q, z_q
+        phi = np.empty((n_out, Q, self._n_feat))
+        sc, ss, sz = self._slices
+        phi[..., sc] = cos_q * self.per_scale[:, None, :]
+        phi[..., ss] = sin_q * self.per_scale[:, None, :]
+        phi[..., sz] = z_q
+        phi[..., -2] = -0.5 * (z_q**2).sum(-1)
+        phi[..., -1] = 1.0
+        k = np.matmul(phi, self._psi_T)  # log K (o, Q, M)
+        np.exp(k, out=k)
+        return np.matmul(k, self._alpha_feats), cos_q, sin_q, z_q
 
     def mean(self, s: np.ndarray) -> np.ndarray:
-        k, *_ = self._kernel(np.atleast_2d(np.asarray(s, dtype=np.float64)))
-        # The same summation as __call__: predictions and affine models agree to the last bit.
-        return self.y_mean + self.y_std * (k * self.alpha[:, None, :]).sum(-1).T
+        sums, *_ = self._sums(np.atleast_2d(np.asarray(s, dtype=np.float64)))
+        # The same products as __call__: predictions and affine models agree to the last bit.
+        return self.y_mean + self.y_std * sums[..., -1].T
 
     def __call__(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = np.atleast_2d(np.asarray(s, dtype=np.float64))
-        k, cos_q, sin_q, z_q = self._kernel(s)
-        w = k * self.alpha[:, None, :]  # (o, Q, M)
-        w_sum = w.sum(-1)  # (o, Q)
+        sums, cos_q, sin_q, z_q = self._sums(s)
+        sc, ss, sz = self._slices
+        w_sum = sums[..., -1]  # (o, Q)
         mean = self.y_mean + self.y_std * w_sum.T
         jac = np.empty((self.y_std.shape[0], s.shape[0], self.d))
         if self.P:
             coef = (self.omega * self.per_scale)[:, None, :]  # 2π/(p λ)
-            jac[:, :, self.P] = -coef * (sin_q * (w @ self.cos_t) - cos_q * (w @ self.sin_t))
+            jac[:, :, self.P] = -coef * (sin_q * sums[..., sc] - cos_q * sums[..., ss])
         if self.R:
-            jac[:, :, self.R] = -(z_q * w_sum[..., None] - w @ self.z_t) * self.inv_ls[:, None, :]
+            jac[:, :, self.R] = -(z_q * w_sum[..., None] - sums[..., sz]) * self.inv_ls[:, None, :]
         jac *= self.y_std[:, None, None]
         return mean, jac.transpose(1, 0, 2)

@@ -5,11 +5,18 @@ targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, pe
 Each restart draws initial lengthscales log-uniformly around the data's spread and runs
 L-BFGS on the negative exact marginal log likelihood (per data point); a restart whose line
 search steps into NaN keeps its best finite iterate.
+
+The (output, restart) fits are independent: their initial values are drawn first, in a fixed
+order, and the fits then run in ``workers`` forked processes (one torch thread each), so the
+result is the same, bit for bit, for any worker count.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import gpytorch
@@ -29,6 +36,7 @@ class FitSettings:
     period: float
     seed: int
     init_log_range: float = 1.5  # initial lengthscales: spread · exp(U(−r, r))
+    workers: int = 1  # processes for the independent (output, restart) fits
 
 
 class _ExactGP(gpytorch.models.ExactGP):
@@ -50,61 +58,81 @@ class _ExactGP(gpytorch.models.ExactGP):
         return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
 
 
-def _fit_one(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings,
-             rng: np.random.Generator):
-    """Best-of-restarts hyperparameters for one standardised output; returns (dict, loss)."""
-    spread = (x.max(0).values - x.min(0).values).clamp_min(1e-3).numpy()
-    best = None
+def _initial_lengthscales(spread: np.ndarray, periodic_dims, rbf_dims, settings: FitSettings,
+                          rng: np.random.Generator) -> list[tuple[np.ndarray | None, np.ndarray | None]]:
+    """Per restart: (periodic λ, RBF ℓ) starts; restart 0 at λ = 1, ℓ = spread, the others jittered."""
+    starts = []
     for restart in range(settings.restarts):
-        likelihood = gpytorch.likelihoods.GaussianLikelihood(
-            noise_constraint=gpytorch.constraints.GreaterThan(
-                torch.tensor(settings.noise_floor, dtype=torch.float64)))  # float64: no rounding below
-        model = _ExactGP(x, y, likelihood, periodic_dims, rbf_dims).double()
         jitter = 0.0 if restart == 0 else 1.0
         draw = lambda n: np.exp(jitter * rng.uniform(-settings.init_log_range, settings.init_log_range, n))  # noqa: E731
-        with torch.no_grad():
-            likelihood.noise = max(settings.noise_init, 2 * settings.noise_floor)
-            model.covar_module.outputscale = 1.0
-            if model.periodic is not None:
-                model.periodic.period_length = torch.full((1, len(periodic_dims)), settings.period, dtype=torch.float64)
-                model.periodic.raw_period_length.requires_grad_(False)
-                model.periodic.lengthscale = torch.as_tensor(draw(len(periodic_dims)))[None]
-            if model.rbf is not None:
-                model.rbf.lengthscale = torch.as_tensor(spread[list(rbf_dims)] * draw(len(rbf_dims)))[None]
-        params = [p for p in model.parameters() if p.requires_grad]
-        optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter,
-                                      line_search_fn="strong_wolfe", tolerance_grad=1e-9,
-                                      tolerance_change=1e-12, history_size=50)
-        mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
-        model.train(); likelihood.train()
+        per = draw(len(periodic_dims)) if periodic_dims else None
+        rbf = spread[list(rbf_dims)] * draw(len(rbf_dims)) if rbf_dims else None
+        starts.append((per, rbf))
+    return starts
 
-        best_seen = {"loss": math.inf, "params": None}
 
-        def closure():
-            optimizer.zero_grad()
-            loss = -mll(model(x), y)
-            loss.backward()
-            value = float(loss)
-            if math.isfinite(value) and value < best_seen["loss"]:  # the best iterate so far
-                best_seen.update(loss=value, params=[p.detach().clone() for p in params])
-            return loss
+def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings,
+                 start: tuple[np.ndarray | None, np.ndarray | None]) -> tuple[dict, float] | None:
+    """One L-BFGS run from ``start``: (hyperparameters, loss) at its best finite iterate, or None."""
+    likelihood = gpytorch.likelihoods.GaussianLikelihood(
+        noise_constraint=gpytorch.constraints.GreaterThan(
+            torch.tensor(settings.noise_floor, dtype=torch.float64)))  # float64: no rounding below
+    model = _ExactGP(x, y, likelihood, periodic_dims, rbf_dims).double()
+    with torch.no_grad():
+        likelihood.noise = max(settings.noise_init, 2 * settings.noise_floor)
+        model.covar_module.outputscale = 1.0
+        if model.periodic is not None:
+            model.periodic.period_length = torch.full((1, len(periodic_dims)), settings.period, dtype=torch.float64)
+            model.periodic.raw_period_length.requires_grad_(False)
+            model.periodic.lengthscale = torch.as_tensor(start[0])[None]
+        if model.rbf is not None:
+            model.rbf.lengthscale = torch.as_tensor(start[1])[None]
+    params = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter,
+                                  line_search_fn="strong_wolfe", tolerance_grad=1e-9,
+                                  tolerance_change=1e-12, history_size=50)
+    mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+    model.train(); likelihood.train()
 
-        try:
-            with gpytorch.settings.cholesky_jitter(float_value=1e-6, double_value=1e-10):
-                optimizer.step(closure)
-        except (RuntimeError, ValueError, gpytorch.utils.errors.NotPSDError):
-            pass  # the line search stepped into NaN parameters: fall back to the best iterate
-        if best_seen["params"] is None:
-            continue  # not one finite evaluation: the restart is dropped
-        with torch.no_grad():
-            for p, value in zip(params, best_seen["params"]):
-                p.copy_(value)
-        loss = best_seen["loss"]
-        if best is None or loss < best[1]:
-            best = (_read_hypers(model, likelihood), loss)
-    if best is None:
-        raise PipelineError("GP fit failed on every restart (non-finite marginal likelihood)")
-    return best
+    best_seen = {"loss": math.inf, "params": None}
+
+    def closure():
+        optimizer.zero_grad()
+        loss = -mll(model(x), y)
+        loss.backward()
+        value = float(loss.detach())
+        if math.isfinite(value) and value < best_seen["loss"]:  # the best iterate so far
+            best_seen.update(loss=value, params=[p.detach().clone() for p in params])
+        return loss
+
+    try:
+        with gpytorch.settings.cholesky_jitter(float_value=1e-6, double_value=1e-10):
+            optimizer.step(closure)
+    except (RuntimeError, ValueError, gpytorch.utils.errors.NotPSDError):
+        pass  # the line search stepped into NaN parameters: fall back to the best iterate
+    if best_seen["params"] is None:
+        return None  # not one finite evaluation: the restart is dropped
+    with torch.no_grad():
+        for p, value in zip(params, best_seen["params"]):
+            p.copy_(value)
+    return _read_hypers(model, likelihood), best_seen["loss"]
+
+
+def _run_task(task):
+    """A worker's job: one restart of one output (torch pinned to one thread, seeded per output)."""
+    output, x, y, periodic_dims, rbf_dims, settings, start = task
+    torch.set_num_threads(1)
+    torch.manual_seed(settings.seed * 1000 + output)
+    return _fit_restart(x, y, periodic_dims, rbf_dims, settings, start)
+
+
+def _map(tasks: list, workers: int) -> list:
+    """``_run_task`` over ``tasks`` in order, in up to ``workers`` forked processes."""
+    workers = min(workers, len(tasks), os.cpu_count() or 1)
+    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [_run_task(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(_run_task, tasks))
 
 
 def _read_hypers(model: _ExactGP, likelihood) -> dict:
@@ -133,12 +161,19 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
     y_mean = y_all.mean(0)
     y_std = y_all.std(0)
     y_std = np.where(y_std > 0, y_std, 1.0)
+    spread = (x.max(0).values - x.min(0).values).clamp_min(1e-3).numpy()
+    tasks = []
+    for o in range(y_all.shape[1]):
+        y = torch.as_tensor((y_all[:, o] - y_mean[o]) / y_std[o])
+        starts = _initial_lengthscales(spread, periodic_dims, rbf_dims, settings, np.random.default_rng([settings.seed, o]))
+        tasks += [(o, x, y, list(periodic_dims), list(rbf_dims), settings, start) for start in starts]
+    results = _map(tasks, settings.workers)
     fitted, losses = [], []
     for o in range(y_all.shape[1]):
-        torch.manual_seed(settings.seed * 1000 + o)
-        rng = np.random.default_rng([settings.seed, o])
-        y = torch.as_tensor((y_all[:, o] - y_mean[o]) / y_std[o])
-        hyp, loss = _fit_one(x, y, periodic_dims, rbf_dims, settings, rng)
+        runs = [r for t, r in zip(tasks, results) if t[0] == o and r is not None]
+        if not runs:
+            raise PipelineError(f"GP fit of output {o} failed on every restart (non-finite marginal likelihood)")
+        hyp, loss = min(runs, key=lambda r: r[1])  # the first of equal losses, as restarts run in order
         fitted.append(hyp)
         losses.append(loss)
     hypers = KernelHypers.from_dict({

@@ -36,6 +36,9 @@ class CondensedLTVQP:
         self.Q, self.Q_f = np.asarray(Q, dtype=np.float64), np.asarray(Q_f, dtype=np.float64)
         self._solver = None
         self._rows: np.ndarray | None = None  # state coordinates with a finite bound (flat index)
+        k = np.arange(horizon)
+        # (k, row i, column k·nu + j) of B_k in the forcing [B_k in block k | C_k]
+        self._b_block = (k[:, None, None], np.arange(nx)[None, :, None], (k[:, None] * nu + np.arange(nu))[:, None, :])
 
     def _setup(self, P: np.ndarray, q: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
         n = self.N * self.nu
@@ -56,19 +59,24 @@ class CondensedLTVQP:
 
     def solve(self, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=None) -> QPSolution:
         nx, nu, N = self.nx, self.nu, self.N
-        s = np.empty((N + 1, nx))
-        gamma = np.zeros((N + 1, nx, N * nu))
-        s[0] = x0
+        # [Γ_k | s_k] in one recursion: [Γ | s]_{k+1} = A_k [Γ | s]_k + [B_k in block k | C_k].
+        forcing = np.zeros((N, nx, N * nu + 1))
+        forcing[self._b_block] = B
+        forcing[:, :, -1] = C
+        aug = np.empty((N + 1, nx, N * nu + 1))
+        aug[0] = 0.0
+        aug[0, :, -1] = x0
         for k in range(N):
-            s[k + 1] = A[k] @ s[k] + C[k]
-            gamma[k + 1] = A[k] @ gamma[k]
-            gamma[k + 1, :, k * nu:(k + 1) * nu] = B[k]
-        G = gamma.reshape((N + 1) * nx, N * nu)
-        s_flat = s.reshape(-1)
-        r_bar = np.tile(x_ref, N + 1)
-        QG = G * self.q_bar[:, None]
-        P = 2 * (G.T @ QG + self.R_bar)
-        q = 2 * QG.T @ (s_flat - r_bar)
+            np.matmul(A[k], aug[k], out=aug[k + 1])
+            aug[k + 1] += forcing[k]
+        flat = aug.reshape((N + 1) * nx, N * nu + 1)
+        flat[:, -1] -= np.tile(x_ref, N + 1)  # [Γ | s − r̄]
+        # One product gives P/2 − R̄ = Γᵀ Q̄ Γ, q/2 = Γᵀ Q̄ (s − r̄) and the constant (s − r̄)ᵀ Q̄ (s − r̄).
+        gram = flat.T @ (flat * self.q_bar[:, None])
+        G, s_flat = flat[:, :-1], aug[:, :, -1].reshape(-1) + np.tile(x_ref, N + 1)
+        P = 2 * (gram[:-1, :-1] + self.R_bar)
+        q = 2 * gram[:-1, -1]
+        constant = float(gram[-1, -1])
         flat_lo, flat_hi = x_lo.reshape(-1), x_hi.reshape(-1)
         finite = np.flatnonzero(np.isfinite(flat_lo) | np.isfinite(flat_hi))
         finite = finite[finite >= nx]  # x_0 is fixed
@@ -86,8 +94,7 @@ class CondensedLTVQP:
         result = self._solver.solve()
         U = result.x if result.x is not None else np.full(N * nu, np.nan)
         X = (s_flat + G @ U).reshape(N + 1, nx)
-        objective = float(result.info.obj_val) + float(
-            (s_flat - r_bar) @ (self.q_bar * (s_flat - r_bar)))
+        objective = float(result.info.obj_val) + constant
         return QPSolution(x=X, u=U.reshape(N, nu), status=str(result.info.status),
                           iterations=int(result.info.iter), objective=objective)
 

@@ -83,6 +83,9 @@ class LTVMPC:
         self._u_lo = np.asarray(settings.u_lo, dtype=np.float64)
         self._u_hi = np.asarray(settings.u_hi, dtype=np.float64)
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        # The bounds over the horizon, tiled once (trust regions narrow copies of them).
+        self._x_box = (np.tile(self._x_lo, (N + 1, 1)), np.tile(self._x_hi, (N + 1, 1)))
+        self._u_box = (np.tile(self._u_lo, (N, 1)), np.tile(self._u_hi, (N, 1)))
 
     def reset(self) -> None:
         self._plan = None
@@ -128,12 +131,10 @@ class LTVMPC:
         t0 = time.perf_counter()
         A, B, C = self.model.affine(x_bar[:-1], u_bar)
         t1 = time.perf_counter()
-        x_lo = np.tile(self._x_lo, (self.N + 1, 1))
-        x_hi = np.tile(self._x_hi, (self.N + 1, 1))
-        u_lo = np.tile(self._u_lo, (self.N, 1))
-        u_hi = np.tile(self._u_hi, (self.N, 1))
+        (x_lo, x_hi), (u_lo, u_hi) = self._x_box, self._u_box
         if self.s.trust_x is not None:
             dx = np.asarray(self.s.trust_x, dtype=np.float64)
+            x_lo, x_hi = x_lo.copy(), x_hi.copy()
             x_lo[1:] = np.maximum(x_lo[1:], x_bar[1:] - dx)
             x_hi[1:] = np.minimum(x_hi[1:], x_bar[1:] + dx)
         if self.s.trust_u is not None:
