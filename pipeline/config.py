@@ -184,6 +184,7 @@ class QPConfig:
     eps_rel: float = 1e-6
     max_iter: int = 20000
     polish: bool = True
+    polish_refine_iter: int = 10
     adaptive_rho_interval: int = 25
 
 

@@ -14,4 +14,5 @@ qp:
   eps_rel: 1.0e-6
   max_iter: 20000
   polish: true
+  polish_refine_iter: 10
   adaptive_rho_interval: 25

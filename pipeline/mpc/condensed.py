@@ -18,7 +18,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from pipeline.mpc.qp import QPSettings, QPSolution
+from pipeline.mpc.qp import QPSettings, QPSolution, osqp_settings
 
 
 class CondensedLTVQP:
@@ -47,11 +47,8 @@ class CondensedLTVQP:
         self._P_entries, self._A_entries = _csc_entries(P_csc), _csc_entries(A_csc)
         P_csc.data = P[self._P_entries]
         A_csc.data = self._constraint_matrix(G)[self._A_entries]
-        s = self.settings
         self._solver = osqp.OSQP()
-        self._solver.setup(P=P_csc, q=q, A=A_csc, l=lo, u=hi, verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
-                           max_iter=s.max_iter, polish=s.polish, warm_starting=True,
-                           adaptive_rho_interval=s.adaptive_rho_interval, eps_prim_inf=1e-9, eps_dual_inf=1e-9)
+        self._solver.setup(P=P_csc, q=q, A=A_csc, l=lo, u=hi, **osqp_settings(self.settings))
 
     def _constraint_matrix(self, G: np.ndarray) -> np.ndarray:
         """[I; G]: the input boxes, then the rows of the finitely bounded states."""
@@ -70,10 +67,11 @@ class CondensedLTVQP:
             np.matmul(A[k], aug[k], out=aug[k + 1])
             aug[k + 1] += forcing[k]
         flat = aug.reshape((N + 1) * nx, N * nu + 1)
-        flat[:, -1] -= np.tile(x_ref, N + 1)  # [Γ | s − r̄]
+        r_bar = np.tile(x_ref, N + 1)
+        flat[:, -1] -= r_bar  # [Γ | s − r̄]
         # One product gives P/2 − R̄ = Γᵀ Q̄ Γ, q/2 = Γᵀ Q̄ (s − r̄) and the constant (s − r̄)ᵀ Q̄ (s − r̄).
         gram = flat.T @ (flat * self.q_bar[:, None])
-        G, s_flat = flat[:, :-1], aug[:, :, -1].reshape(-1) + np.tile(x_ref, N + 1)
+        G, s_flat = flat[:, :-1], aug[:, :, -1].reshape(-1) + r_bar
         P = 2 * (gram[:-1, :-1] + self.R_bar)
         q = 2 * gram[:-1, -1]
         constant = float(gram[-1, -1])
@@ -86,12 +84,14 @@ class CondensedLTVQP:
         if self._solver is None or self._rows is None or not np.array_equal(finite, self._rows):
             self._rows = finite
             self._setup(P, q, G_rows, lo, hi)
-        else:
+        elif len(finite):
             self._solver.update(q=q, l=lo, u=hi, Px=P[self._P_entries],
                                 Ax=self._constraint_matrix(G_rows)[self._A_entries])
+        else:  # input boxes only: the constraint matrix is I, fixed
+            self._solver.update(q=q, l=lo, u=hi, Px=P[self._P_entries])
         if warm is not None:
             self._solver.warm_start(x=warm[1].reshape(-1))
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         U = result.x if result.x is not None else np.full(N * nu, np.nan)
         X = (s_flat + G @ U).reshape(N + 1, nx)
         objective = float(result.info.obj_val) + constant

@@ -26,6 +26,7 @@ class QPSettings:
     eps_rel: float = 1e-6
     max_iter: int = 20000
     polish: bool = True
+    polish_refine_iter: int = 10  # iterative refinement of the polished solution (OSQP's default 3)
     # A fixed interval: OSQP's default (0) adapts ρ on wall-clock time, which is not repeatable.
     adaptive_rho_interval: int = 25
 
@@ -37,6 +38,13 @@ class QPSolution:
     status: str
     iterations: int
     objective: float
+
+
+def osqp_settings(settings: QPSettings) -> dict:
+    """OSQP's setup keywords for ``settings`` (warm starting on, infeasibility tests tight)."""
+    return dict(verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
+                polishing=settings.polish, polish_refine_iter=settings.polish_refine_iter, warm_starting=True,
+                adaptive_rho_interval=settings.adaptive_rho_interval, eps_prim_inf=1e-9, eps_dual_inf=1e-9)
 
 
 class LTVQP:
@@ -56,11 +64,7 @@ class LTVQP:
         ones_a, ones_b = np.ones((N, nx, nx)), np.ones((N, nx, nu))  # non-zero: no pruning
         n_con = self._A.shape[0]
         self._solver.setup(P=self._P, q=np.zeros(self.n_vars), A=self._constraint(ones_a, ones_b),
-                           l=-np.ones(n_con), u=np.ones(n_con), verbose=False,
-                           eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
-                           polish=settings.polish, warm_starting=True,
-                           adaptive_rho_interval=settings.adaptive_rho_interval,
-                           eps_prim_inf=1e-9, eps_dual_inf=1e-9)
+                           l=-np.ones(n_con), u=np.ones(n_con), **osqp_settings(settings))
 
     def _build_constraint_pattern(self) -> None:
         """COO triplets for [dynamics rows; identity rows] and the map COO → CSC data order."""
@@ -115,7 +119,7 @@ class LTVQP:
         self._solver.update(q=q, l=lo, u=hi, Ax=ax)
         if warm is not None:  # primal only: shifting the multipliers too measured slower
             self._solver.warm_start(x=np.concatenate([warm[0].reshape(-1), warm[1].reshape(-1)]))
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         status = result.info.status
         z = result.x if result.x is not None else np.full(self.n_vars, np.nan)
         objective = float(result.info.obj_val) + float(N * (x_ref @ self.Q @ x_ref) + x_ref @ self.Q_f @ x_ref)
