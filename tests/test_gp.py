@@ -39,6 +39,63 @@ def test_kernel_matrix_equals_gpytorch(periodic_dims, rbf_dims):
         torch.testing.assert_close(K[o], ref, rtol=1e-12, atol=1e-14)
 
 
+def _fused_and_stock(h, o, x, y, period):
+    """The fit's fused kernel model and GPyTorch's stock product, both carrying output o's hypers."""
+    from pipeline.gp.fit import _TrainingGP
+    from pipeline.gp.gpytorch_reference import StockExactGP
+
+    models = []
+    for build in (lambda lik: _TrainingGP(x, y, lik, list(h.periodic_dims), list(h.rbf_dims), period),
+                  lambda lik: StockExactGP(x, y, lik, list(h.periodic_dims), list(h.rbf_dims))):
+        lik = gpytorch.likelihoods.GaussianLikelihood().double()
+        model = build(lik).double()
+        with torch.no_grad():
+            lik.noise = h.noise[o]
+            model.covar_module.outputscale = h.outputscale[o]
+            if isinstance(model, StockExactGP):
+                if h.periodic_dims:
+                    model.periodic.lengthscale = h.periodic_lengthscale[o][None]
+                    model.periodic.period_length = torch.full((1, len(h.periodic_dims)), period, dtype=torch.float64)
+                if h.rbf_dims:
+                    model.rbf.lengthscale = h.rbf_lengthscale[o][None]
+            else:
+                if h.periodic_dims:
+                    model.covar_module.periodic_lengthscale = h.periodic_lengthscale[o]
+                if h.rbf_dims:
+                    model.covar_module.rbf_lengthscale = h.rbf_lengthscale[o]
+        models.append((model, lik))
+    return models
+
+
+@pytest.mark.parametrize(("periodic_dims", "rbf_dims"), [([0], [1, 2]), ([0, 2], [1]), ([], [0, 1, 2]), ([0, 1, 2], [])])
+def test_fit_kernel_equals_gpytorch_product_with_its_gradients(periodic_dims, rbf_dims):
+    """The fit's one-module kernel: same matrix, marginal likelihood and raw-parameter gradients
+    as GPyTorch's ScaleKernel(Periodic * RBF) (period fixed, as in the fit)."""
+    rng = np.random.default_rng(21)
+    h = random_hypers(rng, 1, periodic_dims, rbf_dims)
+    x = torch.as_tensor(rng.uniform(-3, 3, (25, 3)))
+    y = torch.as_tensor(np.sin(x[:, 0].numpy()) + 0.3 * x[:, 1].numpy())
+    (fused, lik_f), (stock, lik_s) = _fused_and_stock(h, 0, x, y, period=2.5)
+    with torch.no_grad():
+        torch.testing.assert_close(fused.covar_module(x).to_dense(), stock.covar_module(x).to_dense(),
+                                   rtol=1e-12, atol=1e-14)
+    losses = []
+    for model, lik in ((fused, lik_f), (stock, lik_s)):
+        model.train(); lik.train()
+        loss = -gpytorch.mlls.ExactMarginalLogLikelihood(lik, model)(model(x), y)
+        loss.backward()
+        losses.append(float(loss))
+    assert losses[0] == pytest.approx(losses[1], rel=1e-12)
+    grads = [(fused.covar_module.raw_outputscale.grad, stock.covar_module.raw_outputscale.grad),
+             (lik_f.raw_noise.grad, lik_s.raw_noise.grad)]
+    if periodic_dims:
+        grads.append((fused.covar_module.raw_periodic_lengthscale.grad, stock.periodic.raw_lengthscale.grad))
+    if rbf_dims:
+        grads.append((fused.covar_module.raw_rbf_lengthscale.grad, stock.rbf.raw_lengthscale.grad))
+    for g_fused, g_stock in grads:
+        torch.testing.assert_close(g_fused.reshape(-1), g_stock.reshape(-1), rtol=1e-9, atol=1e-12)
+
+
 def test_kernel_closed_form_by_hand():
     """One entry written out: σ² exp(−2 sin²(πΔ₀/p)/λ − Δ₁²/(2ℓ²))."""
     h = KernelHypers.from_dict({"periodic_dims": [0], "rbf_dims": [1], "outputscale": [1.7],
@@ -265,9 +322,17 @@ def test_fit_gps_is_deterministic_for_a_seed():
     np.testing.assert_allclose(first[2], y.std(0), rtol=0, atol=0)
     # the period is fixed, not learnt
     np.testing.assert_array_equal(first[0].period.numpy(), 2 * np.pi)
-    # a different seed draws different restarts (and so, generically, different hypers)
-    other = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=40, seed=8))
-    assert other[0].to_dict() != first[0].to_dict()
+    # a different seed draws different restarts; restart 0 starts at the data's spread for any seed
+    from pipeline.gp.fit import _initial_lengthscales
+
+    spread = np.array([1.0, 2.0, 3.0])
+    starts = {seed: _initial_lengthscales(spread, [0], [1, 2], fit_settings(restarts=3, seed=seed),
+                                          np.random.default_rng([seed, 0])) for seed in (7, 8)}
+    for (per7, rbf7), (per8, rbf8) in zip(starts[7][1:], starts[8][1:]):
+        assert not np.allclose(per7, per8) and not np.allclose(rbf7, rbf8)
+    np.testing.assert_array_equal(starts[7][0][0], [1.0])
+    np.testing.assert_array_equal(starts[7][0][1], spread[[1, 2]])
+    np.testing.assert_array_equal(starts[8][0][1], spread[[1, 2]])
 
 
 def test_fit_gps_is_the_same_for_any_worker_count():

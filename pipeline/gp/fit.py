@@ -1,7 +1,9 @@
 """GPyTorch hyperparameter fit: one exact GP per output, several restarts, best marginal likelihood.
 
 Per output o the model is ỹ_o ~ GP(0, σ² Periodic_P · RBF_R) + N(0, σ_n²) on standardised
-targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, period fixed.
+targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, period fixed; the
+kernel is :class:`pipeline.gp.gpytorch_kernel.PeriodicRBFKernel` (GPyTorch's product of
+kernels, in one module).
 Each restart draws initial lengthscales log-uniformly around the data's spread and runs
 L-BFGS on the negative exact marginal log likelihood (per data point); a restart whose line
 search steps into NaN keeps its best finite iterate.
@@ -24,6 +26,7 @@ import numpy as np
 import torch
 
 from pipeline.errors import PipelineError
+from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
 from pipeline.gp.kernel import KernelHypers
 
 
@@ -39,20 +42,13 @@ class FitSettings:
     workers: int = 1  # processes for the independent (output, restart) fits
 
 
-class _ExactGP(gpytorch.models.ExactGP):
-    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims):
+class _TrainingGP(gpytorch.models.ExactGP):
+    """Zero mean, the fused product kernel of :mod:`pipeline.gp.gpytorch_kernel`."""
+
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, period: float):
         super().__init__(x, y, likelihood)
         self.mean_module = gpytorch.means.ZeroMean()
-        parts = []
-        if periodic_dims:
-            parts.append(gpytorch.kernels.PeriodicKernel(
-                active_dims=tuple(periodic_dims), ard_num_dims=len(periodic_dims)))
-        if rbf_dims:
-            parts.append(gpytorch.kernels.RBFKernel(active_dims=tuple(rbf_dims), ard_num_dims=len(rbf_dims)))
-        base = parts[0] if len(parts) == 1 else gpytorch.kernels.ProductKernel(*parts)
-        self.covar_module = gpytorch.kernels.ScaleKernel(base)
-        self.periodic = parts[0] if periodic_dims else None
-        self.rbf = parts[-1] if rbf_dims else None
+        self.covar_module = PeriodicRBFKernel(periodic_dims, rbf_dims, period)
 
     def forward(self, x):
         return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
@@ -77,16 +73,15 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
     likelihood = gpytorch.likelihoods.GaussianLikelihood(
         noise_constraint=gpytorch.constraints.GreaterThan(
             torch.tensor(settings.noise_floor, dtype=torch.float64)))  # float64: no rounding below
-    model = _ExactGP(x, y, likelihood, periodic_dims, rbf_dims).double()
+    model = _TrainingGP(x, y, likelihood, periodic_dims, rbf_dims, settings.period).double()
+    kernel = model.covar_module
     with torch.no_grad():
         likelihood.noise = max(settings.noise_init, 2 * settings.noise_floor)
-        model.covar_module.outputscale = 1.0
-        if model.periodic is not None:
-            model.periodic.period_length = torch.full((1, len(periodic_dims)), settings.period, dtype=torch.float64)
-            model.periodic.raw_period_length.requires_grad_(False)
-            model.periodic.lengthscale = torch.as_tensor(start[0])[None]
-        if model.rbf is not None:
-            model.rbf.lengthscale = torch.as_tensor(start[1])[None]
+        kernel.outputscale = 1.0
+        if periodic_dims:
+            kernel.periodic_lengthscale = start[0]
+        if rbf_dims:
+            kernel.rbf_lengthscale = start[1]
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter,
                                   line_search_fn="strong_wolfe", tolerance_grad=1e-9,
@@ -135,18 +130,19 @@ def _map(tasks: list, workers: int) -> list:
         return list(pool.map(_run_task, tasks))
 
 
-def _read_hypers(model: _ExactGP, likelihood) -> dict:
+def _read_hypers(model: _TrainingGP, likelihood) -> dict:
+    kernel = model.covar_module
     with torch.no_grad():
         out = {
-            "outputscale": float(model.covar_module.outputscale),
+            "outputscale": float(kernel.outputscale),
             "noise": float(likelihood.noise.reshape(-1)[0]),
             "periodic_lengthscale": [], "period": [], "rbf_lengthscale": [],
         }
-        if model.periodic is not None:
-            out["periodic_lengthscale"] = model.periodic.lengthscale.reshape(-1).tolist()
-            out["period"] = model.periodic.period_length.reshape(-1).tolist()
-        if model.rbf is not None:
-            out["rbf_lengthscale"] = model.rbf.lengthscale.reshape(-1).tolist()
+        if kernel.periodic_dims:
+            out["periodic_lengthscale"] = kernel.periodic_lengthscale.reshape(-1).tolist()
+            out["period"] = [kernel.period] * len(kernel.periodic_dims)
+        if kernel.rbf_dims:
+            out["rbf_lengthscale"] = kernel.rbf_lengthscale.reshape(-1).tolist()
     return out
 
 

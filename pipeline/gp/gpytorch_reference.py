@@ -8,8 +8,28 @@ from __future__ import annotations
 import gpytorch
 import torch
 
-from pipeline.gp.fit import _ExactGP
 from pipeline.gp.posterior import GPPosterior
+
+
+class StockExactGP(gpytorch.models.ExactGP):
+    """Zero mean, GPyTorch's own ScaleKernel(PeriodicKernel(P) * RBFKernel(R))."""
+
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims):
+        super().__init__(x, y, likelihood)
+        self.mean_module = gpytorch.means.ZeroMean()
+        parts = []
+        if periodic_dims:
+            parts.append(gpytorch.kernels.PeriodicKernel(
+                active_dims=tuple(periodic_dims), ard_num_dims=len(periodic_dims)))
+        if rbf_dims:
+            parts.append(gpytorch.kernels.RBFKernel(active_dims=tuple(rbf_dims), ard_num_dims=len(rbf_dims)))
+        base = parts[0] if len(parts) == 1 else gpytorch.kernels.ProductKernel(*parts)
+        self.covar_module = gpytorch.kernels.ScaleKernel(base)
+        self.periodic = parts[0] if periodic_dims else None
+        self.rbf = parts[-1] if rbf_dims else None
+
+    def forward(self, x):
+        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
 
 
 def gpytorch_models(posterior: GPPosterior) -> list:
@@ -22,7 +42,7 @@ def gpytorch_models(posterior: GPPosterior) -> list:
         y = (posterior.cholesky[o] @ (posterior.cholesky[o].T @ posterior.alpha[o])).detach()
         likelihood = gpytorch.likelihoods.GaussianLikelihood(
             noise_constraint=gpytorch.constraints.GreaterThan(torch.tensor(0.0, dtype=torch.float64)))
-        model = _ExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims)).double()
+        model = StockExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims)).double()
         with torch.no_grad():
             likelihood.noise = h.noise[o]
             model.covar_module.outputscale = h.outputscale[o]
