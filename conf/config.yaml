@@ -52,8 +52,8 @@ report:
 bench:
   M: [100, 180, 300, 1000]
   N: [10, 20, 40]
-  steps: 100
-  paper_steps: 15
+  steps: 400            # controller steps timed per (M, N) and form: the whole replayed GP closed loop
+  paper_steps: 40       # ~0.1-0.5 s each; the ratio uses the fast path on these same states
   fit_M: [180, 300]
   fit_restarts: 3
   threads: 1

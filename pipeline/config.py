@@ -227,8 +227,8 @@ class BenchConfig:
 
     M: list[int] = field(default_factory=lambda: [100, 180, 300, 1000])
     N: list[int] = field(default_factory=lambda: [10, 20, 40])
-    steps: int = 100  # controller steps timed per (M, N) on the fast path
-    paper_steps: int = 15  # and on the paper's formulation (it is ~100x slower)
+    steps: int = 400  # controller steps timed per (M, N) and QP form (the replayed closed loop has ~400)
+    paper_steps: int = 40  # and on the paper's formulation (~100x slower); the ratio uses these states
     fit_M: list[int] = field(default_factory=lambda: [180, 300])
     fit_restarts: int = 3
     threads: int = 1

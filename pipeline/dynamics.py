@@ -85,7 +85,9 @@ class GPDynamics:
         c, s = np.cos(th_m), np.sin(th_m)
         # ∂[θ_m, v_m]/∂[x; u] (n, 2, nx + nu), then ∂[ΔX, ΔY] = T [[−v_m s, c], [v_m c, s]] ∂[θ_m, v_m].
         d_mid = 0.5 * jac[:, self._planar_rows, :] + self._planar_eye
-        chain = T * np.stack([np.stack([-v_m * s, c], -1), np.stack([v_m * c, s], -1)], 1)
+        chain = np.empty((x.shape[0], 2, 2))
+        chain[:, 0, 0], chain[:, 0, 1] = -T * v_m * s, T * c
+        chain[:, 1, 0], chain[:, 1, 1] = T * v_m * c, T * s
         h[:, ix], h[:, iy] = T * v_m * c, T * v_m * s
         jac[:, self._planar_out, :] = chain @ d_mid
 

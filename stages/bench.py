@@ -10,8 +10,10 @@ closed loop (``data/<system>/evaluate/gp.parquet``), one controller step per sta
 
 Both start from the same inputs and the same hyperparameters; the posterior for M points uses
 the M transitions kept by agglomerative clustering of the collected set (all of them for M =
-len(data)). Also times the GP hyperparameter fit, with one worker and with ``model.workers``
-(and records whether both gave the same fit). Prints a table, writes ``bench.output``.
+len(data)). The ratio compares medians over the same states, the first ``paper_steps`` − 1;
+the fast path's own median and p99 are over all ``steps`` − 1. Also times the GP
+hyperparameter fit, with one worker and with ``model.workers`` (and records whether both gave
+the same fit). Prints a table, writes ``bench.output``.
 """
 
 from __future__ import annotations
@@ -97,9 +99,11 @@ def run(cfg) -> None:
                 paper = _time_steps(LTVMPC(paper_model, settings, system.angle_indices, qp_class=CvxpyLTVQP),
                                     states, b.paper_steps)[1:]
                 fast = times[b.fast_form]
+                same = fast[: len(paper)]  # the states the paper's formulation was timed on
                 row = {"M": int(len(keep)), "N": int(N), "fast_median_ms": float(np.median(fast)),
                        "fast_p99_ms": float(np.percentile(fast, 99)), "paper_median_ms": float(np.median(paper)),
-                       "ratio": float(np.median(paper) / np.median(fast)), "fast_form": b.fast_form,
+                       "ratio": float(np.median(paper) / np.median(same)), "fast_form": b.fast_form,
+                       "fast_median_same_states_ms": float(np.median(same)),
                        **{f"{form}_{stat}_ms": float(fn(t)) for form, t in times.items()
                           for stat, fn in (("median", np.median), ("p99", lambda a: np.percentile(a, 99)))}}
                 rows.append(row)

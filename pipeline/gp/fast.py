@@ -55,8 +55,8 @@ class FastMeanJacobian:
         # σ²α-weighted training features (o, M, 2|P| + |R| + 1): K/σ² times this gives every sum.
         # (σ² scales α rather than entering the exponent: exp(log σ² + …) would round ~10x worse.)
         alpha = alpha * h.outputscale.numpy()[:, None]
-        self._alpha_feats = alpha[..., None] * np.concatenate([np.cos(a), np.sin(a), z, np.ones((n_out, M, 1))],
-                                                              axis=-1)
+        self._alpha_feats = np.ascontiguousarray(
+            alpha[..., None] * np.concatenate([np.cos(a), np.sin(a), z, np.ones((n_out, M, 1))], axis=-1))
         self._slices = (slice(0, nP), slice(nP, 2 * nP), slice(2 * nP, 2 * nP + nR))
         self._n_feat = 2 * nP + nR + 2
 

@@ -39,6 +39,8 @@ class CondensedLTVQP:
         k = np.arange(horizon)
         # (k, row i, column k·nu + j) of B_k in the forcing [B_k in block k | C_k]
         self._b_block = (k[:, None, None], np.arange(nx)[None, :, None], (k[:, None] * nu + np.arange(nu))[:, None, :])
+        self._forcing = np.zeros((horizon, nx, horizon * nu + 1))
+        self._aug = np.zeros((horizon + 1, nx, horizon * nu + 1))  # [Γ_k | s_k], row block 0 = [0 | x̂]
 
     def _setup(self, P: np.ndarray, q: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
         n = self.N * self.nu
@@ -57,11 +59,9 @@ class CondensedLTVQP:
     def solve(self, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=None) -> QPSolution:
         nx, nu, N = self.nx, self.nu, self.N
         # [Γ_k | s_k] in one recursion: [Γ | s]_{k+1} = A_k [Γ | s]_k + [B_k in block k | C_k].
-        forcing = np.zeros((N, nx, N * nu + 1))
+        forcing, aug = self._forcing, self._aug  # their zero blocks stay zero
         forcing[self._b_block] = B
         forcing[:, :, -1] = C
-        aug = np.empty((N + 1, nx, N * nu + 1))
-        aug[0] = 0.0
         aug[0, :, -1] = x0
         for k in range(N):
             np.matmul(A[k], aug[k], out=aug[k + 1])
