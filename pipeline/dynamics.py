@@ -11,7 +11,7 @@ from typing import Protocol
 import numpy as np
 
 from pipeline.affine import discrete_affine
-from pipeline.gp.fast import FastMeanJacobian
+from pipeline.gp.fast import FastMeanJacobian, as_index
 from pipeline.gp.posterior import GPPosterior
 from pipeline.systems.base import ControlSystem
 
@@ -52,17 +52,19 @@ class GPDynamics:
         self.nx, self.nu, self.period = nx, nu, period
         # evaluator(s) -> (m (Q, n_out), ∂m/∂s (Q, n_out, d)); also has .mean(s)
         self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
-        self._rows = np.array(self.output_index)[:, None]
-        self._cols = np.array(self.input_index)[None, :]
+        self._outputs, self._in = as_index(self.output_index), as_index(self.input_index)
+        both = isinstance(self._outputs, slice) and isinstance(self._in, slice)
+        self._jac_block = (self._outputs, self._in) if both else (
+            np.array(self.output_index)[:, None], np.array(self.input_index)[None, :])
         if kinematics is not None:
             ix, iy, ith, iv = kinematics
-            self._planar_rows = np.array([ith, iv])
-            self._planar_out = np.array([ix, iy])
+            self._planar_rows = as_index([ith, iv]) if iv == ith + 1 else np.array([ith, iv])
+            self._planar_out = as_index([ix, iy]) if iy == ix + 1 else np.array([ix, iy])
             self._planar_eye = np.zeros((2, nx + nu))
             self._planar_eye[0, ith] = self._planar_eye[1, iv] = 1.0
 
     def _inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self.input_index]
+        return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self._in]
 
     def increment_and_jacobian(self, x: np.ndarray, u: np.ndarray):
         """h (n, nx) and ∂h/∂[x; u] (n, nx, nx + nu)."""
@@ -71,8 +73,8 @@ class GPDynamics:
         n = m.shape[0]
         h = np.zeros((n, self.nx))
         jac = np.zeros((n, self.nx, self.nx + self.nu))
-        h[:, self.output_index] = m
-        jac[:, self._rows, self._cols] = jac_s
+        h[:, self._outputs] = m
+        jac[(slice(None),) + self._jac_block] = jac_s
         if self.kinematics is not None:
             self._planar(x, h, jac)
         return h, jac
@@ -85,10 +87,11 @@ class GPDynamics:
         c, s = np.cos(th_m), np.sin(th_m)
         # ∂[θ_m, v_m]/∂[x; u] (n, 2, nx + nu), then ∂[ΔX, ΔY] = T [[−v_m s, c], [v_m c, s]] ∂[θ_m, v_m].
         d_mid = 0.5 * jac[:, self._planar_rows, :] + self._planar_eye
+        dx, dy = T * v_m * c, T * v_m * s  # ΔX, ΔY
         chain = np.empty((x.shape[0], 2, 2))
-        chain[:, 0, 0], chain[:, 0, 1] = -T * v_m * s, T * c
-        chain[:, 1, 0], chain[:, 1, 1] = T * v_m * c, T * s
-        h[:, ix], h[:, iy] = T * v_m * c, T * v_m * s
+        chain[:, 0, 0], chain[:, 0, 1] = -dy, T * c
+        chain[:, 1, 0], chain[:, 1, 1] = dx, T * s
+        h[:, ix], h[:, iy] = dx, dy
         jac[:, self._planar_out, :] = chain @ d_mid
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """bench: time one controller step (linearise + solve), fast path against the paper's formulation.
 
 For each training size M and horizon N, the GP-MPC replays the states of the system's GP
-closed loop (``data/<system>/evaluate/gp.parquet``), one controller step per state, with
+closed loop (``data/<system>/evaluate/gp.parquet``), one controller step per state, each with
+the reference the closed loop tracked at that step, with
 
 - fast: closed-form batched mean + Jacobian on cached features, OSQP called directly on a
   fixed sparsity pattern with warm start, in the form ``bench.fast_form`` (every form of
@@ -40,10 +41,12 @@ from stages import common
 PACKAGES = ("numpy", "scipy", "torch", "gpytorch", "osqp", "cvxpy", "polars", "pyarrow")
 
 
-def _time_steps(controller: LTVMPC, states: np.ndarray, steps: int) -> np.ndarray:
+def _time_steps(controller: LTVMPC, states: np.ndarray, references: np.ndarray, steps: int) -> np.ndarray:
+    """Milliseconds of ``controller.step`` on the replayed states, each with its recorded reference."""
     controller.reset()
     out = []
     for k in range(steps):
+        controller.set_reference(references[k % len(states)])
         t0 = time.perf_counter()
         controller.step(states[k % len(states)])
         out.append(time.perf_counter() - t0)
@@ -71,8 +74,8 @@ def run(cfg) -> None:
         system = common.system_model(cfg)
         data = artifacts.read_artifact(common.collected(cfg, task.dataset, reading=True), artifacts.TRANSITIONS)
         model = artifacts.read_artifact(common.fitted(cfg, task.dataset), artifacts.GP_MODEL)
-        states = artifacts.to_numpy(
-            artifacts.read_artifact(common.evaluated(cfg, "gp"), artifacts.CLOSED_LOOP).frame, "x")
+        replay = artifacts.read_artifact(common.evaluated(cfg, "gp"), artifacts.CLOSED_LOOP).frame
+        states, references = artifacts.to_numpy(replay, "x"), artifacts.to_numpy(replay, "x_ref")
         x, u, x_next = (artifacts.to_numpy(data.frame, c) for c in ("x", "u", "x_next"))
         meta = model.meta
         s_all = np.concatenate([x, u], axis=1)[:, meta["input_index"]]
@@ -95,9 +98,9 @@ def run(cfg) -> None:
                 settings = type(settings)(**{**settings.__dict__, "horizon": int(N), "first_step_iterations": 1})
                 # the first step of each includes one-off set-up: dropped
                 times = {form: _time_steps(LTVMPC(fast_model, settings, system.angle_indices, qp_class=QP_FORMS[form]),
-                                           states, b.steps)[1:] for form in QP_FORMS}
+                                           states, references, b.steps)[1:] for form in QP_FORMS}
                 paper = _time_steps(LTVMPC(paper_model, settings, system.angle_indices, qp_class=CvxpyLTVQP),
-                                    states, b.paper_steps)[1:]
+                                    states, references, b.paper_steps)[1:]
                 fast = times[b.fast_form]
                 same = fast[: len(paper)]  # the states the paper's formulation was timed on
                 row = {"M": int(len(keep)), "N": int(N), "fast_median_ms": float(np.median(fast)),

@@ -7,8 +7,8 @@ With a_i = 2π s_i / p_i on periodic inputs and z_j = s_j / ℓ_j on RBF inputs,
     \\log \\frac{k(s, s')}{σ²} = − \\sum_i \\frac{1 − \\cos a_i \\cos a'_i − \\sin a_i \\sin a'_i}{λ_i}
                     − \\tfrac12 ‖z‖² − \\tfrac12 ‖z'‖² + z·z' = φ(s) · ψ(s')
 
-with query features φ = [cos a / λ, sin a / λ, z, −½‖z‖², 1] and training features
-ψ = [cos a', sin a', z', 1, − Σ 1/λ − ½‖z'‖²], so K(s, S) = σ² exp(Φ Ψᵀ): one product.
+with query features φ = [cos a, sin a, z, −½‖z‖², 1] and training features
+ψ = [cos a' / λ, sin a' / λ, z', 1, − Σ 1/λ − ½‖z'‖²], so K(s, S) = σ² exp(Φ Ψᵀ): one product.
 With w_m = α_m k(s, s_m), a second product exp(Φ Ψᵀ) [σ²α cos a', σ²α sin a', σ²α z', σ²α] gives every sum
 the mean and the Jacobian need:
 
@@ -37,21 +37,23 @@ class FastMeanJacobian:
     def __init__(self, posterior: GPPosterior):
         h = posterior.hypers
         self.P, self.R = list(h.periodic_dims), list(h.rbf_dims)
+        self._P, self._R = as_index(self.P), as_index(self.R)
         S = posterior.inputs.numpy()
         self.d = S.shape[1]
         alpha = posterior.alpha.numpy()  # (o, M)
         n_out, M = alpha.shape
         self.y_mean, self.y_std = posterior.y_mean.numpy(), posterior.y_std.numpy()
         self.omega = 2 * math.pi / h.period.numpy()  # (o, |P|)
-        self.per_scale = 1.0 / h.periodic_lengthscale.numpy()  # 1/λ (o, |P|)
+        per_scale = 1.0 / h.periodic_lengthscale.numpy()  # 1/λ (o, |P|)
         self.inv_ls = 1.0 / h.rbf_lengthscale.numpy()  # (o, |R|)
         nP, nR = len(self.P), len(self.R)
-        a = S[None, :, self.P] * self.omega[:, None, :]  # (o, M, |P|)
-        z = S[None, :, self.R] * self.inv_ls[:, None, :]  # (o, M, |R|)
-        const = -self.per_scale.sum(-1)[:, None] - 0.5 * (z**2).sum(-1)  # (o, M)
+        a = S[None, :, self._P] * self.omega[:, None, :]  # (o, M, |P|)
+        z = S[None, :, self._R] * self.inv_ls[:, None, :]  # (o, M, |R|)
+        const = -per_scale.sum(-1)[:, None] - 0.5 * (z**2).sum(-1)  # (o, M)
+        scale = per_scale[:, None, :]
         # ψᵀ, (o, F, M) with F = 2|P| + |R| + 2, for the exponent product Φ Ψᵀ.
-        self._psi_T = np.concatenate([np.cos(a), np.sin(a), z, np.ones((n_out, M, 1)), const[..., None]],
-                                     axis=-1).transpose(0, 2, 1).copy()
+        self._psi_T = np.concatenate([np.cos(a) * scale, np.sin(a) * scale, z, np.ones((n_out, M, 1)),
+                                      const[..., None]], axis=-1).transpose(0, 2, 1).copy()
         # σ²α-weighted training features (o, M, 2|P| + |R| + 1): K/σ² times this gives every sum.
         # (σ² scales α rather than entering the exponent: exp(log σ² + …) would round ~10x worse.)
         alpha = alpha * h.outputscale.numpy()[:, None]
@@ -59,23 +61,25 @@ class FastMeanJacobian:
             alpha[..., None] * np.concatenate([np.cos(a), np.sin(a), z, np.ones((n_out, M, 1))], axis=-1))
         self._slices = (slice(0, nP), slice(nP, 2 * nP), slice(2 * nP, 2 * nP + nR))
         self._n_feat = 2 * nP + nR + 2
+        # Jacobian factors with σ_y folded in: −σ_y 2π/(p λ) and σ_y/ℓ, (o, 1, |·|).
+        self._jac_P = -(self.omega * per_scale * self.y_std[:, None])[:, None, :]
+        self._jac_R = (self.inv_ls * self.y_std[:, None])[:, None, :]
 
     def _sums(self, s: np.ndarray):
-        """K α-weighted sums (o, Q, 2|P| + |R| + 1) and the query's cos a, sin a, z."""
+        """K α-weighted sums (o, Q, 2|P| + |R| + 1) and the query's cos a, sin a, z (views of Φ)."""
         n_out, Q = self.y_std.shape[0], s.shape[0]
-        a = s[None, :, self.P] * self.omega[:, None, :]  # (o, Q, |P|)
-        cos_q, sin_q = np.cos(a), np.sin(a)
-        z_q = s[None, :, self.R] * self.inv_ls[:, None, :]  # (o, Q, |R|)
-        phi = np.empty((n_out, Q, self._n_feat))
         sc, ss, sz = self._slices
-        phi[..., sc] = cos_q * self.per_scale[:, None, :]
-        phi[..., ss] = sin_q * self.per_scale[:, None, :]
-        phi[..., sz] = z_q
-        phi[..., -2] = -0.5 * (z_q**2).sum(-1)
+        phi = np.empty((n_out, Q, self._n_feat))
+        a = s[None, :, self._P] * self.omega[:, None, :]  # (o, Q, |P|)
+        np.cos(a, out=phi[..., sc])
+        np.sin(a, out=phi[..., ss])
+        z_q = phi[..., sz]
+        np.multiply(s[None, :, self._R], self.inv_ls[:, None, :], out=z_q)
+        phi[..., -2] = -0.5 * (z_q * z_q).sum(-1)
         phi[..., -1] = 1.0
-        k = np.matmul(phi, self._psi_T)  # log K (o, Q, M)
+        k = np.matmul(phi, self._psi_T)  # log K/σ² (o, Q, M)
         np.exp(k, out=k)
-        return np.matmul(k, self._alpha_feats), cos_q, sin_q, z_q
+        return np.matmul(k, self._alpha_feats), phi[..., sc], phi[..., ss], z_q
 
     def mean(self, s: np.ndarray) -> np.ndarray:
         sums, *_ = self._sums(np.atleast_2d(np.asarray(s, dtype=np.float64)))
@@ -90,9 +94,14 @@ class FastMeanJacobian:
         mean = self.y_mean + self.y_std * w_sum.T
         jac = np.empty((self.y_std.shape[0], s.shape[0], self.d))
         if self.P:
-            coef = (self.omega * self.per_scale)[:, None, :]  # 2π/(p λ)
-            jac[:, :, self.P] = -coef * (sin_q * sums[..., sc] - cos_q * sums[..., ss])
+            jac[:, :, self._P] = self._jac_P * (sin_q * sums[..., sc] - cos_q * sums[..., ss])
         if self.R:
-            jac[:, :, self.R] = -(z_q * w_sum[..., None] - sums[..., sz]) * self.inv_ls[:, None, :]
-        jac *= self.y_std[:, None, None]
+            jac[:, :, self._R] = self._jac_R * (sums[..., sz] - z_q * w_sum[..., None])
         return mean, jac.transpose(1, 0, 2)
+
+
+def as_index(dims: list[int]) -> slice | list[int]:
+    """``dims`` as a slice where they are consecutive (basic indexing is cheaper than a list)."""
+    if dims and dims == list(range(dims[0], dims[-1] + 1)):
+        return slice(dims[0], dims[-1] + 1)
+    return dims

@@ -33,6 +33,8 @@ class CondensedLTVQP:
             raise ValueError("CondensedLTVQP needs diagonal state weights")
         self.q_bar = np.concatenate(q_diag)  # ((N+1)·nx,)
         self.R_bar = np.kron(np.eye(horizon), np.asarray(R, dtype=np.float64))
+        self._two_q_bar, self._two_R_bar = 2 * self.q_bar[:, None], 2 * self.R_bar
+        self._bounds_seen: tuple | None = None
         self.Q, self.Q_f = np.asarray(Q, dtype=np.float64), np.asarray(Q_f, dtype=np.float64)
         self._solver = None
         self._rows: np.ndarray | None = None  # state coordinates with a finite bound (flat index)
@@ -52,6 +54,14 @@ class CondensedLTVQP:
         self._solver = osqp.OSQP()
         self._solver.setup(P=P_csc, q=q, A=A_csc, l=lo, u=hi, **osqp_settings(self.settings))
 
+    def _finite_rows(self, x_lo: np.ndarray, x_hi: np.ndarray) -> np.ndarray:
+        """Flat indices k·nx + i (k ≥ 1) of the states with a finite bound; recomputed only when
+        other bound arrays come in (the controller passes the same ones while no trust region is set)."""
+        if self._bounds_seen is None or self._bounds_seen[0] is not x_lo or self._bounds_seen[1] is not x_hi:
+            finite = np.flatnonzero(np.isfinite(x_lo.reshape(-1)) | np.isfinite(x_hi.reshape(-1)))
+            self._bounds_seen = (x_lo, x_hi, finite[finite >= self.nx])  # x_0 is fixed
+        return self._bounds_seen[2]
+
     def _constraint_matrix(self, G: np.ndarray) -> np.ndarray:
         """[I; G]: the input boxes, then the rows of the finitely bounded states."""
         return np.vstack([np.eye(self.N * self.nu), G])
@@ -69,17 +79,19 @@ class CondensedLTVQP:
         flat = aug.reshape((N + 1) * nx, N * nu + 1)
         r_bar = np.tile(x_ref, N + 1)
         flat[:, -1] -= r_bar  # [Γ | s − r̄]
-        # One product gives P/2 − R̄ = Γᵀ Q̄ Γ, q/2 = Γᵀ Q̄ (s − r̄) and the constant (s − r̄)ᵀ Q̄ (s − r̄).
-        gram = flat.T @ (flat * self.q_bar[:, None])
+        # One product gives P − 2R̄ = 2 Γᵀ Q̄ Γ, q = 2 Γᵀ Q̄ (s − r̄) and twice the constant (s − r̄)ᵀ Q̄ (s − r̄).
+        gram = flat.T @ (flat * self._two_q_bar)
         G, s_flat = flat[:, :-1], aug[:, :, -1].reshape(-1) + r_bar
-        P = 2 * (gram[:-1, :-1] + self.R_bar)
-        q = 2 * gram[:-1, -1]
-        constant = float(gram[-1, -1])
-        flat_lo, flat_hi = x_lo.reshape(-1), x_hi.reshape(-1)
-        finite = np.flatnonzero(np.isfinite(flat_lo) | np.isfinite(flat_hi))
-        finite = finite[finite >= nx]  # x_0 is fixed
-        lo = np.concatenate([u_lo.reshape(-1), flat_lo[finite] - s_flat[finite]])
-        hi = np.concatenate([u_hi.reshape(-1), flat_hi[finite] - s_flat[finite]])
+        P = gram[:-1, :-1] + self._two_R_bar
+        q = gram[:-1, -1]
+        constant = 0.5 * float(gram[-1, -1])
+        finite = self._finite_rows(x_lo, x_hi)
+        if len(finite):
+            flat_lo, flat_hi = x_lo.reshape(-1), x_hi.reshape(-1)
+            lo = np.concatenate([u_lo.reshape(-1), flat_lo[finite] - s_flat[finite]])
+            hi = np.concatenate([u_hi.reshape(-1), flat_hi[finite] - s_flat[finite]])
+        else:
+            lo, hi = u_lo.reshape(-1), u_hi.reshape(-1)
         G_rows = G[finite]
         if self._solver is None or self._rows is None or not np.array_equal(finite, self._rows):
             self._rows = finite
