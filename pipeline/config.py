@@ -185,6 +185,7 @@ class QPConfig:
     max_iter: int = 20000
     polish: bool = True
     polish_refine_iter: int = 10
+    check_termination: int = 10
     adaptive_rho_interval: int = 25
 
 

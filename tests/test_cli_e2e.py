@@ -221,3 +221,35 @@ def test_default_swingup_with_true_model_succeeds(tmp_path):
     assert inside[t + 0.05 >= t_up - 1e-9].all()  # independent check: holds from t_up to the end
     assert np.abs(artifacts.to_numpy(art.frame, "u")).max() <= 0.6 + 1e-6  # input bound respected
     assert art.frame.height == 120
+
+
+def test_bench_writes_the_records_the_issue_names(chain):
+    """stage=bench at toy size: a `steps` record per (M, N), a `fit` record per (M, workers), the
+    ratio taken over the states both paths were timed on, and the machine beside the figures."""
+    root, _, procs = chain
+    _ran(procs, "evaluate")
+    out = root / "bench.json"
+    proc = run_cli(*_args("bench", root, "bench.M=[8,100]", "bench.N=[4,6]", "bench.steps=6",
+                          "bench.paper_steps=3", "bench.fit_M=[10]", "bench.fit_restarts=1",
+                          f"bench.output={out}"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(out.read_text())
+    steps = result["steps"]
+    assert [(r["M"], r["N"]) for r in steps] == [(8, 4), (8, 6), (12, 4), (12, 6)]  # M capped at the 12 rows
+    for r in steps:
+        assert {"M", "N", "fast_median_ms", "fast_p99_ms", "paper_median_ms", "ratio"} <= set(r)
+        assert r["fast_form"] == "condensed" and r["fast_median_ms"] == r["condensed_median_ms"]
+        assert 0 < r["fast_median_ms"] <= r["fast_p99_ms"] and r["sparse_median_ms"] > 0
+        assert r["ratio"] == pytest.approx(r["paper_median_ms"] / r["fast_median_same_states_ms"])
+    fits = result["fit"]
+    assert [(f["M"], f["workers"]) for f in fits] == [(10, 1), (10, 2)]
+    assert all(f["restarts"] == 1 and f["seconds"] > 0 and f["same_as_one_worker"] for f in fits)
+    machine = result["machine"]
+    assert machine["blas_threads"] == 1 and machine["torch_threads"] == 1
+    assert {"torch", "gpytorch", "osqp", "cvxpy", "numpy"} <= set(machine["packages"])
+
+
+def test_bench_rejects_an_unknown_qp_form(tmp_path):
+    proc = run_cli("stage=bench", "system=pendulum", *_paths(tmp_path), "bench.fast_form=dense")
+    assert proc.returncode != 0
+    assert proc.stderr.strip().startswith("error: bench.fast_form 'dense' is not a QP form")

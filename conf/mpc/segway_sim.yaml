@@ -16,4 +16,5 @@ qp:
   max_iter: 20000
   polish: true
   polish_refine_iter: 10
+  check_termination: 10
   adaptive_rho_interval: 25

@@ -49,6 +49,7 @@ class CondensedLTVQP:
         P_csc = sp.csc_matrix(np.triu(np.ones((n, n))))  # dense upper triangle: a fixed pattern
         A_csc = sp.csc_matrix(np.vstack([np.eye(n), np.ones_like(G)]))
         self._P_entries, self._A_entries = _csc_entries(P_csc), _csc_entries(A_csc)
+        self._P_flat = np.ravel_multi_index(self._P_entries, P.shape)  # the same entries of P.ravel()
         P_csc.data = P[self._P_entries]
         A_csc.data = self._constraint_matrix(G)[self._A_entries]
         self._solver = osqp.OSQP()
@@ -97,10 +98,10 @@ class CondensedLTVQP:
             self._rows = finite
             self._setup(P, q, G_rows, lo, hi)
         elif len(finite):
-            self._solver.update(q=q, l=lo, u=hi, Px=P[self._P_entries],
+            self._solver.update(q=q, l=lo, u=hi, Px=P.ravel().take(self._P_flat),
                                 Ax=self._constraint_matrix(G_rows)[self._A_entries])
         else:  # input boxes only: the constraint matrix is I, fixed
-            self._solver.update(q=q, l=lo, u=hi, Px=P[self._P_entries])
+            self._solver.update(q=q, l=lo, u=hi, Px=P.ravel().take(self._P_flat))
         if warm is not None:
             self._solver.warm_start(x=warm[1].reshape(-1))
         result = self._solver.solve(raise_error=False)

@@ -86,6 +86,8 @@ class LTVMPC:
         # The bounds over the horizon, tiled once (trust regions narrow copies of them).
         self._x_box = (np.tile(self._x_lo, (N + 1, 1)), np.tile(self._x_hi, (N + 1, 1)))
         self._u_box = (np.tile(self._u_lo, (N, 1)), np.tile(self._u_hi, (N, 1)))
+        for bound in (*self._x_box, *self._u_box):  # shared with the QP step after step: never written
+            bound.flags.writeable = False
 
     def reset(self) -> None:
         self._plan = None
