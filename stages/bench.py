@@ -29,9 +29,9 @@ import torch
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from pipeline import artifacts
-from pipeline.errors import PipelineError
 from pipeline.clustering import reduce_transitions
 from pipeline.dynamics import GPDynamics
+from pipeline.errors import PipelineError
 from pipeline.gp.fit import FitSettings, fit_gps
 from pipeline.gp.gpytorch_reference import GPyTorchEvaluator
 from pipeline.mpc.controller import LTVMPC, QP_FORMS

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline import artifacts
-from pipeline.closed_loop import run_closed_loop
-from pipeline.errors import ConfigError, PipelineError
+from pipeline.errors import ConfigError
 from pipeline.sampling import dataset_rng, sample_uniform_transitions
 from stages import common
 
@@ -21,14 +20,8 @@ def _uniform(cfg, ds, plant, rng):
 
 def _mpc_task(cfg, ds, plant, rng):
     """The nominal-model MPC doing the closed-loop task (goals cycled), input noise added."""
-    controller = common.make_controller(cfg, common.analytic_dynamics(cfg, ds.period))
-    std = np.asarray(ds.exploration_std if ds.exploration_std is not None else [0.0] * controller.nu)
-    noise = (lambda: rng.normal(0.0, std)) if np.any(std > 0) else None
-    roll = run_closed_loop(plant, controller, np.asarray(cfg.system.closed_loop.x0, dtype=np.float64),
-                           ds.period, ds.n, task=common.make_task(cfg, cycle=True), input_noise=noise)
-    if roll.fell or len(roll.t) < ds.n:
-        raise PipelineError(f"collect: the nominal MPC fell after {len(roll.t)} of {ds.n} transitions; "
-                            "lower exploration_std or retune mpc")
+    roll = common.record_nominal_mpc(cfg, plant, ds.period, ds.n, common.make_task(cfg, cycle=True),
+                                     ds.exploration_std, rng, "collect", "lower exploration_std or retune mpc")
     print(f"collect: nominal MPC reached {roll.goals_total_reached} goals while collecting")
     return roll.x, roll.u, roll.x_next
 

@@ -9,8 +9,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from pipeline import artifacts
+from pipeline.closed_loop import Rollout, run_closed_loop
 from pipeline.dynamics import GPDynamics, SystemDynamics
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, PipelineError
 from pipeline.gp.kernel import KernelHypers
 from pipeline.gp.posterior import GPPosterior
 from pipeline.mpc.controller import LTVMPC, MPCSettings
@@ -168,18 +169,20 @@ def dynamics_for(cfg: DictConfig, name: str, model_path: Path, period: float, ke
     raise ConfigError(f"{key}: unknown model '{name}' (gp | {' | '.join(ANALYTIC_NAMES)})")
 
 
-def make_task(cfg: DictConfig, cycle: bool = False):
-    """The closed-loop task of ``system.closed_loop`` (``cycle`` restarts a goal sequence)."""
+def make_task(cfg: DictConfig, cycle: bool = False, goals=None):
+    """The closed-loop task of ``system.closed_loop`` (``cycle`` restarts a goal sequence;
+    ``goals`` replaces its goals)."""
     task = cfg.system.closed_loop
     if task.kind == "hold":
         return HoldTask(task.target)
     if task.kind == "goals":
         system = system_model(cfg)
-        if not task.goals:
+        goals = task.goals if goals is None else goals
+        if not goals:
             raise ConfigError("closed_loop.kind=goals needs closed_loop.goals")
         names = list(system.state_names)
         pitch = names.index("psi") if "psi" in names else None
-        return GoalSequence(plain(task.goals), task.goal_radius, task.target,
+        return GoalSequence(plain(goals), task.goal_radius, task.target,
                             position_index=(names.index("X"), names.index("Y")), pitch_index=pitch,
                             pitch_limit=task.fall_pitch_limit, cycle=cycle, lookahead=task.goal_lookahead)
     raise ConfigError(f"closed_loop.kind: unknown task '{task.kind}' (hold | goals)")
@@ -187,6 +190,20 @@ def make_task(cfg: DictConfig, cycle: bool = False):
 
 def make_controller(cfg: DictConfig, dynamics) -> LTVMPC:
     return LTVMPC(dynamics, mpc_settings(cfg), system_model(cfg).angle_indices)
+
+
+def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,
+                       rng: np.random.Generator, stage: str, hint: str) -> Rollout:
+    """``steps`` of the nominal-model MPC on ``plant`` from ``closed_loop.x0``, doing ``task``, with
+    N(0, diag(exploration_std²)) added to every applied input; a fall, or a short run, is an error."""
+    controller = make_controller(cfg, analytic_dynamics(cfg, period))
+    std = np.asarray(exploration_std or [0.0] * controller.nu, dtype=np.float64)
+    noise = (lambda: rng.normal(0.0, std)) if np.any(std > 0) else None
+    roll = run_closed_loop(plant, controller, np.asarray(cfg.system.closed_loop.x0, dtype=np.float64), period,
+                           steps, task=task, input_noise=noise)
+    if roll.fell or len(roll.t) < steps:
+        raise PipelineError(f"{stage}: the nominal MPC fell after {len(roll.t)} of {steps} steps; {hint}")
+    return roll
 
 
 def mpc_settings(cfg: DictConfig) -> MPCSettings:

@@ -17,32 +17,24 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.artifacts import write_bytes_atomic
-from pipeline.closed_loop import run_closed_loop
-from pipeline.errors import ConfigError, PipelineError
+from pipeline.errors import ConfigError
 from pipeline.logs.writers import write_csv, write_mcap_json, write_rosbag2
 from pipeline.sampling import dataset_rng
-from pipeline.tasks import GoalSequence
 from stages import common
 
 
 def run(cfg) -> None:
-    twin, task = cfg.system.twin, cfg.system.closed_loop
+    twin = cfg.system.twin
     if twin is None or not twin.outputs or not twin.log_goals:
         raise ConfigError(f"system '{cfg.system.name}' needs system.twin.outputs and system.twin.log_goals")
     system = common.system_model(cfg)
     period = next(cfg.system.datasets[n].period for n in cfg.system.datasets)
     steps = int(round(twin.log_duration_s / period))
-    controller = common.make_controller(cfg, common.analytic_dynamics(cfg, period))
     rng = dataset_rng(cfg.seed, "twin_exploration")
-    std = np.asarray(twin.exploration_std or [0.0] * system.nu, dtype=np.float64)
     with common.make_plant(cfg) as plant:
-        goals = GoalSequence(common.plain(twin.log_goals), task.goal_radius, task.target, position_index=(0, 1),
-                             pitch_index=list(system.state_names).index("psi"), pitch_limit=task.fall_pitch_limit,
-                             cycle=True, lookahead=task.goal_lookahead)
-        roll = run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps, task=goals,
-                               input_noise=(lambda: rng.normal(0.0, std)) if np.any(std > 0) else None)
-    if roll.fell:
-        raise PipelineError(f"twin_logs: the nominal MPC fell after {len(roll.t)} steps; retune system.twin")
+        roll = common.record_nominal_mpc(cfg, plant, period, steps,
+                                         common.make_task(cfg, cycle=True, goals=twin.log_goals),
+                                         twin.exploration_std, rng, "twin_logs", "retune system.twin")
     t_state = np.append(roll.t, roll.t[-1] + period)
     states = np.vstack([roll.x, roll.x_next[-1:]])
     t_cmd = roll.t + twin.command_latency_s

@@ -58,11 +58,11 @@ def _initial_lengthscales(spread: np.ndarray, periodic_dims, rbf_dims, settings:
                           rng: np.random.Generator) -> list[tuple[np.ndarray | None, np.ndarray | None]]:
     """Per restart: (periodic λ, RBF ℓ) starts; restart 0 at λ = 1, ℓ = spread, the others jittered."""
     starts = []
+    r = settings.init_log_range
     for restart in range(settings.restarts):
         jitter = 0.0 if restart == 0 else 1.0
-        draw = lambda n: np.exp(jitter * rng.uniform(-settings.init_log_range, settings.init_log_range, n))  # noqa: E731
-        per = draw(len(periodic_dims)) if periodic_dims else None
-        rbf = spread[list(rbf_dims)] * draw(len(rbf_dims)) if rbf_dims else None
+        per = np.exp(jitter * rng.uniform(-r, r, len(periodic_dims))) if periodic_dims else None
+        rbf = spread[list(rbf_dims)] * np.exp(jitter * rng.uniform(-r, r, len(rbf_dims))) if rbf_dims else None
         starts.append((per, rbf))
     return starts
 

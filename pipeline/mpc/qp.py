@@ -45,10 +45,11 @@ class QPSolution:
 
 def osqp_settings(settings: QPSettings) -> dict:
     """OSQP's setup keywords for ``settings`` (warm starting on, infeasibility tests tight)."""
-    return dict(verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
-                polishing=settings.polish, polish_refine_iter=settings.polish_refine_iter, warm_starting=True,
-                check_termination=settings.check_termination,
-                adaptive_rho_interval=settings.adaptive_rho_interval, eps_prim_inf=1e-9, eps_dual_inf=1e-9)
+    return {"verbose": False, "eps_abs": settings.eps_abs, "eps_rel": settings.eps_rel,
+            "max_iter": settings.max_iter, "polishing": settings.polish,
+            "polish_refine_iter": settings.polish_refine_iter, "warm_starting": True,
+            "check_termination": settings.check_termination,
+            "adaptive_rho_interval": settings.adaptive_rho_interval, "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9}
 
 
 class LTVQP:
