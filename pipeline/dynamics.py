@@ -58,8 +58,7 @@ class GPDynamics:
             np.array(self.output_index)[:, None], np.array(self.input_index)[None, :])
         if kinematics is not None:
             ix, iy, ith, iv = kinematics
-            self._planar_rows = as_index([ith, iv]) if iv == ith + 1 else np.array([ith, iv])
-            self._planar_out = as_index([ix, iy]) if iy == ix + 1 else np.array([ix, iy])
+            self._planar_rows, self._planar_out = as_index([ith, iv]), as_index([ix, iy])
             self._planar_eye = np.zeros((2, nx + nu))
             self._planar_eye[0, ith] = self._planar_eye[1, iv] = 1.0
 

@@ -78,11 +78,10 @@ class CondensedLTVQP:
             np.matmul(A[k], aug[k], out=aug[k + 1])
             aug[k + 1] += forcing[k]
         flat = aug.reshape((N + 1) * nx, N * nu + 1)
-        r_bar = np.tile(x_ref, N + 1)
-        flat[:, -1] -= r_bar  # [Γ | s − r̄]
+        G, s_flat = flat[:, :-1], flat[:, -1].copy()
+        flat[:, -1] -= np.tile(x_ref, N + 1)  # [Γ | s − r̄]
         # One product gives P − 2R̄ = 2 Γᵀ Q̄ Γ, q = 2 Γᵀ Q̄ (s − r̄) and twice the constant (s − r̄)ᵀ Q̄ (s − r̄).
         gram = flat.T @ (flat * self._two_q_bar)
-        G, s_flat = flat[:, :-1], aug[:, :, -1].reshape(-1) + r_bar
         P = gram[:-1, :-1] + self._two_R_bar
         q = gram[:-1, -1]
         constant = 0.5 * float(gram[-1, -1])
