@@ -123,8 +123,7 @@ stages:
           - closed_loop
       - conf/mpc/pendulum.yaml:
     outs:
-      - data/pendulum/evaluate         # repeatable bytes
-      - data/pendulum/evaluate_timing  # wall-clock step times: differ on every run
+      - data/pendulum/evaluate         # repeatable bytes (step times: evaluate_timing/, .dvcignore)
 
   pendulum_seeds:
     cmd: python -m pipeline +experiment=pendulum_seeds
@@ -157,7 +156,6 @@ stages:
       - data/pendulum/cluster
       - data/pendulum/derive
       - data/pendulum/evaluate
-      - data/pendulum/evaluate_timing
       - data/pendulum_seeds
     params:
       - conf/config.yaml:
@@ -279,7 +277,6 @@ stages:
       - conf/mpc/segway_sim.yaml:
     outs:
       - data/segway_sim/evaluate
-      - data/segway_sim/evaluate_timing
 
   segway_points:
     cmd: python -m pipeline +experiment=segway_points
@@ -314,7 +311,6 @@ stages:
       - data/segway_sim/cluster
       - data/segway_sim/fit
       - data/segway_sim/evaluate
-      - data/segway_sim/evaluate_timing
       - data/segway_points
     params:
       - conf/config.yaml:
@@ -341,6 +337,10 @@ stages:
     cmd: python -m pipeline stage=twin_logs system=segway_hw
     frozen: true
     deps:
+      - pipeline/artifacts.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - stages/common.py
       - stages/twin_logs.py
       - pipeline/logs/writers.py
       - pipeline/plants
@@ -446,7 +446,6 @@ stages:
       - conf/mpc/segway_hw.yaml:
     outs:
       - data/segway_hw/evaluate
-      - data/segway_hw/evaluate_timing
 
   segway_hw_robustness:
     cmd: python -m pipeline stage=robustness system=segway_hw
@@ -497,7 +496,6 @@ stages:
       - data/segway_hw/cluster
       - data/segway_hw/fit
       - data/segway_hw/evaluate
-      - data/segway_hw/evaluate_timing
     params:
       - conf/config.yaml:
           - report

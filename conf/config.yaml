@@ -58,4 +58,5 @@ bench:
   fit_restarts: 3
   threads: 1
   fast_form: condensed   # the fast path's QP form; the sparse form is timed beside it
-  output: reports/bench/bench.json
+  output: ${paths.reports}/bench/bench.json
+  max_input_diff: 1.0e-4   # the fast path's first input against the Clarabel reference: fail beyond

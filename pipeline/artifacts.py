@@ -8,7 +8,9 @@ the key ``diffgp``::
 
 Nothing time- or host-dependent goes in, so identical inputs give identical bytes.
 Writes go to a temporary file in the target directory and are renamed into place, so a
-crash never leaves a half-written artifact.
+crash never leaves a half-written artifact. A temporary is named ``.<name>.<pid>-<hex>.tmp``;
+one whose process is gone (a killed stage) is removed by the next write into its directory.
+Files get the usual permissions (0666 less the umask).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
+import re
+import secrets
+import shutil
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -149,20 +153,84 @@ def transitions_frame(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, source_r
     })
 
 
+_TEMP = re.compile(r"\..+\.(?:(\d+)-[0-9a-f]{8}|[a-z0-9_]{8})\.tmp")  # ours; the second form: mkstemp's, before
+
+
+def _temp_path(path: Path) -> Path:
+    return path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temps(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries in ``folder`` whose writing process is gone; returns them."""
+    folder, removed = Path(folder), []
+    for entry in (folder.iterdir() if folder.is_dir() else ()):
+        match = _TEMP.fullmatch(entry.name)
+        if match is None or (match.group(1) is not None and _alive(int(match.group(1)))):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+        removed.append(entry)
+    return removed
+
+
+def _prepare(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(path.parent)
+    return _temp_path(path)
+
+
 def write_atomic(path: str | os.PathLike, write: Any) -> None:
     """Call ``write(tmp_path)`` then rename onto ``path``; never leaves a partial file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(handle)
+    tmp = _prepare(path)
+    os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))  # the umask applies
     try:
-        write(Path(tmp))
+        write(tmp)
         with open(tmp, "rb") as stream:
             os.fsync(stream.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+def write_dir_atomic(path: str | os.PathLike, write: Any, replace: bool = False) -> None:
+    """Call ``write(tmp_dir)`` (a directory named like ``path`` that it creates) then move it to
+    ``path``; an existing ``path`` is replaced only if ``replace`` (else FileExistsError)."""
+    path = Path(path)
+    tmp = _prepare(path)
+    os.mkdir(tmp, 0o777)
+    old = None
+    try:
+        write(tmp / path.name)
+        if path.exists():
+            if not replace:
+                raise FileExistsError(f"{path}: exists")
+            old = _temp_path(path)
+            path.rename(old)
+        try:
+            (tmp / path.name).rename(path)
+        except BaseException:
+            if old is not None:
+                old.rename(path)
+                old = None
+            raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
@@ -204,6 +272,18 @@ def write_artifact(
     table = table.replace_schema_metadata(metadata)
     write_atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
     return path
+
+
+def check_widths(art: Artifact, widths: Mapping[str, int], owner: str) -> Artifact:
+    """Raise ArtifactError naming the file where an array column's width is not ``widths[column]``
+    (``owner`` says whose width it is: an artifact of another system's layout)."""
+    for column, width in widths.items():
+        dtype = art.frame.schema[column]
+        found = dtype.shape[0] if isinstance(dtype, pl.Array) else None
+        if found != width:
+            raise ArtifactError(f"{art.path}: column '{column}' holds {found} values per row, {owner} has "
+                                f"{width} (an artifact of another system?)")
+    return art
 
 
 def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:

@@ -7,9 +7,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.mpc.controller import LTVMPC
+from pipeline.mpc.controller import LTVMPC, NONFINITE_MODEL
 from pipeline.plants.base import Plant
 from pipeline.tasks import HoldTask
+
+
+# Why a closed loop ended (Rollout.stop_reason).
+RAN_FULL = "ran full duration"
+FINISHED = "task finished"
+FELL = "fell"
+NONFINITE_STATE = "non-finite state"  # the plant returned a NaN or inf: nothing further is measured
+NONFINITE_PREDICTION = "non-finite prediction"  # the MPC's model predicted a NaN or inf
+STOP_REASONS = (RAN_FULL, FINISHED, FELL, NONFINITE_STATE, NONFINITE_PREDICTION)
 
 
 @dataclass
@@ -31,6 +40,7 @@ class Rollout:
     step_s: np.ndarray
     fell: bool
     goals_total_reached: int
+    stop_reason: str = RAN_FULL  # one of STOP_REASONS
 
     @property
     def one_step_error(self) -> np.ndarray:
@@ -45,7 +55,9 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
 
     ``task`` sets the reference each step and detects falls (a fall ends the run);
     ``input_noise()`` is added to the applied input, clipped to the controller's bounds;
-    ``events(t, plant)`` runs before each step (pushes).
+    ``events(t, plant)`` runs before each step (pushes). The run ends early, with its
+    ``stop_reason``, when the task finishes (``stop_when_finished``), the robot falls, the plant
+    returns a non-finite state, or the model predicts one (the step is then not applied).
     """
     task = task if task is not None else HoldTask(controller.x_ref)
     plant.reset(np.asarray(x0, dtype=np.float64))
@@ -54,15 +66,22 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
     keys = ("x", "u", "x_next", "x_pred_next", "x_ref", "goals", "plan_x", "plan_u", "status", "lin", "solve",
             "step")
     rec = {k: [] for k in keys}
-    fell = False
+    fell, stop = False, RAN_FULL
     for k in range(steps):
+        if not np.isfinite(x).all():
+            stop = NONFINITE_STATE
+            break
         if events is not None:
             events(k * period, plant)
         ref = task.reference(x)
         if stop_when_finished and task.finished:
+            stop = FINISHED
             break
         controller.set_reference(ref)
         result = controller.step(x)
+        if result.status == NONFINITE_MODEL:
+            stop = NONFINITE_PREDICTION
+            break
         u = result.u
         if input_noise is not None:
             u = controller.clip_input(u + input_noise())
@@ -72,8 +91,11 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
                                      result.step_s)):
             rec[key].append(value)
         x = x_next
+        if not np.isfinite(x).all():
+            stop = NONFINITE_STATE
+            break
         if task.fell(x, plant):
-            fell = True
+            fell, stop = True, FELL
             break
     task.reference(x)  # count a goal reached by the last step
     n = len(rec["x"])
@@ -82,4 +104,4 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
                    x_ref=np.array(rec["x_ref"]), goals_reached=np.array(rec["goals"], dtype=np.int64),
                    plan_x=np.array(rec["plan_x"]), plan_u=np.array(rec["plan_u"]), status=rec["status"],
                    linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]),
-                   fell=fell, goals_total_reached=task.goals_reached)
+                   fell=fell, goals_total_reached=task.goals_reached, stop_reason=stop)

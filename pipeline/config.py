@@ -1,23 +1,88 @@
 """Structured config schema: Hydra validates every YAML file and override against it.
 
-An unknown or misspelled key anywhere (file or command line) is a composition error.
+An unknown or misspelled key anywhere (file or command line) is a composition error; so is a
+value outside its choices, since every choice-valued key is an :class:`enum.StrEnum` (members
+compare equal to their strings, so ``settings.candidate == "rollout"`` holds). What types cannot
+say (ranges, lengths against the system's nx and nu, periods on the physics grid, names that
+become file names) :func:`check` checks once the config is composed.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import PurePosixPath
 from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from pipeline.errors import ConfigError
+
+
+class StageName(StrEnum):
+    collect = "collect"
+    twin_logs = "twin_logs"
+    ingest = "ingest"
+    cluster = "cluster"
+    fit = "fit"
+    derive = "derive"
+    evaluate = "evaluate"
+    robustness = "robustness"
+    report = "report"
+    bench = "bench"
+    all = "all"  # the stages of stage.chain, in one process
+
+
+class SystemModel(StrEnum):  # pipeline.systems.SYSTEMS
+    pendulum = "pendulum"
+    segway = "segway"
+
+
+class PlantKind(StrEnum):
+    pybullet = "pybullet"
+    analytic = "analytic"  # RK4 of the analytic model at physics_dt
+
+
+class DatasetMethod(StrEnum):
+    uniform = "uniform"
+    mpc_task = "mpc_task"
+    logs = "logs"
+
+
+class ClusterMethod(StrEnum):
+    passthrough = "passthrough"
+    agglomerative = "agglomerative"
+
+
+class TaskKind(StrEnum):
+    hold = "hold"
+    goals = "goals"
+
+
+class Candidate(StrEnum):
+    rollout = "rollout"
+    shifted = "shifted"
+
+
+class QPForm(StrEnum):  # pipeline.mpc.controller.QP_FORMS (tests/test_config.py ties them)
+    sparse = "sparse"
+    condensed = "condensed"
+
+
+# closed_loop.models / robustness.models stay lists of strings: an unquoted `true` reaches them
+# as a bool, which an Enum field refuses; check() validates them against these names.
+MODEL_NAMES = ("gp", "true", "nominal")
+
 
 @dataclass
 class StageConfig:
-    name: str = MISSING
+    name: StageName = MISSING
     description: str = ""
     # Stages the in-process chain runs (stage=all), in order.
-    chain: list[str] = field(default_factory=list)
+    chain: list[StageName] = field(default_factory=list)
 
 
 @dataclass
@@ -57,7 +122,7 @@ class DatasetConfig:
 
     n: int = MISSING
     period: float = MISSING
-    method: str = "uniform"
+    method: DatasetMethod = DatasetMethod.uniform
     state_low: Optional[list[float]] = None
     state_high: Optional[list[float]] = None
     input_low: Optional[list[float]] = None
@@ -66,7 +131,7 @@ class DatasetConfig:
     gp_inputs: list[str] = MISSING  # names of the [x; u] coordinates the GP sees
     # States the GP learns (default: all). The others must be planar kinematics (X, Y).
     gp_outputs: Optional[list[str]] = None
-    cluster: str = "passthrough"  # passthrough | agglomerative
+    cluster: ClusterMethod = ClusterMethod.passthrough
     n_clusters: Optional[int] = None
 
 
@@ -95,7 +160,7 @@ class ClosedLoopConfig:
     x0: list[float] = MISSING
     duration_s: float = MISSING
     target: list[float] = MISSING
-    kind: str = "hold"
+    kind: TaskKind = TaskKind.hold
     tolerance: Optional[list[float]] = None
     goals: Optional[list[list[float]]] = None
     goal_radius: float = 1.0
@@ -125,7 +190,8 @@ class TwinConfig:
     log_goals: list[list[float]] = field(default_factory=list)  # goals driven (cycled) while logging
     exploration_std: list[float] = field(default_factory=list)
     command_latency_s: float = 0.002  # commands are stamped this long after the state they answer
-    outputs: list[str] = field(default_factory=list)  # log files to write (.csv, .mcap, bag directory)
+    # Logs to write (.csv, .mcap, else a ROS 2 bag directory): relative paths under <paths.data>/<system>/logs/.
+    outputs: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -154,9 +220,9 @@ class RobustnessConfig:
 
 @dataclass
 class SystemConfig:
-    name: str = MISSING
-    model: str = MISSING  # analytic model class (pipeline.systems.SYSTEMS)
-    plant: str = "pybullet"  # pybullet | analytic
+    name: str = MISSING  # an identifier ([A-Za-z0-9_-]+): it names the data and report folders
+    model: SystemModel = MISSING  # analytic model class (pipeline.systems.SYSTEMS)
+    plant: PlantKind = PlantKind.pybullet
     physics_dt: float = MISSING
     params: dict[str, float] = field(default_factory=dict)
     datasets: dict[str, DatasetConfig] = field(default_factory=dict)
@@ -202,8 +268,8 @@ class MPCConfig:
     trust_u: Optional[float] = None
     trust_x: Optional[list[float]] = None
     first_step_iterations: int = 1
-    candidate: str = "rollout"
-    qp_form: str = "sparse"  # sparse: states as variables | condensed: states eliminated
+    candidate: Candidate = Candidate.rollout
+    qp_form: QPForm = QPForm.sparse  # sparse: states as variables | condensed: states eliminated
     qp: QPConfig = field(default_factory=QPConfig)
 
 
@@ -233,8 +299,9 @@ class BenchConfig:
     fit_M: list[int] = field(default_factory=lambda: [180, 300])
     fit_restarts: int = 3
     threads: int = 1
-    fast_form: str = "condensed"  # the QP form of the fast-path columns (pipeline.mpc.controller.QP_FORMS)
+    fast_form: QPForm = QPForm.condensed  # the QP form of the fast-path columns
     output: str = "reports/bench/bench.json"
+    max_input_diff: float = 1e-4  # stage=bench fails when the fast path's first input is further off the reference
 
 
 @dataclass
@@ -260,3 +327,320 @@ def validate(cfg: DictConfig) -> None:
     Raises ``omegaconf.errors.ConfigKeyError`` naming the unknown key.
     """
     OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.to_container(cfg, resolve=False))
+
+
+# --- checks the types cannot express --------------------------------------------------------
+NAME = re.compile(r"[A-Za-z0-9_-]+")  # system and dataset names: they become folder and file names
+
+
+def check(cfg: DictConfig) -> None:
+    """Raise ConfigError ``<key>: <problem>`` at the first value out of its range, of the wrong
+    length for the system's nx / nu, off the physics grid, or a name that would leave the data folder.
+
+    A missing mandatory value or a broken interpolation raises OmegaConf's error (it names the key).
+    """
+    from pipeline.systems import make_system
+
+    c = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    sc = c["system"]
+    _name("system.name", sc["name"])
+    try:
+        system = make_system(sc["model"], sc["params"])
+    except ConfigError as exc:
+        raise ConfigError(f"system.params: {exc}") from None
+    shape = _Shape(system)
+    _positive("system.physics_dt", sc["physics_dt"])
+    _count("seed", c["seed"], 0)
+    if StageName.all in c["stage"]["chain"]:
+        _fail("stage.chain", "cannot contain 'all'")
+    for key in ("data", "reports"):
+        if not c["paths"][key]:
+            _fail(f"paths.{key}", "is empty")
+    datasets = sc["datasets"]
+    for name, ds in datasets.items():
+        _dataset(f"system.datasets.{name}", name, ds, sc, shape)
+    if sc["phase"] is not None:
+        _phase(sc["phase"], datasets, shape)
+    if sc["closed_loop"] is not None:
+        _closed_loop(sc["closed_loop"], datasets, shape)
+    if sc["logs"] is not None:
+        _logs(sc["logs"], shape)
+    if sc["twin"] is not None:
+        _twin(sc["twin"], sc["physics_dt"], shape)
+    if sc["robustness"] is not None:
+        _robustness(sc["robustness"], datasets)
+    _model(c["model"])
+    _mpc(c["mpc"], shape)
+    _bench(c["bench"])
+    _count("report.dpi", c["report"]["dpi"])
+
+
+class _Shape:
+    """The system's coordinate names, for length checks."""
+
+    def __init__(self, system):
+        self.states, self.inputs = tuple(system.state_names), tuple(system.input_names)
+
+    def x(self, key, values, lo=None):
+        _vector(key, values, self.states, "nx", lo)
+
+    def u(self, key, values, lo=None):
+        _vector(key, values, self.inputs, "nu", lo)
+
+
+def _fail(key: str, problem: str):
+    raise ConfigError(f"{key}: {problem}")
+
+
+def _above(key: str, value, bound: float, strict: bool) -> None:
+    ok = value > bound if strict else value >= bound  # False for NaN
+    if not ok:
+        _fail(key, f"{value} must be {'>' if strict else '>='} {bound}")
+
+
+def _positive(key: str, value) -> None:
+    _above(key, value, 0, True)
+
+
+def _nonneg(key: str, value) -> None:
+    _above(key, value, 0, False)
+
+
+def _count(key: str, value, least: int = 1) -> None:
+    _above(key, value, least, False)
+
+
+def _optional(check, key: str, value, *args) -> None:
+    if value is not None:
+        check(key, value, *args)
+
+
+def _vector(key: str, values, names, what: str, lo=None) -> None:
+    """``values`` has one entry per name (``what`` = nx or nu), none NaN, each >= ``lo`` if given."""
+    if len(values) != len(names):
+        _fail(key, f"has {len(values)} values, the system has {what} = {len(names)} ({', '.join(names)})")
+    for i, v in enumerate(values):
+        if math.isnan(v):
+            _fail(key, f"[{i}] is NaN")
+        if lo is not None:
+            _above(f"{key}[{i}]", v, lo, False)
+
+
+def _ordered(key_lo: str, lo, key_hi: str, hi) -> None:
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        if a > b:
+            _fail(f"{key_lo}[{i}]", f"{a} exceeds {key_hi}[{i}] = {b} (need lo <= hi)")
+
+
+def _names(key: str, values, known, allow_empty: bool = False) -> None:
+    if not values and not allow_empty:
+        _fail(key, "is empty")
+    unknown = [v for v in values if v not in known]
+    if unknown:
+        _fail(key, f"{unknown} not among {', '.join(known)}")
+    if len(set(values)) != len(values):
+        _fail(key, f"repeats a name: {list(values)}")
+
+
+def _name(key: str, value) -> None:
+    if not isinstance(value, str) or not NAME.fullmatch(value):
+        _fail(key, f"'{value}' is not a name of letters, digits, '_' or '-' (it names folders and files)")
+
+
+def _on_grid(key: str, seconds: float, physics_dt: float, least: int = 1) -> None:
+    """``seconds`` is a whole number (>= ``least``) of physics steps, as the plants step."""
+    n = round(seconds / physics_dt)
+    if n < least or abs(n * physics_dt - seconds) > 1e-9 * max(1.0, seconds):
+        _fail(key, f"{seconds} s is not a multiple of system.physics_dt = {physics_dt} s")
+
+
+def _relative(key: str, value: str) -> None:
+    path = PurePosixPath(value)
+    if not value or path.is_absolute() or ".." in path.parts:
+        _fail(key, f"'{value}' must be a relative path inside the folder, without '..'")
+
+
+def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
+    from pipeline.clustering import MAX_LINKAGE_ROWS
+
+    _name(key, name)
+    _count(f"{key}.n", ds["n"])
+    _positive(f"{key}.period", ds["period"])
+    _on_grid(f"{key}.period", ds["period"], sc["physics_dt"])
+    method = ds["method"]
+    if method == DatasetMethod.uniform:
+        for side in ("low", "high"):
+            for part, check in (("state", shape.x), ("input", shape.u)):
+                k = f"{part}_{side}"
+                if ds[k] is None:
+                    _fail(f"{key}.{k}", "is needed by method: uniform")
+                check(f"{key}.{k}", ds[k])
+        _ordered(f"{key}.state_low", ds["state_low"], f"{key}.state_high", ds["state_high"])
+        _ordered(f"{key}.input_low", ds["input_low"], f"{key}.input_high", ds["input_high"])
+    if method == DatasetMethod.mpc_task and sc["closed_loop"] is None:
+        _fail(f"{key}.method", "mpc_task needs system.closed_loop (the task the MPC does)")
+    if method == DatasetMethod.logs and sc["logs"] is None:
+        _fail(f"{key}.method", "logs needs system.logs")
+    _optional(shape.u, f"{key}.exploration_std", ds["exploration_std"], 0)
+    _names(f"{key}.gp_inputs", ds["gp_inputs"], shape.states + shape.inputs)
+    if ds["gp_outputs"] is not None:
+        _names(f"{key}.gp_outputs", ds["gp_outputs"], shape.states)
+    if ds["cluster"] == ClusterMethod.agglomerative:
+        k = ds["n_clusters"]
+        if k is None:
+            _fail(f"{key}.n_clusters", "is needed by cluster: agglomerative")
+        _count(f"{key}.n_clusters", k)
+        if k > min(ds["n"], MAX_LINKAGE_ROWS):
+            _fail(f"{key}.n_clusters", f"{k} exceeds n = {ds['n']} or the clustering's row limit "
+                                       f"{MAX_LINKAGE_ROWS} (pipeline.clustering.MAX_LINKAGE_ROWS)")
+
+
+def _dataset_ref(key: str, name: str, datasets: dict) -> None:
+    if name not in datasets:
+        _fail(key, f"no dataset '{name}' (has: {', '.join(datasets)})")
+
+
+def _phase(ph: dict, datasets: dict, shape: _Shape) -> None:
+    _dataset_ref("system.phase.dataset", ph["dataset"], datasets)
+    _count("system.phase.grid", ph["grid"])
+    shape.x("system.phase.low", ph["low"])
+    shape.x("system.phase.high", ph["high"])
+    _ordered("system.phase.low", ph["low"], "system.phase.high", ph["high"])
+    shape.u("system.phase.input", ph["input"])
+    if len(shape.states) != 2:
+        _fail("system.phase", f"a phase plot needs two states, the system has {len(shape.states)}")
+
+
+def _models(key: str, models) -> None:
+    _names(key, [str(m).lower() for m in models], MODEL_NAMES)
+
+
+def _goals(key: str, goals) -> None:
+    for i, goal in enumerate(goals):
+        if len(goal) != 2:
+            _fail(f"{key}[{i}]", f"{list(goal)} is not an (X, Y) pair")
+
+
+def _closed_loop(cl: dict, datasets: dict, shape: _Shape) -> None:
+    k = "system.closed_loop"
+    _dataset_ref(f"{k}.dataset", cl["dataset"], datasets)
+    shape.x(f"{k}.x0", cl["x0"])
+    shape.x(f"{k}.target", cl["target"])
+    _positive(f"{k}.duration_s", cl["duration_s"])
+    _optional(shape.x, f"{k}.tolerance", cl["tolerance"], 0)
+    if cl["kind"] == TaskKind.hold and cl["tolerance"] is None:
+        _fail(f"{k}.tolerance", "is needed by kind: hold")
+    if cl["kind"] == TaskKind.goals:
+        if not cl["goals"]:
+            _fail(f"{k}.goals", "is needed by kind: goals")
+        if not {"X", "Y"} <= set(shape.states):
+            _fail(f"{k}.kind", "goals needs planar position states X and Y")
+    _goals(f"{k}.goals", cl["goals"] or [])
+    _positive(f"{k}.goal_radius", cl["goal_radius"])
+    for key in ("goal_lookahead", "fall_pitch_limit", "final_radius"):
+        _optional(_positive, f"{k}.{key}", cl[key])
+    _models(f"{k}.models", cl["models"])
+    _count(f"{k}.true_model_substeps", cl["true_model_substeps"])
+
+
+def _logs(lg: dict, shape: _Shape) -> None:
+    k = "system.logs"
+    coords = shape.states + shape.inputs
+    for i, f in enumerate(lg["files"]):
+        if not f:
+            _fail(f"{k}.files[{i}]", "is empty")
+    _positive(f"{k}.time_scale", lg["time_scale"])
+    _nonneg(f"{k}.command_latency_s", lg["command_latency_s"])
+    _positive(f"{k}.split_gap_s", lg["split_gap_s"])
+    if not lg["max_gap_s"] >= lg["split_gap_s"]:
+        _fail(f"{k}.max_gap_s", f"{lg['max_gap_s']} is below split_gap_s = {lg['split_gap_s']}")
+    _names(f"{k}.signals", list(lg["signals"]), coords, allow_empty=True)
+    for name, sig in lg["signals"].items():
+        if not (math.isfinite(sig["scale"]) and sig["scale"] != 0):
+            _fail(f"{k}.signals.{name}.scale", f"{sig['scale']} is not a finite non-zero factor")
+        _optional(_nonneg, f"{k}.signals.{name}.index", sig["index"])
+    _names(f"{k}.plausible", list(lg["plausible"]), coords, allow_empty=True)
+    for name, bounds in lg["plausible"].items():
+        if len(bounds) != 2 or not bounds[0] <= bounds[1]:
+            _fail(f"{k}.plausible.{name}", f"{bounds} is not a [lo, hi] pair with lo <= hi")
+
+
+def _payload(k: str, node: dict) -> None:
+    _nonneg(f"{k}.payload_mass", node["payload_mass"])
+    if len(node["payload_offset"]) != 3:
+        _fail(f"{k}.payload_offset", f"{node['payload_offset']} is not an (x, y, z) offset")
+    _nonneg(f"{k}.payload_arm", node["payload_arm"])
+
+
+def _twin(tw: dict, physics_dt: float, shape: _Shape) -> None:
+    k = "system.twin"
+    _payload(k, tw)
+    _nonneg(f"{k}.actuation_delay", tw["actuation_delay"])
+    if tw["actuation_delay"] > 0:
+        _on_grid(f"{k}.actuation_delay", tw["actuation_delay"], physics_dt)
+    if tw["noise_std"]:
+        shape.x(f"{k}.noise_std", tw["noise_std"], 0)
+    _positive(f"{k}.log_duration_s", tw["log_duration_s"])
+    _goals(f"{k}.log_goals", tw["log_goals"])
+    if tw["exploration_std"]:
+        shape.u(f"{k}.exploration_std", tw["exploration_std"], 0)
+    _nonneg(f"{k}.command_latency_s", tw["command_latency_s"])
+    for i, out in enumerate(tw["outputs"]):
+        _relative(f"{k}.outputs[{i}]", out)
+    if len(set(tw["outputs"])) != len(tw["outputs"]):
+        _fail(f"{k}.outputs", f"repeats a path: {tw['outputs']}")
+
+
+def _robustness(rb: dict, datasets: dict) -> None:
+    k = "system.robustness"
+    _dataset_ref(f"{k}.dataset", rb["dataset"], datasets)
+    _payload(k, rb)
+    for i, t in enumerate(rb["push_times"]):
+        _nonneg(f"{k}.push_times[{i}]", t)
+    _nonneg(f"{k}.push_impulse", rb["push_impulse"])
+    for key in ("push_duration", "duration_s", "recovery_window_s"):
+        _positive(f"{k}.{key}", rb[key])
+    for i, impulse in enumerate(rb["impulse_sweep"]):
+        _nonneg(f"{k}.impulse_sweep[{i}]", impulse)
+    _models(f"{k}.models", rb["models"])
+
+
+def _model(m: dict) -> None:
+    for key in ("restarts", "max_iter", "threads", "workers"):
+        _count(f"model.{key}", m[key])
+    for key in ("noise_floor", "noise_init", "periodic_period"):
+        _positive(f"model.{key}", m[key])
+
+
+def _mpc(m: dict, shape: _Shape) -> None:
+    _count("mpc.horizon", m["horizon"])
+    shape.x("mpc.Q", m["Q"], 0)
+    shape.u("mpc.R", m["R"], 0)
+    shape.x("mpc.Q_f", m["Q_f"], 0)
+    for side in ("lo", "hi"):
+        _optional(shape.x, f"mpc.x_{side}", m[f"x_{side}"])
+        shape.u(f"mpc.u_{side}", m[f"u_{side}"])
+    if m["x_lo"] is not None and m["x_hi"] is not None:
+        _ordered("mpc.x_lo", m["x_lo"], "mpc.x_hi", m["x_hi"])
+    _ordered("mpc.u_lo", m["u_lo"], "mpc.u_hi", m["u_hi"])
+    _optional(_positive, "mpc.trust_u", m["trust_u"])
+    if m["trust_x"] is not None:
+        shape.x("mpc.trust_x", m["trust_x"])
+        for i, v in enumerate(m["trust_x"]):
+            _positive(f"mpc.trust_x[{i}]", v)
+    _count("mpc.first_step_iterations", m["first_step_iterations"])
+    qp = m["qp"]
+    for key in ("eps_abs", "eps_rel", "polish_refine_iter", "check_termination", "adaptive_rho_interval"):
+        _nonneg(f"mpc.qp.{key}", qp[key])
+    _count("mpc.qp.max_iter", qp["max_iter"])
+
+
+def _bench(b: dict) -> None:
+    for key in ("M", "N", "fit_M"):
+        if not b[key]:
+            _fail(f"bench.{key}", "is empty")
+        for i, v in enumerate(b[key]):
+            _count(f"bench.{key}[{i}]", v)
+    for key in ("steps", "paper_steps", "fit_restarts", "threads"):
+        _count(f"bench.{key}", b[key])
+    _nonneg("bench.max_input_diff", b["max_input_diff"])

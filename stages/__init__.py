@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import importlib
 
-STAGES = ("collect", "twin_logs", "ingest", "cluster", "fit", "derive", "evaluate", "robustness", "report", "bench")
+from pipeline.config import StageName
+
+STAGES = tuple(s.value for s in StageName if s is not StageName.all)  # each a module stages/<name>.py
 
 
 def run_stage(name: str, cfg) -> None:

@@ -4,10 +4,15 @@ For each training size M and horizon N, the GP-MPC replays the states of the sys
 closed loop (``data/<system>/evaluate/gp.parquet``), one controller step per state, each with
 the reference the closed loop tracked at that step, with
 
-- fast: closed-form batched mean + Jacobian on cached features, OSQP called directly on a
-  fixed sparsity pattern with warm start, in the form ``bench.fast_form`` (every form of
-  ``QP_FORMS`` is timed and recorded: ``<form>_median_ms``, ``<form>_p99_ms``);
+- every form of ``QP_FORMS`` (``<form>_median_ms``, ``<form>_p99_ms``); the fast path is
+  ``bench.fast_form`` (closed-form batched GP mean + Jacobian, the condensed QP by DAQP);
 - paper: Jacobians by autograd through GPyTorch predictions, CVXPY problem rebuilt per step.
+
+Exactness: each timed run is replayed once more with every QP re-solved by the Clarabel
+reference (:mod:`pipeline.mpc.reference_check`); the replay must apply bit for bit the inputs
+the timed run applied (so the check is on the timed states), and ``<form>_max_input_diff``
+records max_t |u*_0 − u^ref_0|. The stage fails (exit 2) when the fast path's exceeds
+``bench.max_input_diff`` (1e-4); the other forms' figures are recorded as measured.
 
 Both start from the same inputs and the same hyperparameters; the posterior for M points uses
 the M transitions kept by agglomerative clustering of the collected set (all of them for M =
@@ -36,21 +41,35 @@ from pipeline.gp.fit import FitSettings, fit_gps
 from pipeline.gp.gpytorch_reference import GPyTorchEvaluator
 from pipeline.mpc.controller import LTVMPC, QP_FORMS
 from pipeline.mpc.cvxpy_reference import CvxpyLTVQP
+from pipeline.mpc.reference_check import ReferenceCheckedQP
 from stages import common
 
 PACKAGES = ("numpy", "scipy", "torch", "gpytorch", "osqp", "cvxpy", "polars", "pyarrow")
 
 
-def _time_steps(controller: LTVMPC, states: np.ndarray, references: np.ndarray, steps: int) -> np.ndarray:
-    """Milliseconds of ``controller.step`` on the replayed states, each with its recorded reference."""
+def _replay(controller: LTVMPC, states: np.ndarray, references: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Milliseconds of ``controller.step`` on the replayed states, each with its recorded
+    reference, and the inputs it applied (steps, nu)."""
     controller.reset()
-    out = []
+    times, inputs = [], []
     for k in range(steps):
         controller.set_reference(references[k % len(states)])
         t0 = time.perf_counter()
-        controller.step(states[k % len(states)])
-        out.append(time.perf_counter() - t0)
-    return 1e3 * np.array(out)
+        result = controller.step(states[k % len(states)])
+        times.append(time.perf_counter() - t0)
+        inputs.append(result.u)
+    return 1e3 * np.array(times), np.array(inputs)
+
+
+def _timed_and_checked(make, states, references, steps: int, form: str) -> tuple[np.ndarray, float]:
+    """Step times of ``make(qp_class)``'s controller and max_t |u_0 − u^ref_0| over the same steps
+    (a second, checked replay that must apply exactly the timed run's inputs)."""
+    times, applied = _replay(make(None), states, references, steps)
+    checked = make(ReferenceCheckedQP.of(form))
+    _, replayed = _replay(checked, states, references, steps)
+    if not np.array_equal(np.nan_to_num(applied, nan=0.5), np.nan_to_num(replayed, nan=0.5)):
+        raise PipelineError("bench: the checked replay applied other inputs than the timed run (not repeatable)")
+    return times, checked.qp.max_first_input_diff()
 
 
 def _machine(threads: int) -> dict:
@@ -66,8 +85,6 @@ def _machine(threads: int) -> dict:
 
 def run(cfg) -> None:
     b = cfg.bench
-    if b.fast_form not in QP_FORMS:
-        raise PipelineError(f"bench.fast_form '{b.fast_form}' is not a QP form ({' | '.join(QP_FORMS)})")
     task = cfg.system.closed_loop
     common.pin_threads(b.threads)
     with threadpool_limits(limits=int(b.threads)):
@@ -83,9 +100,10 @@ def run(cfg) -> None:
         kin = tuple(meta["kinematics"]) if meta.get("kinematics") else None
         rows = []
         print(f"bench: {cfg.system.name}, {len(states)} replayed states, threads {b.threads}")
-        print(f"fast path: the {b.fast_form} QP; also timed: every form of pipeline.mpc.controller.QP_FORMS")
-        print(f"{'M':>5} {'N':>4} {'fast p50 ms':>12} {'fast p99 ms':>12} {'sparse p50':>12} "
-              f"{'paper p50 ms':>13} {'ratio':>7}")
+        print(f"fast path: the {b.fast_form} QP; also timed: every form of pipeline.mpc.controller.QP_FORMS; "
+              "du: max |u0 - u0_ref| against the Clarabel reference on the timed states")
+        print(f"{'M':>5} {'N':>4} {'fast p50 ms':>12} {'fast p99 ms':>12} {'fast du':>10} {'sparse p50':>11} "
+              f"{'sparse du':>10} {'paper p50 ms':>12} {'paper du':>10} {'ratio':>7}")
         for M in b.M:
             keep = np.arange(len(x)) if M >= len(x) else reduce_transitions(x, u, x_next, "agglomerative", M)
             posterior = common.posterior_from(s_all[keep], y_all[keep], meta)
@@ -96,22 +114,35 @@ def run(cfg) -> None:
             for N in b.N:
                 settings = common.mpc_settings(cfg)
                 settings = type(settings)(**{**settings.__dict__, "horizon": int(N), "first_step_iterations": 1})
-                # the first step of each includes one-off set-up: dropped
-                times = {form: _time_steps(LTVMPC(fast_model, settings, system.angle_indices, qp_class=QP_FORMS[form]),
-                                           states, references, b.steps)[1:] for form in QP_FORMS}
-                paper = _time_steps(LTVMPC(paper_model, settings, system.angle_indices, qp_class=CvxpyLTVQP),
-                                    states, references, b.paper_steps)[1:]
+
+                def controller(dynamics, qp_form):
+                    return lambda wrap: LTVMPC(dynamics, settings, system.angle_indices,
+                                               qp_class=qp_form if wrap is None else wrap)
+
+                # the first step of each includes one-off set-up: dropped from the times
+                times, diffs = {}, {}
+                for form, qp_class in QP_FORMS.items():
+                    t, diffs[form] = _timed_and_checked(controller(fast_model, qp_class), states, references,
+                                                        b.steps, qp_class)
+                    times[form] = t[1:]
+                paper, diffs["paper"] = _timed_and_checked(controller(paper_model, CvxpyLTVQP), states, references,
+                                                           b.paper_steps, CvxpyLTVQP)
+                paper = paper[1:]
                 fast = times[b.fast_form]
                 same = fast[: len(paper)]  # the states the paper's formulation was timed on
                 row = {"M": int(len(keep)), "N": int(N), "fast_median_ms": float(np.median(fast)),
                        "fast_p99_ms": float(np.percentile(fast, 99)), "paper_median_ms": float(np.median(paper)),
                        "ratio": float(np.median(paper) / np.median(same)), "fast_form": b.fast_form,
                        "fast_median_same_states_ms": float(np.median(same)),
+                       "fast_max_input_diff": diffs[b.fast_form],
                        **{f"{form}_{stat}_ms": float(fn(t)) for form, t in times.items()
-                          for stat, fn in (("median", np.median), ("p99", lambda a: np.percentile(a, 99)))}}
+                          for stat, fn in (("median", np.median), ("p99", lambda a: np.percentile(a, 99)))},
+                       **{f"{form}_max_input_diff": d for form, d in diffs.items()}}
                 rows.append(row)
                 print(f"{row['M']:>5} {N:>4} {row['fast_median_ms']:>12.3f} {row['fast_p99_ms']:>12.3f} "
-                      f"{row['sparse_median_ms']:>12.3f} {row['paper_median_ms']:>13.2f} {row['ratio']:>7.1f}")
+                      f"{row['fast_max_input_diff']:>10.1e} {row['sparse_median_ms']:>11.3f} "
+                      f"{row['sparse_max_input_diff']:>10.1e} {row['paper_median_ms']:>12.2f} "
+                      f"{row['paper_max_input_diff']:>10.1e} {row['ratio']:>7.1f}")
         fits = []
         for M in b.fit_M:
             keep = reduce_transitions(x, u, x_next, "agglomerative", min(M, len(x)))
@@ -130,8 +161,13 @@ def run(cfg) -> None:
                 print(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts, "
                       f"{workers} worker{'s' if workers > 1 else ''}): {seconds:.2f} s")
     result = {"system": cfg.system.name, "steps": rows, "fit": fits, "machine": _machine(int(b.threads)),
-              "settings": {"qp": common.plain(cfg.mpc.qp), "candidate": cfg.mpc.candidate,
+              "settings": {"qp": common.plain(cfg.mpc.qp), "candidate": str(cfg.mpc.candidate),
+                           "max_input_diff": float(b.max_input_diff),
                            "timed_steps": int(b.steps) - 1, "paper_timed_steps": int(b.paper_steps) - 1,
                            "states_from": str(common.evaluated(cfg, "gp"))}}
     artifacts.write_json_atomic(b.output, result)
     print(f"bench: wrote {b.output}")
+    worst = max(r["fast_max_input_diff"] for r in rows) if rows else 0.0
+    if not worst <= b.max_input_diff:
+        raise PipelineError(f"bench: the fast path's first input is off the reference by {worst:.2e} "
+                            f"(> bench.max_input_diff = {b.max_input_diff:g}); its timings are not of the right QP")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pipeline import artifacts
 from pipeline.clustering import reduce_transitions
+from pipeline.config import ClusterMethod
+from pipeline.errors import ArtifactError
 from stages import common
 
 
@@ -11,8 +13,11 @@ def run(cfg) -> None:
     for name in cfg.system.datasets:
         ds = common.dataset_config(cfg, name)
         src = common.collected(cfg, name, reading=True)
-        art = artifacts.read_artifact(src, artifacts.TRANSITIONS)
+        art = common.read_transitions(cfg, src)
         x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
+        if ds.cluster == ClusterMethod.agglomerative and x.shape[0] < ds.n_clusters:
+            raise ArtifactError(f"{src}: {x.shape[0]} transitions, fewer than dataset '{name}' clusters into "
+                                f"(n_clusters = {ds.n_clusters})")
         keep = reduce_transitions(x, u, x_next, ds.cluster, ds.n_clusters)
         rows = art.frame["source_row"].to_numpy()[keep]
         frame = artifacts.transitions_frame(x[keep], u[keep], x_next[keep], rows)

@@ -55,6 +55,11 @@ def timing(cfg: DictConfig, model: str) -> Path:
     return stage_dir(cfg, "evaluate_timing") / f"{model}.parquet"
 
 
+def logs_dir(cfg: DictConfig) -> Path:
+    """Where ``stage=twin_logs`` writes the logs it records."""
+    return Path(cfg.paths.data) / cfg.system.name / "logs"
+
+
 def report_dir(cfg: DictConfig) -> Path:
     return Path(cfg.paths.reports) / cfg.system.name
 
@@ -133,16 +138,39 @@ def input_index(system: ControlSystem, names) -> list[int]:
     return [coords.index(n) for n in names]
 
 
+def read_transitions(cfg: DictConfig, path: Path) -> artifacts.Artifact:
+    """A ``transitions`` artifact of this system's layout: x and x_next of width nx, u of nu."""
+    system = system_model(cfg)
+    art = artifacts.read_artifact(path, artifacts.TRANSITIONS)
+    _same_names(art, system, cfg.system.name)
+    return artifacts.check_widths(art, {"x": system.nx, "u": system.nu, "x_next": system.nx},
+                                  f"system '{cfg.system.name}' ({', '.join(system.state_names)} | "
+                                  f"{', '.join(system.input_names)})")
+
+
+def _same_names(art: artifacts.Artifact, system: ControlSystem, name: str) -> None:
+    """The artifact's recorded state and input names (if any) are the system's."""
+    for key, names in (("state_names", system.state_names), ("input_names", system.input_names)):
+        found = art.meta.get(key)
+        if found is not None and list(found) != list(names):
+            raise artifacts.ArtifactError(f"{art.path}: {key} {list(found)} are not those of system "
+                                          f"'{name}' ({list(names)}): an artifact of another system")
+
+
 def posterior_from(s: np.ndarray, y: np.ndarray, meta: dict) -> GPPosterior:
     """The posterior on inputs s, targets y with the hyperparameters of a ``gp_model`` meta."""
     return GPPosterior(s, y, KernelHypers.from_dict(meta["hypers"]), np.array(meta["y_mean"]),
                        np.array(meta["y_std"]))
 
 
-def load_gp_dynamics(path: Path) -> GPDynamics:
-    """Rebuild the posterior exactly from a ``gp_model`` artifact."""
+def load_gp_dynamics(path: Path, cfg: DictConfig | None = None) -> GPDynamics:
+    """Rebuild the posterior exactly from a ``gp_model`` artifact (of ``cfg``'s system, if given)."""
     art = artifacts.read_artifact(path, artifacts.GP_MODEL)
     meta = art.meta
+    if cfg is not None:
+        _same_names(art, system_model(cfg), cfg.system.name)
+    artifacts.check_widths(art, {"s": len(meta["input_index"]), "y": len(meta["output_index"])},
+                           "its own meta (input_index, output_index)")
     posterior = posterior_from(artifacts.to_numpy(art.frame, "s"), artifacts.to_numpy(art.frame, "y"), meta)
     kinematics = tuple(meta["kinematics"]) if meta.get("kinematics") is not None else None
     return GPDynamics(posterior, meta["input_index"], len(meta["state_names"]), len(meta["input_names"]),
@@ -163,7 +191,7 @@ def dynamics_for(cfg: DictConfig, name: str, model_path: Path, period: float, ke
     ``key`` names the config list the name came from, for the error message.
     """
     if name == "gp":
-        return load_gp_dynamics(model_path)
+        return load_gp_dynamics(model_path, cfg)
     if name in ANALYTIC_NAMES:
         return analytic_dynamics(cfg, period)
     raise ConfigError(f"{key}: unknown model '{name}' (gp | {' | '.join(ANALYTIC_NAMES)})")

@@ -24,7 +24,7 @@ def run(cfg) -> None:
     if phase is None:
         raise ConfigError(f"system '{cfg.system.name}' defines no phase-plot evaluation (system.phase)")
     src = common.fitted(cfg, phase.dataset)
-    dynamics = common.load_gp_dynamics(src)
+    dynamics = common.load_gp_dynamics(src, cfg)
     x = phase_grid(phase.low, phase.high, phase.grid)
     u = np.tile(np.asarray(phase.input, dtype=np.float64), (len(x), 1))
     A, B, C = dynamics.affine(x, u)

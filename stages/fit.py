@@ -16,7 +16,7 @@ def run(cfg) -> None:
     for name in cfg.system.datasets:
         ds = common.dataset_config(cfg, name)
         src = common.clustered(cfg, name)
-        art = artifacts.read_artifact(src, artifacts.TRANSITIONS)
+        art = common.read_transitions(cfg, src)
         x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
         index = common.input_index(system, ds.gp_inputs)
         outputs, kinematics = common.output_layout(system, ds.gp_outputs)

@@ -1,7 +1,8 @@
 """report: regenerate the figures, metrics.json and report.md under reports/<system>/.
 
-Everything is computed from artifacts; ``timing`` comes from the sidecar files and is the only
-part of metrics.json that changes between identical runs. Each system family has its builder.
+Everything is computed from artifacts, so identical runs write identical bytes; wall-clock step
+times (the evaluate stage's sidecar files) go to timing.md / timing.json beside the report,
+untracked. Each system family has its builder.
 """
 
 from __future__ import annotations

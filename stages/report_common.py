@@ -23,16 +23,41 @@ def load_rollout(path) -> dict:
     return run
 
 
-def timing_metrics(cfg, name: str, period: float) -> dict:
-    art = artifacts.read_artifact(common.timing(cfg, name), artifacts.STEP_TIMING)
-    step_ms = 1e3 * art.frame["step_s"].to_numpy()
+TIMING_NOTE = ("Controller step times are wall-clock figures of the machine that ran the loops: they live "
+               "apart from the results, in `timing.md` / `timing.json` beside this report (written by each "
+               "`dvc repro`, not committed, not compared), so that a reproduction leaves the committed "
+               "reports unchanged. `make bench` measures the step under controlled conditions.")
+
+
+def timing_metrics(cfg, name: str, period: float) -> dict | None:
+    """Step-time percentiles of model ``name``'s closed loop (None when its sidecar is absent)."""
+    path = common.timing(cfg, name)
+    if not path.exists():
+        return None
+    step_ms = 1e3 * artifacts.read_artifact(path, artifacts.STEP_TIMING).frame["step_s"].to_numpy()
     return {"p50_ms": float(np.percentile(step_ms, 50)), "p95_ms": float(np.percentile(step_ms, 95)),
-            "max_ms": float(step_ms.max()), "steps_over_period": int(np.sum(step_ms > 1e3 * period))}
+            "p99_ms": float(np.percentile(step_ms, 99)), "max_ms": float(step_ms.max()),
+            "steps_over_period": int(np.sum(step_ms > 1e3 * period))}
+
+
+def write_timing(cfg, runs: dict) -> None:
+    """timing.json and timing.md beside the report: this machine's step times (never committed)."""
+    timing = {name: timing_metrics(cfg, name, run["period"]) for name, run in runs.items()}
+    timing = {name: t for name, t in timing.items() if t is not None}
+    lines = [f"# Controller step time: {cfg.system.name} (this machine, this run)", "",
+             "| MPC model | p50 [ms] | p95 [ms] | p99 [ms] | max [ms] | steps over T |", "|---|---|---|---|---|---|"]
+    lines += [f"| {name} | {fmt(t['p50_ms'])} | {fmt(t['p95_ms'])} | {fmt(t['p99_ms'])} | {fmt(t['max_ms'])} | "
+              f"{t['steps_over_period']} |" for name, t in timing.items()]
+    out = common.report_dir(cfg)
+    artifacts.write_json_atomic(out / "timing.json", timing)
+    artifacts.write_bytes_atomic(out / "timing.md", ("\n".join(lines) + "\n").encode())
 
 
 def write_outputs(cfg, metrics: dict, markdown: str, runs: dict) -> None:
-    """metrics.json and report.md under reports/<system>/, and the (untracked) rerun recording."""
+    """metrics.json and report.md under reports/<system>/, timing.md / timing.json beside them
+    (untracked), and the (untracked) rerun recording."""
     out = common.report_dir(cfg)
+    write_timing(cfg, runs)
     if cfg.report.rerun and runs:
         first = next(iter(runs.values()))["meta"]
         rrd = record_closed_loops(common.stage_dir(cfg, "recordings") / "closed_loop.rrd",

@@ -13,7 +13,7 @@ from pipeline.figures import pendulum as figs
 from pipeline.metrics import phase_errors
 from stages import common
 from stages.report_common import fmt as _fmt
-from stages.report_common import load_run, timing_metrics, write_outputs
+from stages.report_common import TIMING_NOTE, load_run, write_outputs
 
 
 def _run_metrics(run: dict) -> dict:
@@ -22,7 +22,7 @@ def _run_metrics(run: dict) -> dict:
             "max_one_step_error": float(np.max(run["one_step_error"])),
             "max_abs_theta_dot": float(np.max(np.abs(run["x_next"][:, 1]))),
             "qp_not_solved": int(sum(s != "solved" for s in run["status"])),
-            "steps": len(run["t"])}
+            "steps": len(run["t"]), "stop_reason": run["meta"]["stop_reason"]}
 
 
 def _seed_sweep(cfg, sweep_dir: Path) -> dict | None:
@@ -84,7 +84,6 @@ def build(cfg) -> None:
         "phase": phase, "swingup": swingup,
         "n_train": {"phase": data_phase.frame.height, "swingup": data_swing.frame.height},
         "control_period_s": period,
-        "timing": {name: timing_metrics(cfg, name, period) for name in models},
     }
     if cfg.report.sweep:
         sweep = _seed_sweep(cfg, Path(cfg.report.sweep))
@@ -155,10 +154,5 @@ def render_markdown(cfg, m: dict) -> str:
             lines.append(f"| {r['seed']} | {_fmt(r['phase_rel_rms_error'])} | "
                          f"{_fmt(r.get('gp_time_to_upright_s'))} | {_fmt(r.get('true_time_to_upright_s'))} |")
         lines += ["", "![seeds](seeds.png)", ""]
-    t = m["timing"]
-    lines += ["## Controller step time (this machine; varies run to run)", "",
-              "| model | p50 [ms] | p95 [ms] | max [ms] | steps over T |", "|---|---|---|---|---|"]
-    for name, r in t.items():
-        lines.append(f"| {name} | {_fmt(r['p50_ms'])} | {_fmt(r['p95_ms'])} | {_fmt(r['max_ms'])} | "
-                     f"{r['steps_over_period']} |")
+    lines += ["## Controller step time", "", TIMING_NOTE, ""]
     return "\n".join(lines) + "\n"

@@ -29,7 +29,7 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
     if rows:
         figs.sweep_figure(out / "fig7b_impulse_sweep.png", rows, dpi)
     metrics = {name: {"pushes_survived": r["meta"]["pushes_survived"], "pushes": r["meta"]["pushes"],
-                      "fell": r["meta"]["fell"], "mean_one_step_error": float(np.mean(r["one_step_error"]))}
+                      "fell": r["meta"]["fell"], "stop_reason": r["meta"]["stop_reason"], "mean_one_step_error": float(np.mean(r["one_step_error"]))}
                for name, r in runs.items()}
     metrics.update(impulse_Ns=rb.push_impulse,
                    input_asymmetry={name: r["meta"]["input_asymmetry_Nm"] for name, r in runs.items()},

@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 from pipeline import artifacts
 from pipeline.figures import segway as figs
 from stages import common
-from stages.report_common import fmt, load_run, timing_metrics, write_outputs
+from stages.report_common import TIMING_NOTE, fmt, load_run, write_outputs
 
 
 def _run_metrics(run: dict) -> dict:
@@ -20,7 +20,7 @@ def _run_metrics(run: dict) -> dict:
             "max_abs_pitch_dev": m["max_abs_pitch_dev"], "duration_s": m["duration_s"],
             "mean_one_step_error": float(np.mean(run["one_step_error"])),
             "max_one_step_error": float(np.max(run["one_step_error"])),
-            "qp_not_solved": int(sum(s != "solved" for s in run["status"]))}
+            "qp_not_solved": int(sum(s != "solved" for s in run["status"])), "stop_reason": m["stop_reason"]}
 
 
 def _prediction_errors(cfg, dataset: str, model_path: Path) -> dict:
@@ -89,8 +89,7 @@ def build(cfg) -> None:
     metrics = {"goals_total": len(goals), "n_transitions": collected.frame.height, "n_train": train.frame.height,
                "data_seconds": collected.frame.height * period, "control_period_s": period,
                **{name: _run_metrics(run) for name, run in runs.items()},
-               "prediction_rms": _prediction_errors(cfg, task.dataset, model_path),
-               "timing": {name: timing_metrics(cfg, name, runs[name]["period"]) for name in models}}
+               "prediction_rms": _prediction_errors(cfg, task.dataset, model_path)}
     if "gp" in runs and cfg.report.sweep:
         main_row = {"n_train": train.frame.height, "goals_reached": metrics["gp"]["goals_reached"],
                     "fell": metrics["gp"]["fell"], "success": metrics["gp"]["success"]}
@@ -180,9 +179,5 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
                        ("gp_held_out", f"GP, held out (n={p['n_held_out']})")):
         if p[key] is not None:
             lines.append(f"| {label} | " + " | ".join(fmt(p[key][n]) for n in names) + " |")
-    lines += ["", "## Controller step time (this machine; varies run to run)", "",
-              "| model | p50 [ms] | p95 [ms] | max [ms] | steps over T |", "|---|---|---|---|---|"]
-    for name, r in m["timing"].items():
-        lines.append(f"| {name} | {fmt(r['p50_ms'])} | {fmt(r['p95_ms'])} | {fmt(r['max_ms'])} | "
-                     f"{r['steps_over_period']} |")
+    lines += ["", "## Controller step time", "", TIMING_NOTE, ""]
     return "\n".join(lines) + "\n"

@@ -171,6 +171,56 @@ def run_cli(*args: str, cwd: Path | str = ROOT, check: bool = False, timeout: fl
     return proc
 
 
+@dataclass
+class MainResult:
+    code: int
+    stdout: str
+    stderr: str
+
+
+def run_main(*args: str) -> MainResult:
+    """The entry point ``pipeline.cli.main`` in this process, as ``python -m pipeline *args``:
+    its exit status (0 if it returned) and what it printed."""
+    import contextlib
+    import io
+
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipeline import cli
+
+    out, err, argv = io.StringIO(), io.StringIO(), sys.argv
+    GlobalHydra.instance().clear()
+    sys.argv = ["pipeline", *args]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            cli.main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        sys.argv = argv
+        GlobalHydra.instance().clear()
+    return MainResult(code, out.getvalue(), err.getvalue())
+
+
+def assert_one_error_line(stderr: str, start: str = "error: ") -> str:
+    """Exactly one line on stderr, starting with ``start``; returns it."""
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(start), stderr
+    return lines[0]
+
+
+def tree(root: Path) -> dict[str, str | None]:
+    """Every entry under ``root``: sha256 of files, None for folders ({} if absent)."""
+    import hashlib
+
+    root = Path(root)
+    if root.is_file():
+        return {root.name: hashlib.sha256(root.read_bytes()).hexdigest()}
+    return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else None
+            for p in sorted(root.rglob("*"))} if root.exists() else {}
+
+
 # --- LTV-QP instances -------------------------------------------------------------------------
 @dataclass
 class LTVInstance:

@@ -168,8 +168,8 @@ def test_unknown_stage_exits_nonzero(tmp_path):
     assert "nope" in proc.stderr
     # a stage name that composes but is not a stage: the pipeline's own error
     proc = run_cli("stage=collect", "stage.name=nope", "system=pendulum", *_paths(tmp_path))
-    assert proc.returncode != 0
-    assert proc.stderr.strip().startswith("error: unknown stage 'nope'")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("error: stage.name: Invalid value 'nope'")
     assert not (tmp_path / "data").exists()
 
 
@@ -241,6 +241,9 @@ def test_bench_writes_the_records_the_issue_names(chain):
         assert r["fast_form"] == "condensed" and r["fast_median_ms"] == r["condensed_median_ms"]
         assert 0 < r["fast_median_ms"] <= r["fast_p99_ms"] and r["sparse_median_ms"] > 0
         assert r["ratio"] == pytest.approx(r["paper_median_ms"] / r["fast_median_same_states_ms"])
+        # checked against the Clarabel reference on the timed states
+        assert r["fast_max_input_diff"] == r["condensed_max_input_diff"] <= 1e-4
+        assert {"sparse_max_input_diff", "paper_max_input_diff"} <= set(r)
     fits = result["fit"]
     assert [(f["M"], f["workers"]) for f in fits] == [(10, 1), (10, 2)]
     assert all(f["restarts"] == 1 and f["seconds"] > 0 and f["same_as_one_worker"] for f in fits)
@@ -251,5 +254,5 @@ def test_bench_writes_the_records_the_issue_names(chain):
 
 def test_bench_rejects_an_unknown_qp_form(tmp_path):
     proc = run_cli("stage=bench", "system=pendulum", *_paths(tmp_path), "bench.fast_form=dense")
-    assert proc.returncode != 0
-    assert proc.stderr.strip().startswith("error: bench.fast_form 'dense' is not a QP form")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("error: bench.fast_form: Invalid value 'dense', expected one of [sparse")

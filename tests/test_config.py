@@ -258,3 +258,164 @@ def test_every_config_key_is_read(path):
     else:
         readers = [f for f, src in SOURCES.items() if _read_plain(key, src)]
     assert readers, f"config key '{path}' is read nowhere in pipeline/ or stages/ (dead key?)"
+
+
+# --- choices are enums, ranges are checked (pipeline.config.check) ------------------------------
+from pipeline import config as schema  # noqa: E402
+from pipeline.errors import ConfigError  # noqa: E402
+
+# str-typed keys that hold free text (names, paths, columns, topics), not one of a fixed set.
+# closed_loop.models / robustness.models hold choices but stay strings (an unquoted `true` is a
+# bool there); check() validates them against schema.MODEL_NAMES.
+FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConfig.topic", "LogSignalConfig.field",
+             "LogsConfig.files", "LogsConfig.time_column", "DatasetConfig.gp_inputs", "DatasetConfig.gp_outputs",
+             "PhaseConfig.dataset", "ClosedLoopConfig.dataset", "ClosedLoopConfig.models", "TwinConfig.outputs",
+             "RobustnessConfig.dataset", "RobustnessConfig.models", "SystemConfig.name", "PathsConfig.data",
+             "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "BenchConfig.output"}
+
+
+def _value_types(hint) -> set:
+    """The types a field's values take: through Optional, list elements and dict values."""
+    import typing
+
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is dict:
+        return _value_types(args[1])
+    if args:
+        return set().union(*(_value_types(a) for a in args))
+    return {hint}
+
+
+def _schema_fields(cls=schema.Config, seen=None):
+    """(Class.field, value types) of every field of the schema's dataclasses, nested ones included."""
+    import typing
+
+    seen = set() if seen is None else seen
+    if cls in seen:
+        return
+    seen.add(cls)
+    for name, hint in typing.get_type_hints(cls).items():
+        types = _value_types(hint)
+        yield f"{cls.__name__}.{name}", types
+        for t in types:
+            if dataclasses.is_dataclass(t):
+                yield from _schema_fields(t, seen)
+
+
+def test_every_choice_valued_key_is_an_enum():
+    """A new str key must be free text (listed above) or an Enum of its choices."""
+    texts = {key for key, types in _schema_fields() if str in types}
+    assert texts == FREE_TEXT, f"str keys not declared free text: {sorted(texts - FREE_TEXT)}; stale: {sorted(FREE_TEXT - texts)}"
+    enums = {key for key, types in _schema_fields() if any(isinstance(t, type) and issubclass(t, schema.StrEnum)
+                                                             for t in types)}
+    assert {"MPCConfig.candidate", "MPCConfig.qp_form", "SystemConfig.plant", "SystemConfig.model",
+            "DatasetConfig.method", "DatasetConfig.cluster", "ClosedLoopConfig.kind", "BenchConfig.fast_form",
+            "StageConfig.name"} <= enums
+
+
+def test_enum_choices_are_the_codes_registries():
+    from pipeline.mpc.controller import QP_FORMS
+    from pipeline.systems import SYSTEMS
+    from stages import STAGES
+    from stages.collect import METHODS
+
+    assert set(schema.QPForm) == set(QP_FORMS)
+    assert set(schema.SystemModel) == set(SYSTEMS)
+    assert set(schema.StageName) == {*STAGES, "all"}
+    assert set(schema.DatasetMethod) == {*METHODS, "logs"}
+    assert all(member.name == member.value for enum in (schema.QPForm, schema.Candidate, schema.StageName)
+               for member in enum)  # OmegaConf looks members up by name; dicts keyed by str find them
+    assert schema.Candidate.rollout == "rollout" and {"sparse": 1}[schema.QPForm.sparse] == 1
+
+
+@pytest.mark.parametrize("override", ["mpc.candidate=rolout", "mpc.qp_form=condensd", "system.plant=analytc",
+                                      "system.model=pendulm", "system.datasets.phase.method=unifrom",
+                                      "system.datasets.phase.cluster=agglo", "system.closed_loop.kind=hld",
+                                      "bench.fast_form=dense", "stage.name=fitt", "stage.chain=[fit,fitt]"])
+def test_a_choice_typo_fails_composition(override):
+    with pytest.raises((ConfigCompositionException, HydraException, OmegaConfBaseException)):
+        with compose_config(["stage=fit", override]) as cfg:
+            OmegaConf.to_container(cfg, resolve=True)
+
+
+@pytest.mark.parametrize("overrides", [[f"system={s}", f"stage={st}"] for s in GROUPS["system"] for st in ("fit", "all")]
+                         + [[_select("experiment", e)] for e in GROUPS.get("experiment", [])],
+                         ids=lambda o: ",".join(o))
+def test_shipped_configs_pass_the_checks(overrides):
+    with compose_config(overrides) as cfg:
+        schema.check(cfg)
+
+
+# (overrides on system=pendulum unless a system is named, the key the one-line error names)
+BAD_VALUES = [
+    (["system.physics_dt=0"], "system.physics_dt"),
+    (["system.datasets.swingup.period=0"], "system.datasets.swingup.period"),
+    (["system.datasets.swingup.period=-0.05"], "system.datasets.swingup.period"),
+    (["system.datasets.swingup.period=0.05005"], "system.datasets.swingup.period"),  # off the 1e-4 s grid
+    (["system.datasets.swingup.n=0"], "system.datasets.swingup.n"),
+    (["system.datasets.swingup.state_low=[0.0]"], "system.datasets.swingup.state_low"),
+    (["system.datasets.swingup.input_low=[0.7]"], "system.datasets.swingup.input_low[0]"),
+    (["system.datasets.swingup.gp_inputs=[theta,speed]"], "system.datasets.swingup.gp_inputs"),
+    (["system.datasets.swingup.cluster=agglomerative"], "system.datasets.swingup.n_clusters"),
+    (["system.datasets.swingup.cluster=agglomerative", "system.datasets.swingup.n_clusters=35"],
+     "system.datasets.swingup.n_clusters"),
+    (["system.phase.grid=0"], "system.phase.grid"),
+    (["system.phase.dataset=nosuch"], "system.phase.dataset"),
+    (["system.closed_loop.x0=[0.0]"], "system.closed_loop.x0"),
+    (["system.closed_loop.duration_s=0"], "system.closed_loop.duration_s"),
+    (["system.closed_loop.tolerance=[0.05,-0.2]"], "system.closed_loop.tolerance[1]"),
+    (["system.closed_loop.models=[gp,tru]"], "system.closed_loop.models"),
+    (["system.closed_loop.true_model_substeps=0"], "system.closed_loop.true_model_substeps"),
+    (["system.closed_loop.kind=goals", "system.closed_loop.goals=[[1.0,0.0]]"], "system.closed_loop.kind"),
+    (["mpc.horizon=0"], "mpc.horizon"),
+    (["mpc.Q=[1.0]"], "mpc.Q"),
+    (["mpc.R=[-0.01]"], "mpc.R[0]"),
+    (["mpc.Q_f=[100.0,nan]"], "mpc.Q_f"),
+    (["mpc.u_lo=[0.5]", "mpc.u_hi=[-0.5]"], "mpc.u_lo[0]"),
+    (["mpc.u_lo=[-0.6,-0.6]", "mpc.u_hi=[0.6,0.6]"], "mpc.u_lo"),
+    (["mpc.x_lo=[1.0,1.0]", "mpc.x_hi=[0.0,2.0]"], "mpc.x_lo[0]"),
+    (["mpc.trust_u=0"], "mpc.trust_u"),
+    (["mpc.first_step_iterations=0"], "mpc.first_step_iterations"),
+    (["mpc.qp.eps_abs=-1e-6"], "mpc.qp.eps_abs"),
+    (["mpc.qp.max_iter=0"], "mpc.qp.max_iter"),
+    (["model.restarts=0"], "model.restarts"),
+    (["model.max_iter=0"], "model.max_iter"),
+    (["model.workers=0"], "model.workers"),
+    (["model.noise_floor=0"], "model.noise_floor"),
+    (["bench.steps=0"], "bench.steps"),
+    (["bench.N=[10,0]"], "bench.N[1]"),
+    (["report.dpi=0"], "report.dpi"),
+    (["seed=-1"], "seed"),
+    (["stage=all", "stage.chain=[collect,all]"], "stage.chain"),
+    (["system.name=../../x"], "system.name"),
+    (["system.name=/tmp/x"], "system.name"),
+    (["system.name=a.b"], "system.name"),
+    (["system=segway_hw", "system.logs.time_scale=0"], "system.logs.time_scale"),
+    (["system=segway_hw", "system.logs.max_gap_s=0.1"], "system.logs.max_gap_s"),
+    (["system=segway_hw", "system.logs.plausible.psi=[1.5,-1.2]"], "system.logs.plausible.psi"),
+    (["system=segway_hw", "+system.logs.plausible.pitch=[0.0,1.0]"], "system.logs.plausible"),
+    (["system=segway_hw", "system.twin.actuation_delay=0.0105"], "system.twin.actuation_delay"),
+    (["system=segway_hw", "system.twin.noise_std=[0.001]"], "system.twin.noise_std"),
+    (["system=segway_hw", "system.twin.outputs=[../escape.csv]"], "system.twin.outputs[0]"),
+    (["system=segway_hw", "system.twin.outputs=[/tmp/abs_bag]"], "system.twin.outputs[0]"),
+    (["system=segway_hw", "system.datasets.move_forward.n_clusters=20000"], "system.datasets.move_forward.n_clusters"),
+    (["system=segway_hw", "system.robustness.push_duration=0"], "system.robustness.push_duration"),
+    (["system=segway_sim", "mpc.u_hi=[6.0]"], "mpc.u_hi"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "key"), BAD_VALUES, ids=lambda v: ",".join(v) if isinstance(v, list) else v)
+def test_a_bad_value_is_one_config_error_naming_its_key(overrides, key):
+    with compose_config(["stage=fit", *overrides]) as cfg:
+        with pytest.raises(ConfigError) as err:
+            schema.check(cfg)
+    message = str(err.value)
+    assert message.startswith(f"{key}: ") and "\n" not in message, message
+
+
+@pytest.mark.parametrize("override", ["system.physics_dt=???", "mpc.horizon=???", "system.closed_loop.x0=???"])
+def test_a_missing_mandatory_value_names_its_key(override):
+    with compose_config(["stage=fit", override]) as cfg:
+        with pytest.raises(OmegaConfBaseException) as err:
+            schema.check(cfg)
+    assert err.value.full_key == override.split("=")[0]

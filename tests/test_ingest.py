@@ -81,10 +81,15 @@ def test_log_config_is_what_these_tests_assume():
     assert c.plausible["psi"][1] < 1.6 and c.plausible["psi"][0] < 0.138 < c.plausible["psi"][1]
 
 
+def heading_rate() -> dict[str, float]:
+    """The angle the stage checks for jumps and its plausible rate (theta_dot's bound), as the stage does."""
+    return {"theta": max(map(abs, hw().plausible["theta_dot"]))}
+
+
 def ingest(path: Path, latency: float | None = None):
     """read_signals + resample_transitions with the segway_hw settings: (x, u, x_next, segment, t0)."""
     c = hw()
-    signals = read_signals(path, c.mapping, plausible=c.plausible)
+    signals = read_signals(path, c.mapping, plausible=c.plausible, angles=heading_rate())
     return resample_transitions(signals, STATES, INPUTS, c.period, c.split_gap, c.max_gap, ("theta",),
                                 source=str(path), command_latency=c.latency if latency is None else latency)
 
@@ -235,6 +240,7 @@ def _set_cell(path: Path, row: int, column: str, text: str) -> None:
 class Case:
     log: Path
     keywords: tuple[str, ...] = ()  # all must appear (case-insensitive) in the error line
+    overrides: tuple[str, ...] = ()  # extra config overrides of the run
 
 
 CLI_CASES: dict[str, Callable[[Path], Case]] = {}
@@ -366,6 +372,39 @@ def case_unknown_extension(d):
     return Case(p, ("unknown log format",))
 
 
+@cli_case
+def case_corrupt_bag_metadata(d):
+    p = write_log(d / "bag", simulated_log())
+    text = (p / "metadata.yaml").read_text()
+    (p / "metadata.yaml").write_text(text.replace("  files:", "  files: [", 1))  # an unclosed flow sequence
+    return Case(p, ("metadata.yaml", "malformed yaml", "line"))
+
+
+@cli_case
+def case_heading_in_degrees_mid_way(d):
+    p = good_csv(d / "log.csv")
+    row = pl.int_range(pl.len())
+    frame = pl.read_csv(p)
+    frame.with_columns(pl.when(row >= 100).then(pl.col("theta") * (180 / np.pi)).otherwise(pl.col("theta"))
+                       .alias("theta")).write_csv(p)
+    return Case(p, ("theta row 100", "jumps from", "degrees"))
+
+
+@cli_case
+def case_stamped_in_milliseconds(d):
+    log = simulated_log()
+    p = write_log(d / "log.csv", Log(log.t_state * 1000, log.states, log.t_cmd * 1000, log.cmds))
+    return Case(p, ("gap of 50.000 s", "max_gap_s", "median sample interval is 50 s", "check logs.time_scale"))
+
+
+@cli_case
+def case_time_scale_too_small(d):
+    """A 50 s log read at time_scale 0.005: 0.25 s, a few transitions where the dataset needs 10."""
+    p = write_log(d / "log.csv", simulated_log(n=1000))
+    return Case(p, ("transition(s) at the 0.05 s period of dataset 'move_forward'", "fewer than the 10",
+                    "n_clusters", "check logs.time_scale"), overrides=("system.logs.time_scale=0.005",))
+
+
 BAD_CASES = list(CLI_CASES)
 
 
@@ -394,9 +433,15 @@ class Ran:
         return self.future.result()
 
 
-def ingest_args(log: Path, root: Path) -> list[str]:
+def short_logs() -> list[str]:
+    """Overrides letting every logs dataset take the ~100 transitions of these tests' logs (the
+    config clusters into more; ingest refuses a log with fewer transitions than that)."""
+    return [f"system.datasets.{d}.n_clusters=10" for d in hw().datasets]
+
+
+def ingest_args(log: Path, root: Path, *extra: str) -> list[str]:
     return ["stage=ingest", "system=segway_hw", f"paths.data={root / 'data'}", f"paths.reports={root / 'reports'}",
-            f'system.logs.files=["{log}"]']
+            f'system.logs.files=["{log}"]', *short_logs(), *extra]
 
 
 @pytest.fixture(scope="module")
@@ -413,7 +458,7 @@ def cli_runs(request, tmp_path_factory):
             (root / "in").mkdir(parents=True)
             case = CLI_CASES[name](root / "in")
             runs[name] = Ran(case, root, snapshot(root / "in"), None)
-            runs[name].future = pool.submit(run_cli, *ingest_args(case.log, root), timeout=120)
+            runs[name].future = pool.submit(run_cli, *ingest_args(case.log, root, *case.overrides), timeout=120)
         yield runs
 
 
@@ -507,6 +552,23 @@ def test_truncated_mcap_is_refused(tmp_path):
     data = p.read_bytes()
     p.write_bytes(data[: len(data) // 2])
     with pytest.raises(LogError, match="truncated or malformed MCAP"):
+        ingest(p)
+
+
+@pytest.mark.parametrize(("jump", "refused"), [(0.9, False), (1.3, True)])
+@pytest.mark.parametrize(("name", "where"), [("log.csv", "row 120"), ("bag", "message 60")])
+def test_a_heading_jump_beyond_its_plausible_rate_is_refused(tmp_path, name, where, jump, refused):
+    """Between samples 0.05 s apart θ may move 2 · 10 rad/s · 0.05 s + 0.1 rad = 1.1 rad (state 60
+    is CSV row 120: states and commands alternate)."""
+    assert heading_rate() == {"theta": 10.0}
+    log = simulated_log()
+    log.states[60:, TH] += jump
+    p = write_log(tmp_path / name, log)
+    if not refused:
+        assert len(ingest(p)[0]) == log.n
+        return
+    with pytest.raises(LogError, match=rf"theta {where}: jumps from .* more than 1\.1 rad, from a plausible rate "
+                                       r"of 10 rad/s \(units changed mid-log, degrees\?\)"):
         ingest(p)
 
 
@@ -723,7 +785,7 @@ def run_ingest_stage(log: Path, root: Path):
 
     data = root / f"data_{log.name}"
     with compose_config(["stage=ingest", "system=segway_hw", f"paths.data={data}",
-                         f"paths.reports={root / 'reports'}", f'system.logs.files=["{log}"]']) as cfg:
+                         f"paths.reports={root / 'reports'}", f'system.logs.files=["{log}"]', *short_logs()]) as cfg:
         ingest_stage.run(cfg)
     return artifacts.read_artifact(data / "segway_hw" / "collect" / f"{DATASET}.parquet", artifacts.TRANSITIONS)
 

@@ -138,3 +138,20 @@ def test_ltvqp_infeasible_is_reported():
     p.x_lo[2], p.x_hi[2] = 50.0, 51.0  # unreachable with |u| ≤ 0.25 from |x0| ≤ 1
     sol = ltvqp_solve(p)
     assert "infeasible" in sol.status, sol.status
+
+
+@pytest.mark.parametrize(("nx", "nu", "N", "seed"), CASES)
+def test_clarabel_reference_matches_cvxpy(nx, nu, N, seed):
+    """The step-by-step yardstick (pipeline.mpc.clarabel_reference, written out for Clarabel and
+    polished on its active set) against the CVXPY formulation: the same optimum."""
+    from pipeline.mpc.clarabel_reference import solve_ltv_qp_clarabel
+
+    p = random_ltv_instance(np.random.default_rng(seed), nx, nu, N)
+    x, u, obj, status = solve_ltv_qp_clarabel(p.x0, p.A, p.B, p.C, p.x_ref, p.Q, p.R, p.Q_f, p.x_lo, p.x_hi,
+                                              p.u_lo, p.u_hi)
+    x_ref, u_ref, obj_ref = cvxpy_solve(p)
+    assert status == "solved"  # the polished optimum, not the interior point
+    np.testing.assert_allclose(u, u_ref, atol=1e-6)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert obj == pytest.approx(obj_ref, rel=1e-8)
+    assert (u <= p.u_hi + 1e-12).all() and (u >= p.u_lo - 1e-12).all()  # exactly on or inside the boxes

@@ -8,7 +8,7 @@ u_hi: [0.6]
 trust_u: 1.0               # |u_k - u_bar_k| <= 1, as in the authors' code
 first_step_iterations: 10  # SQP iterations from the zero-input guess at t = 0
 candidate: rollout
-qp_form: sparse
+qp_form: condensed          # the fast path (DAQP on the condensed QP, exact); sparse: OSQP, the reference form
 qp:
   eps_abs: 1.0e-6
   eps_rel: 1.0e-6

@@ -9,7 +9,7 @@ u_hi: [6.0, 6.0]
 trust_u: null
 first_step_iterations: 3
 candidate: shifted            # the shifted optimum: the segway needs no re-simulation (and it is 3x faster)
-qp_form: sparse              # condensed is 2.5x faster per step but ill-conditioned over 40 unstable steps: the nominal MPC fell during collection with it
+qp_form: condensed           # the fast path: DAQP on the condensed QP, exact (OSQP on the sparse form stops at its iteration limit on some N = 40 steps)
 qp:
   eps_abs: 1.0e-6
   eps_rel: 1.0e-6

@@ -22,9 +22,7 @@ twin:
   log_goals: [[3.0, 0.0], [3.0, 2.0], [0.0, 2.0], [0.0, 0.0]]   # a loop: forward, left turns
   exploration_std: [0.3, 0.3]
   command_latency_s: 0.002
-  outputs:
-    - data/segway_hw/logs/twin.csv
-    - data/segway_hw/logs/twin_bag
+  outputs: [twin.csv, twin_bag]           # under <paths.data>/segway_hw/logs/ (git-tracked there for paths.data=data)
 logs:
   files: [data/segway_hw/logs/twin_bag]   # a ROS 2 bag; the CSV holds the same log
   time_column: t

@@ -10,14 +10,20 @@ search steps into NaN keeps its best finite iterate.
 
 The (output, restart) fits are independent: their initial values are drawn first, in a fixed
 order, and the fits then run in ``workers`` forked processes (one torch thread each), so the
-result is the same, bit for bit, for any worker count.
+result is the same, bit for bit, for any worker count. A worker dies with the process that
+started it (Linux: ``PR_SET_PDEATHSIG``; elsewhere a thread that watches the parent's pid).
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -121,12 +127,33 @@ def _run_task(task):
     return _fit_restart(x, y, periodic_dims, rbf_dims, settings, start)
 
 
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initialiser: SIGKILL this process when ``parent`` exits (a killed stage leaves no
+    worker computing on)."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    else:
+        def watch():
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
 def _map(tasks: list, workers: int) -> list:
     """``_run_task`` over ``tasks`` in order, in up to ``workers`` forked processes."""
     workers = min(workers, len(tasks), os.cpu_count() or 1)
     if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         return [_run_task(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork")) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
+                             initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
         return list(pool.map(_run_task, tasks))
 
 

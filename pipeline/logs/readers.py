@@ -42,26 +42,34 @@ def detect_format(path: Path) -> str:
 
 
 def read_signals(path: str | Path, mapping: Mapping[str, SignalSource], *, time_column: str = "t",
-                 time_scale: float = 1.0, plausible: Mapping[str, tuple[float, float]] | None = None
-                 ) -> dict[str, Signal]:
-    """Every mapped signal of the log at ``path``, validated (see :mod:`pipeline.logs.signals`)."""
+                 time_scale: float = 1.0, plausible: Mapping[str, tuple[float, float]] | None = None,
+                 angles: Mapping[str, float | None] | None = None) -> dict[str, Signal]:
+    """Every mapped signal of the log at ``path``, validated (see :mod:`pipeline.logs.signals`);
+    ``angles`` maps each angle signal to its plausible |rate| [rad/s] (None: unknown)."""
     path = Path(path)
     if not path.exists():
         raise LogError(f"{path}: log file not found")
     fmt = detect_format(path)
     if fmt != "rosbag2" and path.stat().st_size == 0:
         raise LogError(f"{path}: empty file")
-    plausible = plausible or {}
+    plausible, angles = plausible or {}, angles or {}
     if fmt in ("csv", "parquet"):
         frame = _read_table(path, fmt)
-        return _table_signals(path, frame, mapping, time_column, time_scale, plausible)
+        return _table_signals(path, frame, mapping, time_column, time_scale, plausible, angles)
     raw = _read_mcap(path, mapping) if fmt == "mcap" else _read_rosbag2(path, mapping)
     out = {}
     for name, (t_ns, vals) in raw.items():
         src = mapping[name]
         out[name] = check_signal(str(path), name, np.asarray(t_ns, dtype=np.float64) * 1e-9 * time_scale,
-                                 np.asarray(vals, dtype=np.float64) * src.scale, "message", plausible.get(name))
+                                 np.asarray(vals, dtype=np.float64) * src.scale, "message", plausible.get(name),
+                                 name in angles, angles.get(name))
     return out
+
+
+def _first_line(exc: BaseException) -> str:
+    """A parser's message, which may run over several lines, cut to its first."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 # --- tables ----------------------------------------------------------------------------------
@@ -87,8 +95,7 @@ def _read_table(path: Path, fmt: str) -> pl.DataFrame:
         else:
             frame = pl.read_parquet(path)
     except Exception as exc:  # polars/pyarrow raise many types for malformed files
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise LogError(f"{path}: truncated or malformed {fmt.upper()} file ({first})") from None
+        raise LogError(f"{path}: truncated or malformed {fmt.upper()} file ({_first_line(exc)})") from None
     if frame.height == 0:
         raise LogError(f"{path}: no rows")
     return frame
@@ -112,7 +119,7 @@ def _numeric_column(path: Path, frame: pl.DataFrame, column: str) -> np.ndarray:
     return series.cast(pl.Float64).to_numpy()  # nulls become NaN
 
 
-def _table_signals(path, frame, mapping, time_column, time_scale, plausible) -> dict[str, Signal]:
+def _table_signals(path, frame, mapping, time_column, time_scale, plausible, angles) -> dict[str, Signal]:
     t_all = _numeric_column(path, frame, time_column) * time_scale
     missing_t = np.flatnonzero(np.isnan(t_all))
     if missing_t.size:
@@ -130,7 +137,7 @@ def _table_signals(path, frame, mapping, time_column, time_scale, plausible) -> 
         # Report positions as file rows; check_signal sees only present samples.
         try:
             sig = check_signal(str(path), src.column, t_all[rows], values[rows] * src.scale, "row",
-                               plausible.get(name))
+                               plausible.get(name), name in angles, angles.get(name))
         except LogError as exc:
             raise LogError(_to_file_rows(str(exc), rows)) from None
         out[name] = sig
@@ -202,13 +209,32 @@ def _read_mcap(path: Path, mapping) -> dict:
     except LogError:
         raise
     except Exception as exc:
-        raise LogError(f"{path}: truncated or malformed MCAP file ({type(exc).__name__}: {exc})") from None
+        raise LogError(f"{path}: truncated or malformed MCAP file ({type(exc).__name__}: {_first_line(exc)})") from None
+
+
+def _check_bag_metadata(path: Path) -> None:
+    """``metadata.yaml`` parses as YAML and holds ``rosbag2_bagfile_information`` (one line if not)."""
+    import yaml
+
+    meta = path / "metadata.yaml"
+    try:
+        doc = yaml.safe_load(meta.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{meta}: not UTF-8 text (byte {exc.start})") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise LogError(f"{meta}: malformed YAML{where} ({problem})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
+        raise LogError(f"{meta}: no 'rosbag2_bagfile_information' mapping: not a ROS 2 bag's metadata")
 
 
 def _read_rosbag2(path: Path, mapping) -> dict:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
+    _check_bag_metadata(path)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             topics = {src.topic for src in mapping.values()}
@@ -222,4 +248,4 @@ def _read_rosbag2(path: Path, mapping) -> dict:
     except LogError:
         raise
     except Exception as exc:
-        raise LogError(f"{path}: truncated or malformed ROS 2 bag ({type(exc).__name__}: {exc})") from None
+        raise LogError(f"{path}: truncated or malformed ROS 2 bag ({type(exc).__name__}: {_first_line(exc)})") from None

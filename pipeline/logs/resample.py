@@ -36,13 +36,14 @@ def resample_transitions(signals: Mapping[str, Signal], state_names: Sequence[st
         if dt.size and dt.max() > max_gap:
             k = int(np.argmax(dt))
             raise LogError(f"{source}: {name}: gap of {dt[k]:.3f} s after t = {t[k]:.3f} s exceeds "
-                           f"max_gap_s = {max_gap}")
+                           f"max_gap_s = {max_gap}{rate_hint(signals, period, split_gap)}")
     # The grid starts when every state has a sample and every input a command for t_0; it ends
     # at the last instant every state has reached. A command holds for one period past its stamp.
     t0 = max([signals[n].t[0] for n in state_names] + [signals[n].t[0] - command_latency for n in input_names])
     t1 = min(signals[n].t[-1] for n in state_names)
     if t1 - t0 < period:
-        raise LogError(f"{source}: the signals overlap for {max(t1 - t0, 0.0):.3f} s, less than one period")
+        raise LogError(f"{source}: the signals overlap for {max(t1 - t0, 0.0):.3f} s, less than one period"
+                       f"{rate_hint(signals, period, split_gap)}")
     grid = t0 + period * np.arange(int(np.floor((t1 - t0) / period + 1e-9)) + 1)
     x = np.column_stack([_interpolate(signals[n], grid, n in angle_states) for n in state_names])
     u = np.column_stack([_hold(signals[n], grid + command_latency) for n in input_names])
@@ -59,6 +60,19 @@ def resample_transitions(signals: Mapping[str, Signal], state_names: Sequence[st
     if segment.size:
         segment = np.unique(segment, return_inverse=True)[1]  # 0, 1, 2, ... in order
     return x[keep], u[keep], x[keep + 1], segment, float(t0)
+
+
+def rate_hint(signals: Mapping[str, Signal], period: float, split_gap: float) -> str:
+    """A hint to check ``logs.time_scale`` when the median sample interval is implausible: above
+    ``split_gap`` (every step would split the log) or below period / 100; else ""."""
+    steps = [np.diff(s.t) for s in signals.values() if s.t.size > 1]
+    if not steps:
+        return ""
+    dt = float(np.median(np.concatenate(steps)))
+    if period / 100 <= dt <= split_gap:
+        return ""
+    return (f"; the median sample interval is {dt:.3g} s ({1 / dt:.3g} Hz): check logs.time_scale "
+            "(times x time_scale must be seconds: 0.001 for a log stamped in milliseconds)")
 
 
 def _interpolate(sig: Signal, grid: np.ndarray, angle: bool) -> np.ndarray:

@@ -24,9 +24,18 @@ class Signal:
     values: np.ndarray
 
 
+ANGLE_NOISE = 0.1  # rad: a step an angle may take beyond its plausible rate (sensor noise)
+
+
 def check_signal(source: str, name: str, t: np.ndarray, values: np.ndarray, where: str,
-                 plausible: tuple[float, float] | None) -> Signal:
-    """Validate one signal; ``where`` names the unit of position (``row`` or ``message``)."""
+                 plausible: tuple[float, float] | None, angle: bool = False,
+                 max_rate: float | None = None) -> Signal:
+    """Validate one signal; ``where`` names the unit of position (``row`` or ``message``).
+
+    An ``angle`` may wrap at ±π; otherwise it moves between consecutive samples by at most
+    min(π, 2 · ``max_rate`` · Δt + ``ANGLE_NOISE``) (π alone without a rate: a larger step cannot
+    be told from a smaller one the other way round). A larger jump is a unit change (degrees).
+    """
     t = np.asarray(t, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
     if t.size == 0:
@@ -51,4 +60,22 @@ def check_signal(source: str, name: str, t: np.ndarray, values: np.ndarray, wher
         if out.size:
             raise LogError(f"{source}: {name} {where} {out[0]}: value {float(values[out[0]])} outside the "
                            f"plausible range [{lo}, {hi}]")
+    if angle:
+        _check_angle_steps(source, name, t, values, where, max_rate)
     return Signal(t=t, values=values)
+
+
+def _check_angle_steps(source: str, name: str, t: np.ndarray, values: np.ndarray, where: str,
+                       max_rate: float | None) -> None:
+    d, dt = np.diff(values), np.diff(t)
+    inside = np.abs(values) <= np.pi + 1e-6
+    wraps = (np.abs(d) > np.pi) & inside[:-1] & inside[1:]  # from near ±π to near ∓π
+    step = np.where(wraps, np.abs(np.abs(d) - 2 * np.pi), np.abs(d))
+    limit = np.full(d.shape, np.pi) if max_rate is None else np.minimum(np.pi, 2 * max_rate * dt + ANGLE_NOISE)
+    bad = np.flatnonzero(step > limit)
+    if bad.size:
+        k = int(bad[0])
+        rate = "" if max_rate is None else f", from a plausible rate of {max_rate:g} rad/s"
+        raise LogError(f"{source}: {name} {where} {k + 1}: jumps from {float(values[k]):.6g} to "
+                       f"{float(values[k + 1]):.6g} in {float(dt[k]):.3g} s, more than {float(limit[k]):.3g} rad"
+                       f"{rate} (units changed mid-log, degrees?)")

@@ -4,7 +4,8 @@ At step t with measured state x̂ and the previous optimum (x*_{0:N}, u*_{0:N−
 
 1. candidate x̄_0 = x̂, x̄_k = x*_{k+1} (k = 1…N−1), ū_k = u*_{k+1} (ū_{N−1} = u*_{N−1});
 2. (A_k, B_k, C_k) = model.affine(x̄_k, ū_k) for k = 0…N−1;
-3. solve the QP of :mod:`pipeline.mpc.qp` with trust region |u_k − ū_k| ≤ δ_u, |x_k − x̄_k| ≤ δ_x;
+3. solve the QP of :mod:`pipeline.mpc.qp` with trust region |u_k − ū_k| ≤ δ_u, |x_k − x̄_k| ≤ δ_x
+   (centred on ū_k, x̄_k projected onto the bounds, so the box is never empty);
 4. apply u*_0.
 
 Angle coordinates of x̂ are wrapped into [−π, π) and the candidate is shifted by the same
@@ -26,9 +27,12 @@ from pipeline.dynamics import DynamicsModel
 from pipeline.mpc.condensed import CondensedLTVQP
 from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution
 
-QP_FORMS = {"sparse": LTVQP, "condensed": CondensedLTVQP}
+# condensed: the inputs alone, by DAQP's dual active set (exact; the fast path, used everywhere);
+# sparse: states and inputs, by OSQP (ADMM; the reference form, can stop at its iteration limit).
+QP_FORMS = {"condensed": CondensedLTVQP, "sparse": LTVQP}
 
 SOLVED = ("solved", "solved inaccurate")  # OSQP status strings with a usable solution
+NONFINITE_MODEL = "non-finite model"  # the model's candidate or (A, B, C) held a NaN or inf: no QP
 
 
 @dataclass(frozen=True)
@@ -46,7 +50,7 @@ class MPCSettings:
     trust_x: list[float] | None = None
     first_step_iterations: int = 1
     candidate: str = "rollout"  # "rollout": re-simulate the shifted inputs from x̂; "shifted": shifted plan
-    qp_form: str = "sparse"  # "sparse" (LTVQP) | "condensed" (CondensedLTVQP)
+    qp_form: str = "condensed"  # a key of QP_FORMS
     qp: QPSettings = field(default_factory=QPSettings)
 
 
@@ -133,15 +137,22 @@ class LTVMPC:
         t0 = time.perf_counter()
         A, B, C = self.model.affine(x_bar[:-1], u_bar)
         t1 = time.perf_counter()
+        if not (np.isfinite(x_bar).all() and np.isfinite(A).all() and np.isfinite(B).all() and np.isfinite(C).all()):
+            nan = QPSolution(x=np.full((self.N + 1, self.nx), np.nan), u=np.full((self.N, self.nu), np.nan),
+                             status=NONFINITE_MODEL, iterations=0, objective=float("nan"))
+            return nan, t1 - t0, 0.0
         (x_lo, x_hi), (u_lo, u_hi) = self._x_box, self._u_box
         if self.s.trust_x is not None:
             dx = np.asarray(self.s.trust_x, dtype=np.float64)
             x_lo, x_hi = x_lo.copy(), x_hi.copy()
-            x_lo[1:] = np.maximum(x_lo[1:], x_bar[1:] - dx)
-            x_hi[1:] = np.minimum(x_hi[1:], x_bar[1:] + dx)
+            # around the candidate projected onto the box: never an empty interval
+            centre = np.clip(x_bar[1:], x_lo[1:], x_hi[1:])
+            x_lo[1:] = np.maximum(x_lo[1:], centre - dx)
+            x_hi[1:] = np.minimum(x_hi[1:], centre + dx)
         if self.s.trust_u is not None:
-            u_lo = np.maximum(u_lo, u_bar - self.s.trust_u)
-            u_hi = np.minimum(u_hi, u_bar + self.s.trust_u)
+            centre = np.clip(u_bar, u_lo, u_hi)
+            u_lo = np.maximum(u_lo, centre - self.s.trust_u)
+            u_hi = np.minimum(u_hi, centre + self.s.trust_u)
         sol = self.qp.solve(x0, A, B, C, self.x_ref, x_lo, x_hi, u_lo, u_hi, warm=(x_bar, u_bar))
         return sol, t1 - t0, time.perf_counter() - t1
 

@@ -4,7 +4,7 @@ Decision vector z = [x_0, …, x_N, u_0, …, u_{N−1}].  The QP is
 
     min  Σ_{k<N} (x_k − r)ᵀ Q (x_k − r) + u_kᵀ R u_k + (x_N − r)ᵀ Q_f (x_N − r)
     s.t. x_0 = x̂,   x_{k+1} = A_k x_k + B_k u_k + C_k,
-         x_lo,k ≤ x_k ≤ x_hi,k,   u_lo,k ≤ u_k ≤ u_hi,k
+         x_lo,k ≤ x_k ≤ x_hi,k (k ≥ 1),   u_lo,k ≤ u_k ≤ u_hi,k
 
 (per-step bounds carry the trust region).  A_k and B_k occupy dense blocks of the
 constraint matrix whatever their values, so updating them changes numbers only and
@@ -43,6 +43,57 @@ class QPSolution:
     objective: float
 
 
+class QPDataRejected(ValueError):
+    """The QP data cannot be handed to the solver (bounds crossed, a non-finite number, a wrong
+    length); OSQP itself would print an error, keep the previous data and report "solved"."""
+
+
+def contiguous(name: str, values, size: int) -> np.ndarray:
+    """``values`` as a C-contiguous float64 vector of ``size`` entries.
+
+    osqp 1.1 copies its arrays at ``setup`` but reads the buffer of an ``update`` argument as if
+    it were contiguous: a strided view (a column of a matrix) is read as the wrong numbers.
+    Every array handed to OSQP goes through here.
+    """
+    out = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    if out.size != size:
+        raise QPDataRejected(f"{name} has {out.size} entries, the QP needs {size}")
+    return out
+
+
+def check_qp_data(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, *matrices: tuple[str, np.ndarray]) -> None:
+    """Raise :class:`QPDataRejected` unless q and the matrix values are finite and lo ≤ hi
+    (±inf allowed in the bounds, NaN nowhere): the checks OSQP's update makes, named."""
+    for name, values in (("q", q), *matrices):
+        if not np.isfinite(values).all():
+            raise QPDataRejected(f"{name} holds {int((~np.isfinite(values)).sum())} non-finite entries")
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise QPDataRejected("a bound is NaN")
+    crossed = np.flatnonzero(lo > hi)
+    if crossed.size:
+        i = int(crossed[0])
+        raise QPDataRejected(f"{crossed.size} lower bounds exceed their upper bounds (row {i}: {lo[i]:g} > {hi[i]:g})")
+
+
+def update_osqp(solver: osqp.OSQP, *, q, lo, hi, Px=None, Ax=None, n_P: int = 0, n_A: int = 0) -> None:
+    """Check this step's data, then hand contiguous copies to ``solver.update``."""
+    n, m = solver.n, solver.m
+    data = {"q": contiguous("q", q, n), "l": contiguous("l", lo, m), "u": contiguous("u", hi, m)}
+    matrices = []
+    if Px is not None:
+        data["Px"] = contiguous("P values", Px, n_P)
+        matrices.append(("P", data["Px"]))
+    if Ax is not None:
+        data["Ax"] = contiguous("A values", Ax, n_A)
+        matrices.append(("A", data["Ax"]))
+    check_qp_data(data["q"], data["l"], data["u"], *matrices)
+    solver.update(**data)
+
+
+def warm_start_osqp(solver: osqp.OSQP, x) -> None:
+    solver.warm_start(x=contiguous("warm start", x, solver.n))
+
+
 def osqp_settings(settings: QPSettings) -> dict:
     """OSQP's setup keywords for ``settings`` (warm starting on, infeasibility tests tight)."""
     return {"verbose": False, "eps_abs": settings.eps_abs, "eps_rel": settings.eps_rel,
@@ -50,6 +101,15 @@ def osqp_settings(settings: QPSettings) -> dict:
             "polish_refine_iter": settings.polish_refine_iter, "warm_starting": True,
             "check_termination": settings.check_termination,
             "adaptive_rho_interval": settings.adaptive_rho_interval, "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9}
+
+
+REJECTED = "data rejected"  # status prefix of a QP whose data was refused before solving
+
+
+def rejected_solution(exc: QPDataRejected, N: int, nx: int, nu: int) -> QPSolution:
+    """A NaN plan whose status names why the data was refused (never a "solved" status)."""
+    return QPSolution(x=np.full((N + 1, nx), np.nan), u=np.full((N, nu), np.nan),
+                      status=f"{REJECTED}: {exc}", iterations=0, objective=float("nan"))
 
 
 class LTVQP:
@@ -118,12 +178,16 @@ class LTVQP:
         q = np.concatenate([
             np.tile(-2 * self.Q @ x_ref, N), -2 * self.Q_f @ x_ref, np.zeros(N * self.nu)])
         eq = np.concatenate([x0, -C.reshape(-1)])
-        lo = np.concatenate([eq, x_lo.reshape(-1), u_lo.reshape(-1)])
-        hi = np.concatenate([eq, x_hi.reshape(-1), u_hi.reshape(-1)])
+        free = np.full(nx, np.inf)  # x_0 is fixed by the equality: its bounds are not constraints
+        lo = np.concatenate([eq, -free, x_lo[1:].reshape(-1), u_lo.reshape(-1)])
+        hi = np.concatenate([eq, free, x_hi[1:].reshape(-1), u_hi.reshape(-1)])
         ax = self._constraint_values(A, B)
-        self._solver.update(q=q, l=lo, u=hi, Ax=ax)
+        try:
+            update_osqp(self._solver, q=q, lo=lo, hi=hi, Ax=ax, n_A=ax.size)
+        except QPDataRejected as exc:
+            return rejected_solution(exc, N, nx, self.nu)
         if warm is not None:  # primal only: shifting the multipliers too measured slower
-            self._solver.warm_start(x=np.concatenate([warm[0].reshape(-1), warm[1].reshape(-1)]))
+            warm_start_osqp(self._solver, np.concatenate([warm[0].reshape(-1), warm[1].reshape(-1)]))
         result = self._solver.solve(raise_error=False)
         status = result.info.status
         z = result.x if result.x is not None else np.full(self.n_vars, np.nan)

@@ -1,0 +1,103 @@
+"""A tight reference solve of the LTV-MPC QP: written out afresh for Clarabel (interior point).
+
+The QP of :mod:`pipeline.mpc.qp` over z = [x_0, …, x_N, u_0, …, u_{N−1}]:
+
+    min ½ zᵀ P z + qᵀ z,   P = blkdiag(2Q, …, 2Q, 2Q_f, 2R, …, 2R),   q = −2 [Q r; …; Q_f r; 0]
+    s.t. x_0 = x̂,  x_{k+1} − A_k x_k − B_k u_k = C_k                      (zero cone)
+         z_i ≤ hi_i,  −z_i ≤ −lo_i   for every finite bound, k ≥ 1 for the states (x_0 is fixed)
+
+Built from scratch at every call (no state carried between solves, no shared code with the
+forms), so it is the yardstick the fast forms are checked against step by step. The interior
+point stops just inside the bounds (2e-7 off an active input bound at 1e-12 tolerances, and 1e-12
+does not always converge), so its solution is then polished: the KKT system of the constraints it
+found active is solved directly, and the polished point is kept when it is feasible with
+non-negative multipliers (the exact optimum, P being positive definite in u).
+"""
+
+from __future__ import annotations
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+TOLERANCE = 1e-10  # Clarabel's gap and feasibility tolerances (defaults 1e-8)
+ACTIVE = 1e-6  # an inequality this close to its bound (relative) is taken as active by the polish
+FEASIBLE = 1e-9  # the polished point's allowed KKT residual and bound violation (relative)
+MULTIPLIER = 1e-7  # and its multipliers' allowed wrong sign (relative to the largest)
+SOLVED = ("solved", "solved (interior point)")  # statuses with a usable reference solution
+
+
+def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi):
+    """Solve the QP above; returns (x (N+1, nx), u (N, nu), objective, status).
+
+    ``status`` is "solved" (polished), "solved (interior point)" (the polish was refused) or
+    Clarabel's own status; ``objective`` includes the constant Σ rᵀQr + rᵀQ_f r (the stated cost).
+    """
+    A, B, C = (np.asarray(m, dtype=np.float64) for m in (A, B, C))
+    N, nx, nu = A.shape[0], A.shape[1], B.shape[2]
+    n_x, n = (N + 1) * nx, (N + 1) * nx + N * nu
+    Q, R, Q_f, r = (np.asarray(m, dtype=np.float64) for m in (Q, R, Q_f, x_ref))
+    P = sp.block_diag([sp.kron(sp.eye(N), 2 * Q), 2 * Q_f, sp.kron(sp.eye(N), 2 * R)], format="csc")
+    q = np.concatenate([np.tile(-2 * Q @ r, N), -2 * Q_f @ r, np.zeros(N * nu)])
+    # Equalities: [I 0 …; −A_0 I …] x − [0; B_0; …] u = [x̂; C_0; …].
+    Ax = sp.eye(n_x, format="lil")
+    for k in range(N):
+        Ax[(k + 1) * nx:(k + 2) * nx, k * nx:(k + 1) * nx] = -A[k]
+    Au = sp.lil_matrix((n_x, N * nu))
+    for k in range(N):
+        Au[(k + 1) * nx:(k + 2) * nx, k * nu:(k + 1) * nu] = -B[k]
+    eq = sp.hstack([Ax.tocsc(), Au.tocsc()])
+    b_eq = np.concatenate([np.asarray(x0, dtype=np.float64), C.reshape(-1)])
+    lo = np.concatenate([np.full(nx, -np.inf), np.asarray(x_lo, dtype=np.float64)[1:].reshape(-1),
+                         np.asarray(u_lo, dtype=np.float64).reshape(-1)])
+    hi = np.concatenate([np.full(nx, np.inf), np.asarray(x_hi, dtype=np.float64)[1:].reshape(-1),
+                         np.asarray(u_hi, dtype=np.float64).reshape(-1)])
+    upper, lower = np.flatnonzero(np.isfinite(hi)), np.flatnonzero(np.isfinite(lo))
+    eye = sp.eye(n, format="csr")
+    ineq = sp.vstack([eye[upper], -eye[lower]])
+    b_ineq = np.concatenate([hi[upper], -lo[lower]])
+    cones = [clarabel.ZeroConeT(eq.shape[0])]
+    if ineq.shape[0]:
+        cones.append(clarabel.NonnegativeConeT(ineq.shape[0]))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = TOLERANCE
+    solver = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, sp.vstack([eq, ineq], format="csc"),
+                                    np.concatenate([b_eq, b_ineq]), cones, settings)
+    solution = solver.solve()
+    if str(solution.status) not in ("Solved", "AlmostSolved"):  # 1e-10 can stall: Clarabel's defaults
+        settings.tol_gap_abs, settings.tol_gap_rel, settings.tol_feas = 1e-8, 1e-8, 1e-8
+        solution = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, sp.vstack([eq, ineq], format="csc"),
+                                          np.concatenate([b_eq, b_ineq]), cones, settings).solve()
+    z = np.asarray(solution.x, dtype=np.float64)
+    status = str(solution.status)
+    if status in ("Solved", "AlmostSolved"):
+        polished = _polish(P, q, eq, b_eq, ineq.tocsr(), b_ineq, z)
+        z, status = (polished, "solved") if polished is not None else (z, "solved (interior point)")
+    constant = N * float(r @ Q @ r) + float(r @ Q_f @ r)
+    objective = 0.5 * float(z @ (P @ z)) + float(q @ z) + constant
+    return z[:n_x].reshape(N + 1, nx), z[n_x:].reshape(N, nu), objective, status
+
+
+def _polish(P, q, eq, b_eq, ineq, b_ineq, z):
+    """The optimum on the active set of ``z``: solve [P Eᵀ; E 0][z; λ] = [−q; b_E] with E the
+    equalities and the active inequalities; None unless it is feasible with λ_ineq ≥ 0."""
+    slack = b_ineq - ineq @ z
+    active = np.flatnonzero(slack <= ACTIVE * np.maximum(1.0, np.abs(b_ineq)))
+    E = sp.vstack([eq, ineq[active]], format="csc")
+    b_E = np.concatenate([b_eq, b_ineq[active]])
+    n, m = P.shape[0], E.shape[0]
+    kkt = np.block([[P.toarray(), E.T.toarray()], [E.toarray(), np.zeros((m, m))]])
+    rhs = np.concatenate([-q, b_E])
+    # least squares: a dependent active set (an input and the state it drives both at their
+    # bounds) leaves λ non-unique but z unique, P being positive definite on E's null space
+    sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+    z_new, lam = sol[:n], sol[n + eq.shape[0]:]
+    scale = max(1.0, float(np.abs(b_ineq).max(initial=0.0)))
+    if np.abs(kkt @ sol - rhs).max() > FEASIBLE * max(scale, float(np.abs(rhs).max())):
+        return None
+    if (ineq @ z_new - b_ineq).max(initial=-1.0) > FEASIBLE * scale:
+        return None
+    if (lam < -MULTIPLIER * max(1.0, float(np.abs(lam).max(initial=0.0)))).any():
+        return None
+    return z_new
