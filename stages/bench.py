@@ -61,13 +61,13 @@ def _replay(controller: LTVMPC, states: np.ndarray, references: np.ndarray, step
     return 1e3 * np.array(times), np.array(inputs)
 
 
-def _timed_and_checked(make, states, references, steps: int, form: str) -> tuple[np.ndarray, float]:
-    """Step times of ``make(qp_class)``'s controller and max_t |u_0 − u^ref_0| over the same steps
+def _timed_and_checked(make, form, states, references, steps: int) -> tuple[np.ndarray, float]:
+    """Step times of ``make(form)``'s controller and max_t |u_0 − u^ref_0| over the same steps
     (a second, checked replay that must apply exactly the timed run's inputs)."""
-    times, applied = _replay(make(None), states, references, steps)
+    times, applied = _replay(make(form), states, references, steps)
     checked = make(ReferenceCheckedQP.of(form))
     _, replayed = _replay(checked, states, references, steps)
-    if not np.array_equal(np.nan_to_num(applied, nan=0.5), np.nan_to_num(replayed, nan=0.5)):
+    if not np.array_equal(applied, replayed, equal_nan=True):
         raise PipelineError("bench: the checked replay applied other inputs than the timed run (not repeatable)")
     return times, checked.qp.max_first_input_diff()
 
@@ -115,18 +115,16 @@ def run(cfg) -> None:
                 settings = common.mpc_settings(cfg)
                 settings = type(settings)(**{**settings.__dict__, "horizon": int(N), "first_step_iterations": 1})
 
-                def controller(dynamics, qp_form):
-                    return lambda wrap: LTVMPC(dynamics, settings, system.angle_indices,
-                                               qp_class=qp_form if wrap is None else wrap)
+                def controller(dynamics):
+                    return lambda qp_class: LTVMPC(dynamics, settings, system.angle_indices, qp_class=qp_class)
 
                 # the first step of each includes one-off set-up: dropped from the times
                 times, diffs = {}, {}
                 for form, qp_class in QP_FORMS.items():
-                    t, diffs[form] = _timed_and_checked(controller(fast_model, qp_class), states, references,
-                                                        b.steps, qp_class)
+                    t, diffs[form] = _timed_and_checked(controller(fast_model), qp_class, states, references, b.steps)
                     times[form] = t[1:]
-                paper, diffs["paper"] = _timed_and_checked(controller(paper_model, CvxpyLTVQP), states, references,
-                                                           b.paper_steps, CvxpyLTVQP)
+                paper, diffs["paper"] = _timed_and_checked(controller(paper_model), CvxpyLTVQP, states, references,
+                                                           b.paper_steps)
                 paper = paper[1:]
                 fast = times[b.fast_form]
                 same = fast[: len(paper)]  # the states the paper's formulation was timed on

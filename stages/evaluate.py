@@ -30,7 +30,7 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
     if task.kind == "hold":
         inside = within_tolerance(roll.x_next, task.target, task.tolerance, system.angle_indices)
         t_hold = time_to_hold(roll.t, inside, period)
-        return {"success": t_hold is not None, "time_to_target_s": t_hold, "stop_reason": roll.stop_reason}
+        return {"success": t_hold is not None, "time_to_target_s": t_hold}
     names = list(system.state_names)
     pitch = names.index("psi")
     dev = np.abs(roll.x_next[:, pitch] - task.target[pitch])
@@ -41,7 +41,7 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
         success = success and final_distance <= task.final_radius
     return {"goals_total": len(task.goals), "goals_reached": int(roll.goals_total_reached), "fell": roll.fell,
             "success": success, "max_abs_pitch_dev": float(dev.max()), "duration_s": float(len(roll.t) * period),
-            "final_distance_m": final_distance, "final_abs_pitch_dev": float(dev[-1]), "stop_reason": roll.stop_reason}
+            "final_distance_m": final_distance, "final_abs_pitch_dev": float(dev[-1])}
 
 
 def run(cfg) -> None:
@@ -64,7 +64,7 @@ def run(cfg) -> None:
         read = {"task": common.plain(task), "mpc": common.plain(cfg.mpc), "model": name,
                 "system": common.plain(cfg.system.params), "plant": cfg.system.plant}
         meta = {"model": name, "period": period, "state_names": list(system.state_names),
-                "input_names": list(system.input_names), **outcome(cfg, roll, period)}
+                "input_names": list(system.input_names), "stop_reason": roll.stop_reason, **outcome(cfg, roll, period)}
         artifacts.write_artifact(common.evaluated(cfg, name), rollout_frame(roll), artifacts.CLOSED_LOOP,
                                  config=read, inputs=inputs, meta=meta)
         n = len(roll.t)

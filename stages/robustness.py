@@ -63,7 +63,8 @@ def run(cfg) -> None:
         roll, pushes, survived = push_run(cfg, name, rb.push_impulse)
         meta = {"model": name, "impulse": rb.push_impulse, "pushes": len(rb.push_times),
                 "pushes_applied": len(pushes.applied), "pushes_survived": survived,
-                "fell": roll.fell, "stop_reason": roll.stop_reason, "input_asymmetry_Nm": input_asymmetry(roll, pushes, rb.recovery_window_s, K),
+                "fell": roll.fell, "stop_reason": roll.stop_reason,
+                "input_asymmetry_Nm": input_asymmetry(roll, pushes, rb.recovery_window_s, K),
                 "push_times": pushes.applied, "period": common.dataset_config(cfg, rb.dataset).period,
                 "state_names": list(common.system_model(cfg).state_names),
                 "input_names": list(common.system_model(cfg).input_names)}

@@ -62,13 +62,11 @@ def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = TOLERANCE
-    solver = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, sp.vstack([eq, ineq], format="csc"),
-                                    np.concatenate([b_eq, b_ineq]), cones, settings)
-    solution = solver.solve()
+    data = (sp.triu(P, format="csc"), q, sp.vstack([eq, ineq], format="csc"), np.concatenate([b_eq, b_ineq]), cones)
+    solution = clarabel.DefaultSolver(*data, settings).solve()
     if str(solution.status) not in ("Solved", "AlmostSolved"):  # 1e-10 can stall: Clarabel's defaults
         settings.tol_gap_abs, settings.tol_gap_rel, settings.tol_feas = 1e-8, 1e-8, 1e-8
-        solution = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, sp.vstack([eq, ineq], format="csc"),
-                                          np.concatenate([b_eq, b_ineq]), cones, settings).solve()
+        solution = clarabel.DefaultSolver(*data, settings).solve()
     z = np.asarray(solution.x, dtype=np.float64)
     status = str(solution.status)
     if status in ("Solved", "AlmostSolved"):

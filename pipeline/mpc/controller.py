@@ -25,7 +25,7 @@ import numpy as np
 
 from pipeline.dynamics import DynamicsModel
 from pipeline.mpc.condensed import CondensedLTVQP
-from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution
+from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution, nan_solution
 
 # condensed: the inputs alone, by DAQP's dual active set (exact; the fast path, used everywhere);
 # sparse: states and inputs, by OSQP (ADMM; the reference form, can stop at its iteration limit).
@@ -138,9 +138,7 @@ class LTVMPC:
         A, B, C = self.model.affine(x_bar[:-1], u_bar)
         t1 = time.perf_counter()
         if not (np.isfinite(x_bar).all() and np.isfinite(A).all() and np.isfinite(B).all() and np.isfinite(C).all()):
-            nan = QPSolution(x=np.full((self.N + 1, self.nx), np.nan), u=np.full((self.N, self.nu), np.nan),
-                             status=NONFINITE_MODEL, iterations=0, objective=float("nan"))
-            return nan, t1 - t0, 0.0
+            return nan_solution(NONFINITE_MODEL, self.N, self.nx, self.nu), t1 - t0, 0.0
         (x_lo, x_hi), (u_lo, u_hi) = self._x_box, self._u_box
         if self.s.trust_x is not None:
             dx = np.asarray(self.s.trust_x, dtype=np.float64)

@@ -106,10 +106,15 @@ def osqp_settings(settings: QPSettings) -> dict:
 REJECTED = "data rejected"  # status prefix of a QP whose data was refused before solving
 
 
+def nan_solution(status: str, N: int, nx: int, nu: int) -> QPSolution:
+    """A NaN plan with ``status``: what a step returns when no QP was solved."""
+    return QPSolution(x=np.full((N + 1, nx), np.nan), u=np.full((N, nu), np.nan), status=status, iterations=0,
+                      objective=float("nan"))
+
+
 def rejected_solution(exc: QPDataRejected, N: int, nx: int, nu: int) -> QPSolution:
     """A NaN plan whose status names why the data was refused (never a "solved" status)."""
-    return QPSolution(x=np.full((N + 1, nx), np.nan), u=np.full((N, nu), np.nan),
-                      status=f"{REJECTED}: {exc}", iterations=0, objective=float("nan"))
+    return nan_solution(f"{REJECTED}: {exc}", N, nx, nu)
 
 
 class LTVQP:

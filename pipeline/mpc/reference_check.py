@@ -45,4 +45,4 @@ class ReferenceCheckedQP:
     def max_first_input_diff(self) -> float:
         """The largest d_t over the solves (inf if any status disagreed)."""
         d = np.asarray(self.first_input_diff, dtype=np.float64)
-        return float(np.nanmax(d)) if np.isfinite(d).any() or np.isinf(d).any() else float("nan")
+        return float("nan") if np.isnan(d).all() else float(np.nanmax(d))
