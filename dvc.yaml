@@ -9,11 +9,14 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/sampling.py
       - pipeline/systems
       - pipeline/plants
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/collect.py
     params:
       - conf/config.yaml:
@@ -45,9 +48,12 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/clustering.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/cluster.py
       - data/pendulum/collect
     params:
@@ -65,9 +71,13 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/gp
+      - pipeline/linear_model.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/fit.py
       - data/pendulum/cluster
     params:
@@ -86,13 +96,17 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/affine.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/metrics.py
       - pipeline/gp
       - pipeline/systems
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/derive.py
       - data/pendulum/fit
     params:
@@ -107,15 +121,19 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/closed_loop.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/metrics.py
       - pipeline/mpc
       - pipeline/gp
       - pipeline/systems
       - pipeline/plants
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/evaluate.py
       - data/pendulum/fit
     params:
@@ -145,11 +163,14 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/metrics.py
       - pipeline/figures
       - pipeline/recording.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/report.py
       - stages/report_common.py
       - stages/report_pendulum.py
@@ -186,15 +207,19 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/closed_loop.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/tasks.py
       - pipeline/mpc
       - pipeline/sampling.py
       - pipeline/systems
       - pipeline/plants
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/collect.py
     params:
       - conf/config.yaml:
@@ -220,9 +245,12 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/clustering.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/cluster.py
       - data/segway_sim/collect
     params:
@@ -238,9 +266,13 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/gp
+      - pipeline/linear_model.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/fit.py
       - data/segway_sim/cluster
     params:
@@ -259,8 +291,12 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/closed_loop.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/metrics.py
       - pipeline/tasks.py
       - pipeline/mpc
@@ -268,7 +304,7 @@ stages:
       - pipeline/systems
       - pipeline/plants
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/evaluate.py
       - data/segway_sim/fit
     params:
@@ -299,11 +335,15 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/figures
       - pipeline/recording.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/report.py
       - stages/report_common.py
       - stages/report_segway.py
@@ -338,14 +378,20 @@ stages:
     frozen: true
     deps:
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/cli.py
       - pipeline/config.py
-      - stages/common.py
+      - stages/factories.py
       - stages/twin_logs.py
       - pipeline/logs/writers.py
       - pipeline/plants
     params:
       - conf/system/segway_hw.yaml:
+          - plant
+          - plant_args
+          - sensor_noise_std
           - twin
     outs:
       - data/segway_hw/logs/twin.csv:
@@ -361,9 +407,12 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/logs
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/ingest.py
       - data/segway_hw/logs/twin_bag
     params:
@@ -382,9 +431,12 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/clustering.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/cluster.py
       - data/segway_hw/collect
     params:
@@ -402,9 +454,13 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/gp
+      - pipeline/linear_model.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/fit.py
       - data/segway_hw/cluster
     params:
@@ -425,8 +481,12 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/closed_loop.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/metrics.py
       - pipeline/tasks.py
       - pipeline/mpc
@@ -434,14 +494,16 @@ stages:
       - pipeline/systems
       - pipeline/plants
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/evaluate.py
       - data/segway_hw/fit
     params:
       - conf/segway/ninebot.yaml:
       - conf/system/segway_hw.yaml:
           - closed_loop
-          - twin
+          - plant
+          - plant_args
+          - sensor_noise_std
       - conf/mpc/segway_sim.yaml:
       - conf/mpc/segway_hw.yaml:
     outs:
@@ -453,15 +515,19 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/closed_loop.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/tasks.py
       - pipeline/mpc
       - pipeline/gp
       - pipeline/systems
       - pipeline/plants
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/evaluate.py
       - stages/robustness.py
       - data/segway_hw/fit
@@ -470,11 +536,45 @@ stages:
       - conf/system/segway_hw.yaml:
           - robustness
           - closed_loop
-          - twin
+          - plant
+          - plant_args
+          - sensor_noise_std
       - conf/mpc/segway_sim.yaml:
       - conf/mpc/segway_hw.yaml:
     outs:
       - data/segway_hw/robustness
+
+  segway_hw_offline:
+    cmd: python -m pipeline stage=offline system=segway_hw
+    deps:
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
+      - pipeline/dynamics.py
+      - pipeline/linear_model.py
+      - pipeline/prediction.py
+      - pipeline/logs
+      - pipeline/gp
+      - pipeline/systems
+      - stages/__init__.py
+      - stages/factories.py
+      - stages/offline.py
+      - conf/segway/ninebot.yaml
+      - data/segway_hw/logs/heldout.csv
+      - data/segway_hw/fit
+    params:
+      - conf/system/segway_hw.yaml:
+          - offline
+          - logs
+          - model
+          - datasets.move_forward.period
+          - datasets.robustness.period
+          - closed_loop.true_model_substeps
+    outs:
+      - data/segway_hw/offline
 
   segway_hw_report:
     cmd: python -m pipeline stage=report system=segway_hw
@@ -482,16 +582,22 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/artifacts.py
+      - pipeline/catalog.py
+      - pipeline/plugins.py
+      - pipeline/records.py
       - pipeline/dynamics.py
+      - pipeline/linear_model.py
       - pipeline/figures
       - pipeline/recording.py
       - stages/__init__.py
-      - stages/common.py
+      - stages/factories.py
       - stages/report.py
       - stages/report_common.py
       - stages/report_segway.py
       - stages/report_robustness.py
+      - stages/report_offline.py
       - data/segway_hw/robustness
+      - data/segway_hw/offline
       - data/segway_hw/collect
       - data/segway_hw/cluster
       - data/segway_hw/fit
@@ -499,6 +605,11 @@ stages:
     params:
       - conf/config.yaml:
           - report
+      - conf/system/segway_hw.yaml:
+          - plant_args
+          - sensor_noise_std
+          - twin
+          - robustness
     outs:
       - reports/segway_hw/fig5a_path.png:
           cache: false
@@ -510,8 +621,53 @@ stages:
           cache: false
       - reports/segway_hw/fig7b_impulse_sweep.png:
           cache: false
+      - reports/segway_hw/offline_move_forward.png:
+          cache: false
+      - reports/segway_hw/offline_robustness.png:
+          cache: false
       - reports/segway_hw/report.md:
           cache: false
     metrics:
       - reports/segway_hw/metrics.json:
+          cache: false
+
+  # --- cart-pole: the third system, added through its own files (conf/system/cartpole.yaml) ---
+  # Code deps are whole packages: a new system's block need not know which modules a stage reads.
+  cartpole_collect:
+    cmd: python -m pipeline stage=collect system=cartpole
+    deps: [pipeline, stages, conf/config.yaml, conf/system/cartpole.yaml, conf/mpc/cartpole.yaml]
+    outs:
+      - data/cartpole/collect
+
+  cartpole_cluster:
+    cmd: python -m pipeline stage=cluster system=cartpole
+    deps: [pipeline, stages, conf/system/cartpole.yaml, data/cartpole/collect]
+    outs:
+      - data/cartpole/cluster
+
+  cartpole_fit:
+    cmd: python -m pipeline stage=fit system=cartpole
+    deps: [pipeline, stages, conf/config.yaml, conf/model/gp.yaml, conf/system/cartpole.yaml, data/cartpole/cluster]
+    outs:
+      - data/cartpole/fit
+
+  cartpole_evaluate:
+    cmd: python -m pipeline stage=evaluate system=cartpole
+    deps: [pipeline, stages, conf/system/cartpole.yaml, conf/mpc/cartpole.yaml, data/cartpole/fit]
+    outs:
+      - data/cartpole/evaluate
+
+  cartpole_report:
+    cmd: python -m pipeline stage=report system=cartpole
+    deps: [pipeline, stages, conf/config.yaml, conf/system/cartpole.yaml, conf/mpc/cartpole.yaml,
+           data/cartpole/collect, data/cartpole/cluster, data/cartpole/fit, data/cartpole/evaluate]
+    outs:
+      - reports/cartpole/closed_loop.png:
+          cache: false
+      - reports/cartpole/one_step_error.png:
+          cache: false
+      - reports/cartpole/report.md:
+          cache: false
+    metrics:
+      - reports/cartpole/metrics.json:
           cache: false

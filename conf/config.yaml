@@ -4,7 +4,6 @@ defaults:
   - stage: collect
   - system: pendulum
   - model: gp
-  - mpc: ${system}
   - _self_
   - override hydra/job_logging: stdout
   - override hydra/hydra_logging: disabled
@@ -38,6 +37,7 @@ hydra:
         derive    GP Jacobians -> discrete (A, B, C) and continuous (A_c, B_c, C_c) models; phase plot
         evaluate  closed loop: LTV-MPC (Algorithm 1) with the GP and with the true model
         robustness pushes under an unmodelled swinging weight: GP-MPC against the nominal MPC
+        offline   open-loop prediction errors on held-out logs (system.offline): GP vs affine vs nominal
         report    figures, report.md and metrics.json under reports/<system>/
         all       the stages of stage.chain, in one process (for multirun ablations)
         bench     time the controller step: fast path against the paper's formulation (make bench)

@@ -77,6 +77,7 @@ TRANSITIONS = Schema(
     "transitions", 1, {"x": "array", "u": "array", "x_next": "array", "source_row": "i64"}
 )
 GP_MODEL = Schema("gp_model", 1, {"s": "array", "y": "array"})
+AFFINE_MODEL = Schema("affine_model", 1, {"s": "array", "y": "array"})  # the training set; W, b in meta
 AFFINE_GRID = Schema(
     "affine_grid",
     1,
@@ -92,9 +93,13 @@ CLOSED_LOOP = Schema(
      "plan_x": "matrix", "plan_u": "matrix",
      "status": "str"},
 )
-PUSH_SWEEP = Schema("push_sweep", 1, {"impulse": "f64", "model": "str", "pushes": "i64",
-                                      "pushes_survived": "i64", "fell": "bool"})
+# v2: stop_reason (a run that stopped on a non-finite prediction has not fallen, yet lost its pushes)
+PUSH_SWEEP = Schema("push_sweep", 2, {"impulse": "f64", "model": "str", "pushes": "i64",
+                                      "pushes_survived": "i64", "fell": "bool", "stop_reason": "str"})
 STEP_TIMING = Schema("step_timing", 1, {"step": "i64", "linearize_s": "f64", "solve_s": "f64", "step_s": "f64"})
+# One row per (dataset, model, horizon, state): open-loop prediction error on held-out logs (stage=offline).
+PREDICTION_ERRORS = Schema("prediction_errors", 1, {"dataset": "str", "model": "str", "horizon": "i64", "state": "str",
+                                                    "rmse": "f64", "normalised_rmse": "f64", "n": "i64"})
 
 
 @dataclass(frozen=True)

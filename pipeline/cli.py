@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import re
 import sys
-from pathlib import Path
 
 import hydra
 import yaml
@@ -23,10 +22,11 @@ from omegaconf.errors import OmegaConfBaseException
 from pipeline.config import check, register_configs, validate
 from pipeline.errors import PipelineError
 from pipeline.multirun import separate_job_data
+from pipeline.resources import conf_dir
 
 register_configs()
 
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+CONF_DIR = str(conf_dir())  # the checkout's conf/, or the wheel's pipeline/conf (pipeline/resources.py)
 INPUT_ERRORS = (PipelineError, OmegaConfBaseException, HydraException, yaml.YAMLError)
 
 

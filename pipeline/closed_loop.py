@@ -3,49 +3,18 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.mpc.controller import LTVMPC, NONFINITE_MODEL
 from pipeline.plants.base import Plant
+from pipeline.records import (FELL, FINISHED, NONFINITE_PREDICTION, NONFINITE_STATE, RAN_FULL, STOP_REASONS,
+                              Rollout)
 from pipeline.tasks import HoldTask
 
 
-# Why a closed loop ended (Rollout.stop_reason).
-RAN_FULL = "ran full duration"
-FINISHED = "task finished"
-FELL = "fell"
-NONFINITE_STATE = "non-finite state"  # the plant returned a NaN or inf: nothing further is measured
-NONFINITE_PREDICTION = "non-finite prediction"  # the MPC's model predicted a NaN or inf
-STOP_REASONS = (RAN_FULL, FINISHED, FELL, NONFINITE_STATE, NONFINITE_PREDICTION)
-
-
-@dataclass
-class Rollout:
-    """Per-step records of a closed-loop run (n steps)."""
-
-    t: np.ndarray  # (n,) time of the measurement
-    x: np.ndarray  # (n, nx) measured state
-    u: np.ndarray  # (n, nu) applied input (with exploration noise, if any)
-    x_next: np.ndarray  # (n, nx) state after the hold
-    x_pred_next: np.ndarray  # (n, nx) the plan's first predicted state
-    x_ref: np.ndarray  # (n, nx) the reference the MPC tracked
-    goals_reached: np.ndarray  # (n,) goals reached before this step
-    plan_x: np.ndarray  # (n, N+1, nx)
-    plan_u: np.ndarray  # (n, N, nu)
-    status: list[str]
-    linearize_s: np.ndarray
-    solve_s: np.ndarray
-    step_s: np.ndarray
-    fell: bool
-    goals_total_reached: int
-    stop_reason: str = RAN_FULL  # one of STOP_REASONS
-
-    @property
-    def one_step_error(self) -> np.ndarray:
-        """‖x_pred_next − x_next‖₂ per step."""
-        return np.linalg.norm(self.x_pred_next - self.x_next, axis=1)
+__all__ = ["Rollout", "run_closed_loop", "STOP_REASONS", "RAN_FULL", "FINISHED", "FELL", "NONFINITE_STATE",
+           "NONFINITE_PREDICTION"]
 
 
 def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: float, steps: int,
@@ -104,4 +73,4 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
                    x_ref=np.array(rec["x_ref"]), goals_reached=np.array(rec["goals"], dtype=np.int64),
                    plan_x=np.array(rec["plan_x"]), plan_u=np.array(rec["plan_u"]), status=rec["status"],
                    linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]),
-                   fell=fell, goals_total_reached=task.goals_reached, stop_reason=stop)
+                   fell=fell, goals_total_reached=task.goals_reached, stop_reason=stop, period=period)

@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import PurePosixPath
-from typing import Optional
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
@@ -31,19 +31,13 @@ class StageName(StrEnum):
     derive = "derive"
     evaluate = "evaluate"
     robustness = "robustness"
+    offline = "offline"
     report = "report"
     bench = "bench"
     all = "all"  # the stages of stage.chain, in one process
 
 
-class SystemModel(StrEnum):  # pipeline.systems.SYSTEMS
-    pendulum = "pendulum"
-    segway = "segway"
-
-
-class PlantKind(StrEnum):
-    pybullet = "pybullet"
-    analytic = "analytic"  # RK4 of the analytic model at physics_dt
+ANALYTIC_PLANT = "analytic"  # system.plant: RK4 of the analytic model at physics_dt
 
 
 class DatasetMethod(StrEnum):
@@ -72,9 +66,19 @@ class QPForm(StrEnum):  # pipeline.mpc.controller.QP_FORMS (tests/test_config.py
     condensed = "condensed"
 
 
+class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them)
+    constant = "constant"  # the targets' mean: the fit before the affine mean, bit for bit
+    affine = "affine"  # wᵀ s + c per output, learnt with the kernel by the marginal likelihood
+
+
+class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
+    average = "average"  # u_k: the time-weighted mean of the commands over the interval
+    hold = "hold"  # u_k: the last command logged at or before t_k + latency
+
+
 # closed_loop.models / robustness.models stay lists of strings: an unquoted `true` reaches them
 # as a bool, which an Enum field refuses; check() validates them against these names.
-MODEL_NAMES = ("gp", "true", "nominal")
+MODEL_NAMES = ("gp", "affine", "true", "nominal")  # affine: the least-squares baseline on the GP's points
 
 
 @dataclass
@@ -105,6 +109,9 @@ class LogsConfig:
     time_scale: float = 1.0  # multiply to seconds
     signals: dict[str, LogSignalConfig] = field(default_factory=dict)  # every state and input name
     command_latency_s: float = 0.0  # a command stamped up to this long after t_k is the one held from t_k
+    # Inputs from the commands (each holds until the next): their mean over [t_k + latency, t_{k+1} + latency),
+    # or the one held at t_k + latency. Commands at the control rate or slower are held either way.
+    commands: CommandMode = CommandMode.average
     split_gap_s: float = 0.2  # a longer gap between samples splits the log into segments
     max_gap_s: float = 2.0  # a longer gap is an error
     plausible: dict[str, list[float]] = field(default_factory=dict)  # signal -> [lo, hi]
@@ -151,9 +158,9 @@ class ClosedLoopConfig:
     """A closed-loop run from ``x0`` for at most ``duration_s``.
 
     ``kind: hold``: success when |x − target| < tolerance holds to the end of the run.
-    ``kind: goals``: the reference is ``target`` with (X, Y) replaced by the current goal; the
-    next goal once within ``goal_radius`` of it; a fall (|ψ − target_ψ| > ``fall_pitch_limit``
-    or the body touching the ground) ends the run.
+    ``kind: goals``: the reference is ``target`` with the ``position`` states replaced by the
+    current goal; the next goal once within ``goal_radius`` of it; a fall (|x_pitch − target_pitch|
+    > ``fall_pitch_limit`` for the ``pitch`` state, or the plant's body touching the ground) ends the run.
     """
 
     dataset: str = MISSING
@@ -165,6 +172,8 @@ class ClosedLoopConfig:
     goals: Optional[list[list[float]]] = None
     goal_radius: float = 1.0
     goal_lookahead: Optional[float] = None  # m: track a carrot at most this far toward the goal
+    position: list[str] = field(default_factory=lambda: ["X", "Y"])  # the planar position states goals are in
+    pitch: Optional[str] = None  # the state whose deviation beyond fall_pitch_limit is a fall
     fall_pitch_limit: Optional[float] = None
     stop_at_last_goal: bool = True  # False: keep holding the last goal until duration_s
     final_radius: Optional[float] = None  # success also needs the end within this of the last goal
@@ -174,18 +183,11 @@ class ClosedLoopConfig:
 
 @dataclass
 class TwinConfig:
-    """The simulated twin of a robot (what it carries, how it senses and acts) and its logger.
-
-    Applies to the plant of every stage of the system; ``stage=twin_logs`` records the
-    nominal MPC doing ``closed_loop`` (goals cycled) with it and writes the logs of ``logs``.
+    """A logger on the system's simulator: ``stage=twin_logs`` records the nominal MPC driving
+    ``log_goals`` (cycled) on ``system.plant`` (with its ``plant_args`` and sensor noise) and writes
+    robot-style logs, for a project without a real robot's logs.
     """
 
-    payload_mass: float = 0.0  # kg, unmodelled
-    payload_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # body frame from the axle, m
-    payload_swing: bool = False  # True: hangs on a passive joint about the wheel axis
-    payload_arm: float = 0.0  # m, pendulum arm when swinging
-    actuation_delay: float = 0.0  # s
-    noise_std: list[float] = field(default_factory=list)  # per state, sensor noise (empty: none)
     log_duration_s: float = 60.0
     log_goals: list[list[float]] = field(default_factory=list)  # goals driven (cycled) while logging
     exploration_std: list[float] = field(default_factory=list)
@@ -196,19 +198,17 @@ class TwinConfig:
 
 @dataclass
 class RobustnessConfig:
-    """Pushes under an unmodelled swinging weight (paper Figs. 6-7), for ``stage=robustness``.
+    """Pushes under an unmodelled disturbance (paper Figs. 6-7), for ``stage=robustness``.
 
     The GP of ``dataset`` and the nominal model each hold the robot at ``closed_loop.x0``
-    while the test plant (the twin with this payload instead of its own) is pushed
-    perpendicular to the wheel axis at ``push_times`` with ``push_impulse``; then every
-    impulse of ``impulse_sweep`` is tried the same way.
+    while the test plant (``system.plant`` with ``plant_args`` replacing keys of
+    ``system.plant_args``: e.g. a swinging weight instead of a fixed one) is pushed with
+    ``push_impulse`` at ``push_times`` (the plant's ``push``); then every impulse of
+    ``impulse_sweep`` is tried the same way.
     """
 
     dataset: str = MISSING
-    payload_mass: float = 4.0
-    payload_offset: list[float] = field(default_factory=lambda: [0.0, 0.2, 0.5])
-    payload_swing: bool = True
-    payload_arm: float = 0.3
+    plant_args: dict[str, Any] = field(default_factory=dict)
     push_times: list[float] = field(default_factory=lambda: [2.0, 5.0, 8.0, 11.0, 14.0])
     push_impulse: float = 20.0  # N*s
     push_duration: float = 0.1  # s
@@ -219,18 +219,49 @@ class RobustnessConfig:
 
 
 @dataclass
+class OfflineConfig:
+    """Open-loop prediction errors on held-out logs, for ``stage=offline`` (before closing the loop).
+
+    ``files`` are read with ``system.logs``' signal mapping, time and gap settings and plausible
+    ranges, resampled onto each scored dataset's period. Each dataset's GP is scored against a
+    least-squares affine model fitted on the same training points and against the nominal model
+    (``system.model``, if any), H steps open loop for every H of ``horizons`` (stages/offline.py).
+    """
+
+    files: list[str] = field(default_factory=list)  # held-out logs (CSV, Parquet, MCAP, ROS 2 bag directories)
+    datasets: list[str] = field(default_factory=list)  # fitted datasets to score; empty: every method: logs one
+    horizons: list[int] = field(default_factory=lambda: [1, 5, 20])  # steps of open-loop prediction
+
+
+@dataclass
 class SystemConfig:
+    """A robot: its coordinates, its analytic model (if any), its simulator (if any), its data.
+
+    Plug-ins are import paths (pipeline/plugins.py): ``model`` a ControlSystem subclass built
+    with ``params``; ``plant`` a Plant subclass built with ``physics_dt``, ``params`` and
+    ``plant_args`` as keywords (or ``analytic``: RK4 of the model); ``report`` a module with
+    ``build(cfg)``. A robot known only from its logs sets ``model: null``, ``plant: null`` and
+    names its coordinates in ``states``, ``inputs`` and ``angle_states``.
+    """
+
     name: str = MISSING  # an identifier ([A-Za-z0-9_-]+): it names the data and report folders
-    model: SystemModel = MISSING  # analytic model class (pipeline.systems.SYSTEMS)
-    plant: PlantKind = PlantKind.pybullet
-    physics_dt: float = MISSING
+    model: Optional[str] = None  # e.g. pipeline.systems.segway.Segway; null: no nominal model
     params: dict[str, float] = field(default_factory=dict)
+    states: Optional[list[str]] = None  # the coordinates, when there is no model (else the model's)
+    inputs: Optional[list[str]] = None
+    angle_states: Optional[list[str]] = None  # states on which the dynamics are 2π-periodic
+    plant: Optional[str] = None  # e.g. pipeline.plants.pybullet_segway.PyBulletSegway | analytic | null
+    plant_args: dict[str, Any] = field(default_factory=dict)  # the plant class's own keywords
+    sensor_noise_std: list[float] = field(default_factory=list)  # per state: the plant is read with noise
+    physics_dt: Optional[float] = None  # s: the plant's step; every hold period must be a multiple
+    report: str = "stages.report_generic"  # the report builder: a module with build(cfg)
     datasets: dict[str, DatasetConfig] = field(default_factory=dict)
     phase: Optional[PhaseConfig] = None
     closed_loop: Optional[ClosedLoopConfig] = None
     logs: Optional[LogsConfig] = None
     twin: Optional[TwinConfig] = None
     robustness: Optional[RobustnessConfig] = None
+    offline: Optional[OfflineConfig] = None
 
 
 @dataclass
@@ -242,6 +273,18 @@ class ModelConfig:
     periodic_period: float = 6.283185307179586  # 2π on raw radians
     threads: int = 1
     workers: int = 2  # processes for the independent (output, restart) fits; results do not depend on it
+    affine_ridge: float = 1e-6  # the least-squares baseline's ridge (pipeline.linear_model.fit_affine)
+    mean: GPMean = GPMean.constant
+    # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
+    # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
+    lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
+        default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf]})
+
+
+def lengthscale_bounds(model) -> tuple[float, float] | None:
+    """The band ``model.lengthscale_bounds`` gives the configured ``model.mean`` (for FitSettings)."""
+    band = model.lengthscale_bounds[model.mean]
+    return None if band is None else (float(band[0]), float(band[1]))
 
 
 @dataclass
@@ -339,17 +382,14 @@ def check(cfg: DictConfig) -> None:
 
     A missing mandatory value or a broken interpolation raises OmegaConf's error (it names the key).
     """
-    from pipeline.systems import make_system
+    from pipeline.systems import system_coordinates
 
     c = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
     sc = c["system"]
     _name("system.name", sc["name"])
-    try:
-        system = make_system(sc["model"], sc["params"])
-    except ConfigError as exc:
-        raise ConfigError(f"system.params: {exc}") from None
-    shape = _Shape(system)
-    _positive("system.physics_dt", sc["physics_dt"])
+    coords, model = system_coordinates(sc["model"], sc["params"], sc["states"], sc["inputs"], sc["angle_states"])
+    shape = _Shape(coords)
+    _plant(sc, model, shape)
     _count("seed", c["seed"], 0)
     if StageName.all in c["stage"]["chain"]:
         _fail("stage.chain", "cannot contain 'all'")
@@ -363,12 +403,18 @@ def check(cfg: DictConfig) -> None:
         _phase(sc["phase"], datasets, shape)
     if sc["closed_loop"] is not None:
         _closed_loop(sc["closed_loop"], datasets, shape)
+        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model)
     if sc["logs"] is not None:
         _logs(sc["logs"], shape)
+    if sc["offline"] is not None:
+        _offline(sc["offline"], sc["logs"], datasets)
     if sc["twin"] is not None:
-        _twin(sc["twin"], sc["physics_dt"], shape)
+        _twin(sc["twin"], shape)
     if sc["robustness"] is not None:
         _robustness(sc["robustness"], datasets)
+        if sc["plant"] in (None, ANALYTIC_PLANT):
+            _fail("system.robustness", f"pushes need a plant class with push(), not '{sc['plant']}'")
+        _need_model("system.robustness.models", sc["robustness"]["models"], model)
     _model(c["model"])
     _mpc(c["mpc"], shape)
     _bench(c["bench"])
@@ -466,7 +512,8 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
     _name(key, name)
     _count(f"{key}.n", ds["n"])
     _positive(f"{key}.period", ds["period"])
-    _on_grid(f"{key}.period", ds["period"], sc["physics_dt"])
+    if sc["physics_dt"] is not None:
+        _on_grid(f"{key}.period", ds["period"], sc["physics_dt"])
     method = ds["method"]
     if method == DatasetMethod.uniform:
         for side in ("low", "high"):
@@ -533,8 +580,10 @@ def _closed_loop(cl: dict, datasets: dict, shape: _Shape) -> None:
     if cl["kind"] == TaskKind.goals:
         if not cl["goals"]:
             _fail(f"{k}.goals", "is needed by kind: goals")
-        if not {"X", "Y"} <= set(shape.states):
-            _fail(f"{k}.kind", "goals needs planar position states X and Y")
+        if len(cl["position"]) != 2 or not set(cl["position"]) <= set(shape.states):
+            _fail(f"{k}.position", f"{cl['position']} are not two states of the system ({', '.join(shape.states)})")
+    if cl["pitch"] is not None and cl["pitch"] not in shape.states:
+        _fail(f"{k}.pitch", f"'{cl['pitch']}' is not a state of the system ({', '.join(shape.states)})")
     _goals(f"{k}.goals", cl["goals"] or [])
     _positive(f"{k}.goal_radius", cl["goal_radius"])
     for key in ("goal_lookahead", "fall_pitch_limit", "final_radius"):
@@ -565,21 +614,65 @@ def _logs(lg: dict, shape: _Shape) -> None:
             _fail(f"{k}.plausible.{name}", f"{bounds} is not a [lo, hi] pair with lo <= hi")
 
 
-def _payload(k: str, node: dict) -> None:
-    _nonneg(f"{k}.payload_mass", node["payload_mass"])
-    if len(node["payload_offset"]) != 3:
-        _fail(f"{k}.payload_offset", f"{node['payload_offset']} is not an (x, y, z) offset")
-    _nonneg(f"{k}.payload_arm", node["payload_arm"])
+def _offline(off: dict, logs: dict | None, datasets: dict) -> None:
+    k = "system.offline"
+    if logs is None:
+        _fail(k, "reads its held-out logs with system.logs' signal mapping, which is null")
+    if not off["files"]:
+        _fail(f"{k}.files", "is empty (name the held-out logs)")
+    for i, f in enumerate(off["files"]):
+        if not f:
+            _fail(f"{k}.files[{i}]", "is empty")
+    for i, name in enumerate(off["datasets"]):
+        _dataset_ref(f"{k}.datasets[{i}]", name, datasets)
+    if len(set(off["datasets"])) != len(off["datasets"]):
+        _fail(f"{k}.datasets", f"repeats a name: {off['datasets']}")
+    if not off["datasets"] and not any(ds["method"] == DatasetMethod.logs for ds in datasets.values()):
+        _fail(f"{k}.datasets", "is empty and no dataset has method: logs (name the datasets to score)")
+    if not off["horizons"]:
+        _fail(f"{k}.horizons", "is empty")
+    for i, h in enumerate(off["horizons"]):
+        _count(f"{k}.horizons[{i}]", h)
+    if len(set(off["horizons"])) != len(off["horizons"]):
+        _fail(f"{k}.horizons", f"repeats a horizon: {off['horizons']}")
 
 
-def _twin(tw: dict, physics_dt: float, shape: _Shape) -> None:
+def _plant(sc: dict, model, shape: _Shape) -> None:
+    """``system.plant``: analytic (needs the model), the import path of a Plant class, or null
+    (then nothing can be simulated). The class itself is imported (a simulator may be slow to
+    load) and its keywords checked when a stage builds the plant (stages.factories.make_plant)."""
+    plant, k = sc["plant"], "system"
+    if sc["physics_dt"] is not None:
+        _positive(f"{k}.physics_dt", sc["physics_dt"])
+    if sc["sensor_noise_std"]:
+        shape.x(f"{k}.sensor_noise_std", sc["sensor_noise_std"], 0)
+    if plant is None:
+        simulated = [n for n, ds in sc["datasets"].items() if ds["method"] != DatasetMethod.logs]
+        if simulated:
+            _fail(f"{k}.plant", f"is null (no simulator), but datasets {simulated} are simulated (method "
+                                "uniform / mpc_task): name a plant, or ingest logs (method: logs)")
+        return
+    if sc["physics_dt"] is None:
+        _fail(f"{k}.physics_dt", f"is needed by the plant '{plant}'")
+    if plant == ANALYTIC_PLANT:
+        if model is None:
+            _fail(f"{k}.plant", "analytic integrates system.model, which is null")
+        if sc["plant_args"]:
+            _fail(f"{k}.plant_args", f"{sorted(sc['plant_args'])}: the analytic plant takes none")
+        return
+    if "." not in plant:
+        _fail(f"{k}.plant", f"'{plant}' is neither '{ANALYTIC_PLANT}' nor an import path (package.module.Class)")
+
+
+def _need_model(key: str, models, model) -> None:
+    """The analytic model names (true, nominal) need system.model."""
+    analytic = [m for m in (str(m).lower() for m in models) if m in ("true", "nominal")]
+    if analytic and model is None:
+        _fail(key, f"{analytic} need system.model (the analytic model), which is null")
+
+
+def _twin(tw: dict, shape: _Shape) -> None:
     k = "system.twin"
-    _payload(k, tw)
-    _nonneg(f"{k}.actuation_delay", tw["actuation_delay"])
-    if tw["actuation_delay"] > 0:
-        _on_grid(f"{k}.actuation_delay", tw["actuation_delay"], physics_dt)
-    if tw["noise_std"]:
-        shape.x(f"{k}.noise_std", tw["noise_std"], 0)
     _positive(f"{k}.log_duration_s", tw["log_duration_s"])
     _goals(f"{k}.log_goals", tw["log_goals"])
     if tw["exploration_std"]:
@@ -594,7 +687,6 @@ def _twin(tw: dict, physics_dt: float, shape: _Shape) -> None:
 def _robustness(rb: dict, datasets: dict) -> None:
     k = "system.robustness"
     _dataset_ref(f"{k}.dataset", rb["dataset"], datasets)
-    _payload(k, rb)
     for i, t in enumerate(rb["push_times"]):
         _nonneg(f"{k}.push_times[{i}]", t)
     _nonneg(f"{k}.push_impulse", rb["push_impulse"])
@@ -610,6 +702,15 @@ def _model(m: dict) -> None:
         _count(f"model.{key}", m[key])
     for key in ("noise_floor", "noise_init", "periodic_period"):
         _positive(f"model.{key}", m[key])
+    _nonneg("model.affine_ridge", m["affine_ridge"])
+    for mean, band in m["lengthscale_bounds"].items():
+        key = f"model.lengthscale_bounds.{mean}"
+        if band is None:
+            continue
+        if len(band) != 2:
+            _fail(key, f"has {len(band)} values, need [lo, hi]")
+        _positive(f"{key}[0]", band[0])
+        _above(f"{key}[1]", band[1], band[0], True)
 
 
 def _mpc(m: dict, shape: _Shape) -> None:

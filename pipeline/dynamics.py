@@ -1,6 +1,7 @@
-"""Dynamics models the MPC linearises: the learned GP and the analytic "true" model.
+"""Dynamics models the MPC linearises: the learned GP, the affine baseline and the analytic
+"true" model.
 
-Both expose ``predict(x, u) -> x⁺`` and ``affine(x̄, ū) -> (A, B, C)`` for batches of
+All expose ``predict(x, u) -> x⁺`` and ``affine(x̄, ū) -> (A, B, C)`` for batches of
 points, with x⁺ ≈ A x + B u + C near (x̄, ū) over one hold period.
 """
 
@@ -13,6 +14,7 @@ import numpy as np
 from pipeline.affine import discrete_affine
 from pipeline.gp.fast import FastMeanJacobian, as_index
 from pipeline.gp.posterior import GPPosterior
+from pipeline.linear_model import AffineFit
 from pipeline.systems.base import ControlSystem
 
 
@@ -26,32 +28,31 @@ class DynamicsModel(Protocol):
     def affine(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
-class GPDynamics:
-    """x⁺ = x + h(x, u): the GP posterior mean of Δx for the learned states.
+class IncrementDynamics:
+    """x⁺ = x + h(x, u), with a model m(s) of Δx for the learned states: the layout both learned
+    models share (:class:`GPDynamics`, :class:`AffineDynamics`).
 
-    s = [x; u][input_index]; coordinates left out of s get zero Jacobian columns. The GP's
+    s = [x; u][input_index]; coordinates left out of s get zero Jacobian columns. The model's
     outputs are the states ``output_index``. The others may be planar kinematics
     (``kinematics = (X, Y, θ, v)`` state indices), propagated at the step's midpoint:
 
         ΔX = T v_m cos θ_m,  ΔY = T v_m sin θ_m,  v_m = v + Δv/2,  θ_m = θ + Δθ/2,
 
-    with Δv, Δθ the GP's increments (Jacobians by the chain rule). Means and Jacobians come
-    from :class:`pipeline.gp.fast.FastMeanJacobian` (cached features, batched products).
+    with Δv, Δθ the model's increments (Jacobians by the chain rule). A subclass supplies
+    :meth:`_mean_and_jacobian`: s (Q, d) -> m (Q, n_out), ∂m/∂s (Q, n_out, d).
     """
 
-    def __init__(self, posterior: GPPosterior, input_index: list[int], nx: int, nu: int, period: float,
+    def __init__(self, n_out: int, input_index: list[int], nx: int, nu: int, period: float,
                  output_index: list[int] | None = None, kinematics: tuple[int, int, int, int] | None = None,
-                 evaluator=None):
+                 what: str = "model"):
         self.output_index = list(range(nx)) if output_index is None else list(output_index)
-        if posterior.n_out != len(self.output_index):
-            raise ValueError(f"GP has {posterior.n_out} outputs, expected {len(self.output_index)}")
+        if n_out != len(self.output_index):
+            raise ValueError(f"{what} has {n_out} outputs, expected {len(self.output_index)}")
         missing = sorted(set(range(nx)) - set(self.output_index))
         if missing and (kinematics is None or sorted(kinematics[:2]) != missing):
             raise ValueError(f"states {missing} are neither learned nor planar kinematics")
-        self.posterior, self.input_index, self.kinematics = posterior, list(input_index), kinematics
+        self.input_index, self.kinematics = list(input_index), kinematics
         self.nx, self.nu, self.period = nx, nu, period
-        # evaluator(s) -> (m (Q, n_out), ∂m/∂s (Q, n_out, d)); also has .mean(s)
-        self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
         self._outputs, self._in = as_index(self.output_index), as_index(self.input_index)
         both = isinstance(self._outputs, slice) and isinstance(self._in, slice)
         self._jac_block = (self._outputs, self._in) if both else (
@@ -62,13 +63,16 @@ class GPDynamics:
             self._planar_eye = np.zeros((2, nx + nu))
             self._planar_eye[0, ith] = self._planar_eye[1, iv] = 1.0
 
+    def _mean_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
     def _inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self._in]
 
     def increment_and_jacobian(self, x: np.ndarray, u: np.ndarray):
         """h (n, nx) and ∂h/∂[x; u] (n, nx, nx + nu)."""
         x, u = np.atleast_2d(x), np.atleast_2d(u)
-        m, jac_s = self._fast(self._inputs(x, u))
+        m, jac_s = self._mean_and_jacobian(self._inputs(x, u))
         n = m.shape[0]
         h = np.zeros((n, self.nx))
         jac = np.zeros((n, self.nx, self.nx + self.nu))
@@ -95,8 +99,6 @@ class GPDynamics:
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x, u = np.atleast_2d(x), np.atleast_2d(u)
-        if self.kinematics is None and self.output_index == list(range(self.nx)):
-            return x + self._fast.mean(self._inputs(x, u))
         h, _ = self.increment_and_jacobian(x, u)
         return x + h
 
@@ -104,6 +106,49 @@ class GPDynamics:
         x, u = np.atleast_2d(x), np.atleast_2d(u)
         h, jac = self.increment_and_jacobian(x, u)
         return discrete_affine(x, u, h, jac[:, :, : self.nx], jac[:, :, self.nx:])
+
+
+class GPDynamics(IncrementDynamics):
+    """x⁺ = x + h(x, u): the GP posterior mean of Δx for the learned states, in the layout of
+    :class:`IncrementDynamics` (planar kinematics included). Means and Jacobians come from
+    :class:`pipeline.gp.fast.FastMeanJacobian` (cached features, batched products).
+    """
+
+    def __init__(self, posterior: GPPosterior, input_index: list[int], nx: int, nu: int, period: float,
+                 output_index: list[int] | None = None, kinematics: tuple[int, int, int, int] | None = None,
+                 evaluator=None):
+        super().__init__(posterior.n_out, input_index, nx, nu, period, output_index, kinematics, what="GP")
+        self.posterior = posterior
+        # evaluator(s) -> (m (Q, n_out), ∂m/∂s (Q, n_out, d)); also has .mean(s)
+        self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
+
+    def _mean_and_jacobian(self, s: np.ndarray):
+        return self._fast(s)
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        x, u = np.atleast_2d(x), np.atleast_2d(u)
+        if self.kinematics is None and self.output_index == list(range(self.nx)):
+            return x + self._fast.mean(self._inputs(x, u))
+        return super().predict(x, u)
+
+
+class AffineDynamics(IncrementDynamics):
+    """x⁺ = x + h(x, u) with Δx = W s + b for the learned states (:mod:`pipeline.linear_model`),
+    in the layout of :class:`IncrementDynamics` (planar kinematics included).
+
+    Without kinematics :meth:`affine` returns the model itself: A = I + W scattered into the
+    columns ``input_index`` (x part), B likewise (u part), C = b up to rounding.
+    """
+
+    def __init__(self, fit: AffineFit, input_index: list[int], nx: int, nu: int, period: float,
+                 output_index: list[int] | None = None, kinematics: tuple[int, int, int, int] | None = None):
+        if fit.d != len(input_index):
+            raise ValueError(f"affine fit has {fit.d} inputs, expected {len(input_index)} (input_index)")
+        super().__init__(fit.n_out, input_index, nx, nu, period, output_index, kinematics, what="affine fit")
+        self.fit = fit
+
+    def _mean_and_jacobian(self, s: np.ndarray):
+        return self.fit.mean_and_jacobian(s)
 
 
 class SystemDynamics:

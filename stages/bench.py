@@ -42,7 +42,8 @@ from pipeline.gp.gpytorch_reference import GPyTorchEvaluator
 from pipeline.mpc.controller import LTVMPC, QP_FORMS
 from pipeline.mpc.cvxpy_reference import CvxpyLTVQP
 from pipeline.mpc.reference_check import ReferenceCheckedQP
-from stages import common
+from pipeline.records import GPModel, Rollout
+from stages import factories
 
 PACKAGES = ("numpy", "scipy", "torch", "gpytorch", "osqp", "cvxpy", "polars", "pyarrow")
 
@@ -86,14 +87,15 @@ def _machine(threads: int) -> dict:
 def run(cfg) -> None:
     b = cfg.bench
     task = cfg.system.closed_loop
-    common.pin_threads(b.threads)
+    factories.pin_threads(b.threads)
+    catalog = factories.catalog(cfg)
     with threadpool_limits(limits=int(b.threads)):
-        system = common.system_model(cfg)
-        data = artifacts.read_artifact(common.collected(cfg, task.dataset, reading=True), artifacts.TRANSITIONS)
-        model = artifacts.read_artifact(common.fitted(cfg, task.dataset), artifacts.GP_MODEL)
-        replay = artifacts.read_artifact(common.evaluated(cfg, "gp"), artifacts.CLOSED_LOOP).frame
-        states, references = artifacts.to_numpy(replay, "x"), artifacts.to_numpy(replay, "x_ref")
-        x, u, x_next = (artifacts.to_numpy(data.frame, c) for c in ("x", "u", "x_next"))
+        system = factories.coordinates(cfg)
+        data = factories.read_transitions(cfg, catalog.transitions(task.dataset, reading=True))
+        model = factories.read_gp_model(cfg, catalog.gp_model(task.dataset))
+        replay = Rollout.read(catalog.rollout("gp"))
+        states, references = replay.x, replay.x_ref
+        x, u, x_next = data.x, data.u, data.x_next
         meta = model.meta
         s_all = np.concatenate([x, u], axis=1)[:, meta["input_index"]]
         y_all = (x_next - x)[:, meta["output_index"]]
@@ -106,13 +108,13 @@ def run(cfg) -> None:
               f"{'sparse du':>10} {'paper p50 ms':>12} {'paper du':>10} {'ratio':>7}")
         for M in b.M:
             keep = np.arange(len(x)) if M >= len(x) else reduce_transitions(x, u, x_next, "agglomerative", M)
-            posterior = common.posterior_from(s_all[keep], y_all[keep], meta)
+            posterior = GPModel(s_all[keep], y_all[keep], meta).posterior()
             fast_model = GPDynamics(posterior, meta["input_index"], system.nx, system.nu, meta["period"],
                                     meta["output_index"], kin)
             paper_model = GPDynamics(posterior, meta["input_index"], system.nx, system.nu, meta["period"],
                                      meta["output_index"], kin, evaluator=GPyTorchEvaluator(posterior))
             for N in b.N:
-                settings = common.mpc_settings(cfg)
+                settings = factories.mpc_settings(cfg)
                 settings = type(settings)(**{**settings.__dict__, "horizon": int(N), "first_step_iterations": 1})
 
                 def controller(dynamics):
@@ -159,10 +161,10 @@ def run(cfg) -> None:
                 print(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts, "
                       f"{workers} worker{'s' if workers > 1 else ''}): {seconds:.2f} s")
     result = {"system": cfg.system.name, "steps": rows, "fit": fits, "machine": _machine(int(b.threads)),
-              "settings": {"qp": common.plain(cfg.mpc.qp), "candidate": str(cfg.mpc.candidate),
+              "settings": {"qp": factories.plain(cfg.mpc.qp), "candidate": str(cfg.mpc.candidate),
                            "max_input_diff": float(b.max_input_diff),
                            "timed_steps": int(b.steps) - 1, "paper_timed_steps": int(b.paper_steps) - 1,
-                           "states_from": str(common.evaluated(cfg, "gp"))}}
+                           "states_from": str(catalog.rollout("gp"))}}
     artifacts.write_json_atomic(b.output, result)
     print(f"bench: wrote {b.output}")
     worst = max(r["fast_max_input_diff"] for r in rows) if rows else 0.0

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline import artifacts
 from pipeline.errors import ConfigError
+from pipeline.records import Transitions
 from pipeline.sampling import dataset_rng, sample_uniform_transitions
-from stages import common
+from stages import factories
 
 
 def _uniform(cfg, ds, plant, rng):
@@ -20,7 +20,7 @@ def _uniform(cfg, ds, plant, rng):
 
 def _mpc_task(cfg, ds, plant, rng):
     """The nominal-model MPC doing the closed-loop task (goals cycled), input noise added."""
-    roll = common.record_nominal_mpc(cfg, plant, ds.period, ds.n, common.make_task(cfg, cycle=True),
+    roll = factories.record_nominal_mpc(cfg, plant, ds.period, ds.n, factories.make_task(cfg, cycle=True),
                                      ds.exploration_std, rng, "collect", "lower exploration_std or retune mpc")
     print(f"collect: nominal MPC reached {roll.goals_total_reached} goals while collecting")
     return roll.x, roll.u, roll.x_next
@@ -30,25 +30,25 @@ METHODS = {"uniform": _uniform, "mpc_task": _mpc_task}
 
 
 def run(cfg) -> None:
-    system = common.system_model(cfg)
-    with common.make_plant(cfg) as plant:
+    coords, catalog = factories.coordinates(cfg), factories.catalog(cfg)
+    with factories.make_plant(cfg) as plant:
         for name in cfg.system.datasets:
-            ds = common.dataset_config(cfg, name)
+            ds = factories.dataset_config(cfg, name)
             if ds.method == "logs":
                 continue  # filled by stage=ingest
             if ds.method not in METHODS:
                 raise ConfigError(f"dataset '{name}': unknown method '{ds.method}' ({' | '.join(METHODS)})")
             x, u, x_next = METHODS[ds.method](cfg, ds, plant, dataset_rng(cfg.seed, name))
-            frame = artifacts.transitions_frame(x, u, x_next, np.arange(len(x)))
-            read = {"seed": cfg.seed, "system": {k: common.plain(cfg.system[k]) for k in
-                                                 ("name", "model", "plant", "physics_dt", "params")},
-                    "dataset": common.plain(ds)}
+            read = {"seed": cfg.seed, "system": {k: factories.plain(cfg.system[k]) for k in
+                                                 ("name", "model", "plant", "plant_args", "sensor_noise_std",
+                                                  "physics_dt", "params")},
+                    "dataset": factories.plain(ds)}
             if ds.method == "mpc_task":
-                read.update(task=common.plain(cfg.system.closed_loop), mpc=common.plain(cfg.mpc))
+                read.update(task=factories.plain(cfg.system.closed_loop), mpc=factories.plain(cfg.mpc))
             meta = {"system": cfg.system.name, "dataset": name, "period": ds.period, "method": ds.method,
-                    "state_names": list(system.state_names), "input_names": list(system.input_names),
-                    "angle_states": list(system.angle_states), "plant": cfg.system.plant,
+                    "state_names": list(coords.state_names), "input_names": list(coords.input_names),
+                    "angle_states": list(coords.angle_states), "plant": cfg.system.plant,
                     "source": "simulation"}
-            artifacts.write_artifact(common.collected(cfg, name), frame, artifacts.TRANSITIONS,
-                                     config=read, meta=meta)
-            print(f"collect: {name}: {len(x)} transitions of {ds.period} s -> {common.collected(cfg, name)}")
+            out = catalog.transitions(name)
+            Transitions(x, u, x_next, np.arange(len(x)), meta).write(out, config=read)
+            print(f"collect: {name}: {len(x)} transitions of {ds.period} s -> {out}")

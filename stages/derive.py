@@ -9,7 +9,7 @@ from pipeline import artifacts
 from pipeline.affine import continuous_from_discrete
 from pipeline.errors import ConfigError
 from pipeline.metrics import phase_errors
-from stages import common
+from stages import factories
 
 
 def phase_grid(low, high, n: int) -> np.ndarray:
@@ -19,18 +19,19 @@ def phase_grid(low, high, n: int) -> np.ndarray:
 
 
 def run(cfg) -> None:
-    common.pin_threads(cfg.model.threads)
+    factories.pin_threads(cfg.model.threads)
     phase = cfg.system.phase
     if phase is None:
         raise ConfigError(f"system '{cfg.system.name}' defines no phase-plot evaluation (system.phase)")
-    src = common.fitted(cfg, phase.dataset)
-    dynamics = common.load_gp_dynamics(src, cfg)
+    catalog = factories.catalog(cfg)
+    src = catalog.gp_model(phase.dataset)
+    dynamics = factories.read_gp_model(cfg, src).dynamics()
     x = phase_grid(phase.low, phase.high, phase.grid)
     u = np.tile(np.asarray(phase.input, dtype=np.float64), (len(x), 1))
     A, B, C = dynamics.affine(x, u)
     A_c, B_c, C_c = continuous_from_discrete(A, B, C, dynamics.period)
     xdot_est = np.einsum("nij,nj->ni", A_c, x) + np.einsum("nij,nj->ni", B_c, u) + C_c
-    xdot_true = common.system_model(cfg).f_numpy(x, u)
+    xdot_true = factories.system_model(cfg, "the phase plot (true ẋ)").f_numpy(x, u)
     err = np.linalg.norm(xdot_true - xdot_est, axis=1)
     frame = pl.DataFrame({
         "x": artifacts.array_column(x), "u": artifacts.array_column(u), "A": artifacts.array_column(A),
@@ -39,7 +40,7 @@ def run(cfg) -> None:
         "xdot_est": artifacts.array_column(xdot_est), "xdot_true": artifacts.array_column(xdot_true),
         "error": pl.Series(err, dtype=pl.Float64)})
     summary = phase_errors(xdot_true, xdot_est)
-    artifacts.write_artifact(common.derived(cfg, "phase"), frame, artifacts.AFFINE_GRID,
-                             config={"phase": common.plain(phase), "params": common.plain(cfg.system.params)},
+    artifacts.write_artifact(catalog.derived("phase"), frame, artifacts.AFFINE_GRID,
+                             config={"phase": factories.plain(phase), "params": factories.plain(cfg.system.params)},
                              inputs=[src], meta={"grid": phase.grid, "period": dynamics.period, **summary})
     print(f"derive: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")

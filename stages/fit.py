@@ -1,25 +1,30 @@
-"""fit: one exact GP per state dimension on s = [x; u][gp_inputs], targets Δx = x_next − x."""
+"""fit: one exact GP per state dimension on s = [x; u][gp_inputs], targets Δx = x_next − x.
+
+Beside each GP, the affine least-squares baseline Δx ≈ W s + b on the same points and layout
+(``model.affine_ridge``), so every experiment can say what a line already does.
+"""
 
 from __future__ import annotations
 
 import numpy as np
-import polars as pl
 
-from pipeline import artifacts
 from pipeline.gp.fit import FitSettings, fit_gps
-from stages import common
+from pipeline.gp.layout import input_index, output_layout
+from pipeline.linear_model import fit_affine
+from pipeline.records import AffineModel, GPModel
+from stages import factories
 
 
 def run(cfg) -> None:
-    common.pin_threads(cfg.model.threads)
-    system = common.system_model(cfg)
+    factories.pin_threads(cfg.model.threads)
+    system, catalog = factories.coordinates(cfg), factories.catalog(cfg)
     for name in cfg.system.datasets:
-        ds = common.dataset_config(cfg, name)
-        src = common.clustered(cfg, name)
-        art = common.read_transitions(cfg, src)
-        x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
-        index = common.input_index(system, ds.gp_inputs)
-        outputs, kinematics = common.output_layout(system, ds.gp_outputs)
+        ds = factories.dataset_config(cfg, name)
+        src = catalog.clustered(name)
+        data = factories.read_transitions(cfg, src)
+        x, u, x_next = data.x, data.u, data.x_next
+        index = input_index(system, ds.gp_inputs)
+        outputs, kinematics = output_layout(system, ds.gp_outputs)
         s = np.concatenate([x, u], axis=1)[:, index]
         y = (x_next - x)[:, outputs]
         periodic = [i for i, n in enumerate(ds.gp_inputs) if n in system.angle_states]
@@ -29,15 +34,21 @@ def run(cfg) -> None:
                                period=cfg.model.periodic_period, seed=cfg.seed,
                                workers=cfg.model.workers)
         hypers, y_mean, y_std, losses = fit_gps(s, y, periodic, rbf, settings)
-        frame = pl.DataFrame({"s": artifacts.array_column(s), "y": artifacts.array_column(y)})
         meta = {"hypers": hypers.to_dict(), "y_mean": y_mean.tolist(), "y_std": y_std.tolist(),
                 "neg_mll_per_point": losses, "gp_inputs": list(ds.gp_inputs), "input_index": index,
                 "output_index": outputs, "kinematics": kinematics,
                 "state_names": list(system.state_names), "input_names": list(system.input_names),
                 "period": ds.period, "dataset": name}
-        artifacts.write_artifact(common.fitted(cfg, name), frame, artifacts.GP_MODEL,
-                                 config={"model": common.plain(cfg.model), "seed": cfg.seed,
-                                         "gp_inputs": list(ds.gp_inputs),
-                                         "gp_outputs": common.plain(ds.gp_outputs)},
-                                 inputs=[src], meta=meta)
-        print(f"fit: {name}: {len(s)} points, -mll/pt {np.round(losses, 3).tolist()} -> {common.fitted(cfg, name)}")
+        out = catalog.gp_model(name)
+        GPModel(s, y, meta).write(out, config={"model": factories.plain(cfg.model), "seed": cfg.seed,
+                                               "gp_inputs": list(ds.gp_inputs),
+                                               "gp_outputs": factories.plain(ds.gp_outputs)}, inputs=[src])
+        print(f"fit: {name}: {len(s)} points, -mll/pt {np.round(losses, 3).tolist()} -> {out}")
+        layout = {k: meta[k] for k in ("gp_inputs", "input_index", "output_index", "kinematics", "state_names",
+                                       "input_names", "period", "dataset")}
+        affine = fit_affine(s, y, cfg.model.affine_ridge)
+        out = catalog.affine_model(name)
+        AffineModel(s, y, {**layout, "fit": affine.to_dict(), "ridge": cfg.model.affine_ridge}).write(
+            out, config={"affine_ridge": cfg.model.affine_ridge, "gp_inputs": list(ds.gp_inputs),
+                         "gp_outputs": factories.plain(ds.gp_outputs)}, inputs=[src])
+        print(f"fit: {name}: affine least squares (ridge {cfg.model.affine_ridge:g}) -> {out}")

@@ -2,19 +2,19 @@
 
 Everything is computed from artifacts, so identical runs write identical bytes; wall-clock step
 times (the evaluate stage's sidecar files) go to timing.md / timing.json beside the report,
-untracked. Each system family has its builder.
+untracked. The builder is the module ``system.report`` names (``build(cfg)``): the paper's
+systems have their own (stages.report_pendulum, stages.report_segway); any other system gets
+stages.report_generic.
 """
 
 from __future__ import annotations
 
-import importlib
-
 from pipeline.errors import ConfigError
-
-BUILDERS = {"pendulum": "stages.report_pendulum", "segway": "stages.report_segway"}
+from pipeline.plugins import locate_module
 
 
 def run(cfg) -> None:
-    if cfg.system.model not in BUILDERS:
-        raise ConfigError(f"no report for system model '{cfg.system.model}' (have: {', '.join(BUILDERS)})")
-    importlib.import_module(BUILDERS[cfg.system.model]).build(cfg)
+    builder = locate_module(cfg.system.report, "system.report")
+    if not callable(getattr(builder, "build", None)):
+        raise ConfigError(f"system.report: module '{cfg.system.report}' has no build(cfg)")
+    builder.build(cfg)

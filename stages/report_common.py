@@ -5,22 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline import artifacts
+from pipeline.records import Rollout
 from pipeline.recording import record_closed_loops
-from stages import common
+from stages import factories
 
 
-def load_run(cfg, name: str) -> dict:
+def load_run(cfg, name: str) -> Rollout:
     """The ``evaluate`` rollout of model ``name``."""
-    return load_rollout(common.evaluated(cfg, name))
-
-
-def load_rollout(path) -> dict:
-    """A ``closed_loop`` artifact as arrays, with its meta and period."""
-    art = artifacts.read_artifact(path, artifacts.CLOSED_LOOP)
-    run = {c: artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next", "x_pred_next", "x_ref", "plan_x")}
-    run.update(t=art.frame["t"].to_numpy(), one_step_error=art.frame["one_step_error"].to_numpy(),
-               status=art.frame["status"].to_list(), period=art.meta["period"], meta=art.meta)
-    return run
+    return Rollout.read(factories.catalog(cfg).rollout(name))
 
 
 TIMING_NOTE = ("Controller step times are wall-clock figures of the machine that ran the loops: they live "
@@ -31,7 +23,7 @@ TIMING_NOTE = ("Controller step times are wall-clock figures of the machine that
 
 def timing_metrics(cfg, name: str, period: float) -> dict | None:
     """Step-time percentiles of model ``name``'s closed loop (None when its sidecar is absent)."""
-    path = common.timing(cfg, name)
+    path = factories.catalog(cfg).timing(name)
     if not path.exists():
         return None
     step_ms = 1e3 * artifacts.read_artifact(path, artifacts.STEP_TIMING).frame["step_s"].to_numpy()
@@ -42,13 +34,13 @@ def timing_metrics(cfg, name: str, period: float) -> dict | None:
 
 def write_timing(cfg, runs: dict) -> None:
     """timing.json and timing.md beside the report: this machine's step times (never committed)."""
-    timing = {name: timing_metrics(cfg, name, run["period"]) for name, run in runs.items()}
+    timing = {name: timing_metrics(cfg, name, run.period) for name, run in runs.items()}
     timing = {name: t for name, t in timing.items() if t is not None}
     lines = [f"# Controller step time: {cfg.system.name} (this machine, this run)", "",
              "| MPC model | p50 [ms] | p95 [ms] | p99 [ms] | max [ms] | steps over T |", "|---|---|---|---|---|---|"]
     lines += [f"| {name} | {fmt(t['p50_ms'])} | {fmt(t['p95_ms'])} | {fmt(t['p99_ms'])} | {fmt(t['max_ms'])} | "
               f"{t['steps_over_period']} |" for name, t in timing.items()]
-    out = common.report_dir(cfg)
+    out = factories.catalog(cfg).report_dir()
     artifacts.write_json_atomic(out / "timing.json", timing)
     artifacts.write_bytes_atomic(out / "timing.md", ("\n".join(lines) + "\n").encode())
 
@@ -56,12 +48,13 @@ def write_timing(cfg, runs: dict) -> None:
 def write_outputs(cfg, metrics: dict, markdown: str, runs: dict) -> None:
     """metrics.json and report.md under reports/<system>/, timing.md / timing.json beside them
     (untracked), and the (untracked) rerun recording."""
-    out = common.report_dir(cfg)
+    catalog = factories.catalog(cfg)
+    out = catalog.report_dir()
     write_timing(cfg, runs)
     if cfg.report.rerun and runs:
-        first = next(iter(runs.values()))["meta"]
-        rrd = record_closed_loops(common.stage_dir(cfg, "recordings") / "closed_loop.rrd",
-                                  f"diffgp_{cfg.system.name}", runs, first["state_names"], first["input_names"])
+        coords = factories.coordinates(cfg)
+        rrd = record_closed_loops(catalog.recording(), f"diffgp_{cfg.system.name}", runs, coords.state_names,
+                                  coords.input_names)
         print(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_bytes_atomic(out / "report.md", markdown.encode())

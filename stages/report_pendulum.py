@@ -2,42 +2,39 @@
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import numpy as np
-from omegaconf import OmegaConf
 
 from pipeline import artifacts
 from pipeline.figures import pendulum as figs
 from pipeline.metrics import phase_errors
-from stages import common
+from pipeline.records import Rollout
+from stages import factories
 from stages.report_common import fmt as _fmt
 from stages.report_common import TIMING_NOTE, load_run, write_outputs
 
 
-def _run_metrics(run: dict) -> dict:
-    return {"success": bool(run["meta"]["success"]), "time_to_upright_s": run["meta"]["time_to_target_s"],
-            "mean_one_step_error": float(np.mean(run["one_step_error"])),
-            "max_one_step_error": float(np.max(run["one_step_error"])),
-            "max_abs_theta_dot": float(np.max(np.abs(run["x_next"][:, 1]))),
-            "qp_not_solved": int(sum(s != "solved" for s in run["status"])),
-            "steps": len(run["t"]), "stop_reason": run["meta"]["stop_reason"]}
+def _run_metrics(run: Rollout) -> dict:
+    return {"success": bool(run.meta["success"]), "time_to_upright_s": run.meta["time_to_target_s"],
+            "mean_one_step_error": float(np.mean(run.one_step_error)),
+            "max_one_step_error": float(np.max(run.one_step_error)),
+            "max_abs_theta_dot": float(np.max(np.abs(run.x_next[:, 1]))),
+            "qp_not_solved": run.qp_not_solved,
+            "steps": len(run.t), "stop_reason": run.meta["stop_reason"]}
 
 
 def _seed_sweep(cfg, sweep_dir: Path) -> dict | None:
     """Per-seed phase error and swing-up outcome from a multirun under ``sweep_dir``/seed_*."""
     rows = []
     for seed_dir in sorted(sweep_dir.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
-        sub = copy.deepcopy(cfg)
-        OmegaConf.update(sub, "paths.data", str(seed_dir))
-        phase = artifacts.read_artifact(common.derived(sub, "phase"), artifacts.AFFINE_GRID)
+        job = factories.catalog(cfg).at(seed_dir)
+        phase = artifacts.read_artifact(job.derived("phase"), artifacts.AFFINE_GRID)
         row = {"seed": int(seed_dir.name.split("_")[1]), "phase_rel_rms_error": phase.meta["rel_rms_error"]}
         for name in ("gp", "true"):  # the sweep may run a subset (the true model is seed-independent)
-            path = common.evaluated(sub, name)
+            path = job.rollout(name)
             if path.exists():
-                meta = artifacts.read_artifact(path, artifacts.CLOSED_LOOP).meta
-                row[f"{name}_time_to_upright_s"] = meta["time_to_target_s"]
+                row[f"{name}_time_to_upright_s"] = Rollout.read(path).meta["time_to_target_s"]
         rows.append(row)
     if not rows:
         return None
@@ -56,17 +53,18 @@ def _seed_sweep(cfg, sweep_dir: Path) -> dict | None:
 
 
 def build(cfg) -> None:
-    out = common.report_dir(cfg)
+    catalog = factories.catalog(cfg)
+    out = catalog.report_dir()
     out.mkdir(parents=True, exist_ok=True)
     dpi = cfg.report.dpi
     phase_cfg, task = cfg.system.phase, cfg.system.closed_loop
-    data_phase = artifacts.read_artifact(common.clustered(cfg, phase_cfg.dataset), artifacts.TRANSITIONS)
-    data_swing = artifacts.read_artifact(common.clustered(cfg, task.dataset), artifacts.TRANSITIONS)
-    grid = artifacts.read_artifact(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)
+    data_phase = factories.read_transitions(cfg, catalog.clustered(phase_cfg.dataset))
+    data_swing = factories.read_transitions(cfg, catalog.clustered(task.dataset))
+    grid = artifacts.read_artifact(catalog.derived("phase"), artifacts.AFFINE_GRID)
     gx, est, true = (artifacts.to_numpy(grid.frame, c) for c in ("x", "xdot_est", "xdot_true"))
     phase = {**phase_errors(true, est), "grid": int(grid.meta["grid"]), "period_s": grid.meta["period"]}
-    px, sx = artifacts.to_numpy(data_phase.frame, "x"), artifacts.to_numpy(data_swing.frame, "x")
-    figs.dataset_figure(out / "fig2a_dataset.png", px, sx, artifacts.to_numpy(data_swing.frame, "u"), dpi)
+    px, sx = data_phase.x, data_swing.x
+    figs.dataset_figure(out / "fig2a_dataset.png", px, sx, data_swing.u, dpi)
     figs.phase_figure(out / "fig2b_phase_portrait.png", gx, est, true, px, phase["grid"], dpi)
     figs.error_figure(out / "fig2c_error_map.png", gx, grid.frame["error"].to_numpy(), px, phase["grid"],
                       phase["rel_rms_error"], dpi)
@@ -79,10 +77,10 @@ def build(cfg) -> None:
     if "gp" in swingup and "true" in swingup:
         tg, tt = swingup["gp"]["time_to_upright_s"], swingup["true"]["time_to_upright_s"]
         swingup["time_ratio_gp_over_true"] = tg / tt if tg is not None and tt else None
-    period = runs[models[0]]["period"]
+    period = runs[models[0]].period
     metrics = {
         "phase": phase, "swingup": swingup,
-        "n_train": {"phase": data_phase.frame.height, "swingup": data_swing.frame.height},
+        "n_train": {"phase": len(data_phase), "swingup": len(data_swing)},
         "control_period_s": period,
     }
     if cfg.report.sweep:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline import artifacts
 from pipeline.figures import segway as figs
-from stages import common
-from stages.report_common import fmt, load_rollout
+from pipeline.records import PushSweep, Rollout
+from stages import factories
+from stages.report_common import fmt
 
 
 def first_failure(rows: list[dict], model: str) -> float | None:
@@ -16,28 +16,38 @@ def first_failure(rows: list[dict], model: str) -> float | None:
     return min(failed) if failed else None
 
 
+def _args(args: dict) -> str:
+    return ", ".join(f"{k} = {v}" for k, v in sorted(args.items())) or "as configured"
+
+
+def sweep_cell(row: dict) -> str:
+    """``survived/pushes``, with the stop reason when a push was lost (a fall, or a non-finite prediction)."""
+    cell = f"{row['pushes_survived']}/{row['pushes']}"
+    return cell if row["pushes_survived"] == row["pushes"] else f"{cell} ({row['stop_reason']})"
+
+
 def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
     rb = cfg.system.robustness
-    system = common.system_model(cfg)
+    system, catalog = factories.system_model(cfg, "the robustness report (ψ_eq)"), factories.catalog(cfg)
     models = [str(m).lower() for m in rb.models]
-    runs = {name: load_rollout(common.stage_dir(cfg, "robustness") / f"{name}.parquet") for name in models}
+    runs = {name: Rollout.read(catalog.pushed_rollout(name)) for name in models}
     K = float(cfg.system.params.K)
     figs.push_figure(out / "fig6_7_pushes.png", runs, list(system.state_names).index("psi"), system.psi_eq, K,
                      list(rb.push_times), dpi)
-    sweep = artifacts.read_artifact(common.stage_dir(cfg, "robustness") / "sweep.parquet", artifacts.PUSH_SWEEP)
-    rows = sweep.frame.to_dicts()
+    rows = PushSweep.read(catalog.push_sweep()).rows
     if rows:
         figs.sweep_figure(out / "fig7b_impulse_sweep.png", rows, dpi)
-    metrics = {name: {"pushes_survived": r["meta"]["pushes_survived"], "pushes": r["meta"]["pushes"],
-                      "fell": r["meta"]["fell"], "stop_reason": r["meta"]["stop_reason"], "mean_one_step_error": float(np.mean(r["one_step_error"]))}
+    metrics = {name: {"pushes_survived": r.meta["pushes_survived"], "pushes": r.meta["pushes"], "fell": r.fell,
+                      "stop_reason": r.stop_reason, "mean_one_step_error": float(np.mean(r.one_step_error))}
                for name, r in runs.items()}
     metrics.update(impulse_Ns=rb.push_impulse,
-                   input_asymmetry={name: r["meta"]["input_asymmetry_Nm"] for name, r in runs.items()},
+                   input_asymmetry={name: r.meta["input_asymmetry_Nm"] for name, r in runs.items()},
                    sweep=rows, first_failing_impulse={m: first_failure(rows, m) for m in models})
+    logged, test = factories.plain(cfg.system.plant_args), factories.plain(rb.plant_args)
     lines = ["## Robustness (Figs. 6-7)", "",
-             f"Data: {cfg.system.datasets[rb.dataset].n_clusters} points clustered from the same logs (2 kg fixed "
-             f"weight). Test: a {rb.payload_mass} kg weight on a {rb.payload_arm} m arm, free to swing about the wheel "
-             f"axis, pivot at {list(rb.payload_offset)} m in the body frame; pushes of {rb.push_impulse} N·s "
+             f"Data: {cfg.system.datasets[rb.dataset].n_clusters} points clustered from the same logs (the plant "
+             f"{_args(logged)}). Test: the plant with {_args(test)} (a swinging weight for the twin); pushes of "
+             f"{rb.push_impulse} N·s "
              f"over {rb.push_duration} s perpendicular to the wheel axis at t = {list(rb.push_times)} s while "
              "each controller holds the start position.", "",
              "| controller | pushes survived | fell | mean \\|T_l − T_r\\| after pushes [N·m] | mean one-step error |",
@@ -48,11 +58,12 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
                      f"{fmt(metrics['input_asymmetry'][name])} | {fmt(r['mean_one_step_error'])} |")
     lines += ["", "![pushes](fig6_7_pushes.png)", ""]
     if rows:
-        lines += ["Impulse sweep: fraction of the pushes survived.", "",
+        lines += ["Impulse sweep: pushes survived, and why a run that lost a push stopped (one run per "
+                  "impulse and controller).", "",
                   "| impulse [N·s] | " + " | ".join(models) + " |", "|---|" + "---|" * len(models)]
         for impulse in sorted({r["impulse"] for r in rows}):
-            cells = [next((f"{r['pushes_survived']}/{r['pushes']}" for r in rows
-                           if r["impulse"] == impulse and r["model"] == m), "—") for m in models]
+            cells = [next((sweep_cell(r) for r in rows if r["impulse"] == impulse and r["model"] == m), "—")
+                     for m in models]
             lines.append(f"| {impulse:g} | " + " | ".join(cells) + " |")
         lines += ["", "First impulse at which a controller loses a push: "
                   + ", ".join(f"{m}: {fmt(metrics['first_failing_impulse'][m])} N·s" for m in models) + ".", "",

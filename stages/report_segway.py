@@ -2,42 +2,42 @@
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
 
-from pipeline import artifacts
 from pipeline.figures import segway as figs
-from stages import common
+from pipeline.records import Rollout, Transitions
+from stages import factories
 from stages.report_common import TIMING_NOTE, fmt, load_run, write_outputs
 
 
-def _run_metrics(run: dict) -> dict:
-    m = run["meta"]
+def _run_metrics(run: Rollout) -> dict:
+    m = run.meta
     return {"goals_reached": m["goals_reached"], "fell": m["fell"], "success": m["success"],
             "max_abs_pitch_dev": m["max_abs_pitch_dev"], "duration_s": m["duration_s"],
-            "mean_one_step_error": float(np.mean(run["one_step_error"])),
-            "max_one_step_error": float(np.max(run["one_step_error"])),
-            "qp_not_solved": int(sum(s != "solved" for s in run["status"])), "stop_reason": m["stop_reason"]}
+            "mean_one_step_error": float(np.mean(run.one_step_error)),
+            "max_one_step_error": float(np.max(run.one_step_error)),
+            "qp_not_solved": run.qp_not_solved, "stop_reason": run.stop_reason}
 
 
-def _prediction_errors(cfg, dataset: str, model_path: Path) -> dict:
+def _prediction_errors(cfg, dataset: str) -> dict:
     """One-step RMS error per state of the nominal model and of the GP on the collected data.
 
     The GP is scored on the transitions clustering did not keep (held out); "near equilibrium"
     is |ψ − ψ_eq| < 0.1 rad, |v| < 0.5 m/s, |ψ̇| < 0.5 rad/s.
     """
-    system = common.system_model(cfg)
-    data = artifacts.read_artifact(common.collected(cfg, dataset, reading=True), artifacts.TRANSITIONS)
-    kept = artifacts.read_artifact(common.clustered(cfg, dataset), artifacts.TRANSITIONS)
-    x, u, x_next = (artifacts.to_numpy(data.frame, c) for c in ("x", "u", "x_next"))
+    system, catalog = factories.system_model(cfg, "the segway report"), factories.catalog(cfg)
+    data = factories.read_transitions(cfg, catalog.transitions(dataset, reading=True))
+    kept = factories.read_transitions(cfg, catalog.clustered(dataset))
+    x, u, x_next = data.x, data.u, data.x_next
     period = data.meta["period"]
     names = list(system.state_names)
-    nominal = common.analytic_dynamics(cfg, period).predict(x, u)
-    held_out = np.setdiff1d(np.arange(len(x)), kept.frame["source_row"].to_numpy())
-    gp = common.load_gp_dynamics(model_path).predict(x[held_out], u[held_out])
+    nominal = factories.analytic_dynamics(cfg, period).predict(x, u)
+    held_out = np.setdiff1d(np.arange(len(x)), kept.source_row)
+    gp = factories.read_gp_model(cfg, catalog.gp_model(dataset)).dynamics().predict(x[held_out], u[held_out])
+    affine = factories.dynamics_for(cfg, "affine", dataset, period, "report").predict(x[held_out], u[held_out])
     psi, v, psi_dot = (names.index(n) for n in ("psi", "v", "psi_dot"))
     near = ((np.abs(x[:, psi] - system.psi_eq) < 0.1) & (np.abs(x[:, v]) < 0.5)
             & (np.abs(x[:, psi_dot]) < 0.5))
@@ -47,6 +47,7 @@ def _prediction_errors(cfg, dataset: str, model_path: Path) -> dict:
 
     return {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
             "n_near_equilibrium": int(near.sum()), "gp_held_out": rms(gp - x_next[held_out]),
+            "affine_held_out": rms(affine - x_next[held_out]),
             "n_held_out": int(len(held_out))}
 
 
@@ -54,11 +55,9 @@ def _points_sweep(cfg, sweep_dir: Path, main_row: dict) -> list[dict]:
     """GP-MPC outcome per training-set size from a multirun under ``sweep_dir``/k_*, plus the main run."""
     rows = [main_row]
     for k_dir in sweep_dir.glob("k_*"):
-        sub = copy.deepcopy(cfg)
-        OmegaConf.update(sub, "paths.data", str(k_dir))
-        meta = artifacts.read_artifact(common.evaluated(sub, "gp"), artifacts.CLOSED_LOOP).meta
-        n_train = artifacts.read_artifact(common.clustered(sub, cfg.system.closed_loop.dataset),
-                                          artifacts.TRANSITIONS).frame.height
+        job = factories.catalog(cfg).at(k_dir)
+        meta = Rollout.read(job.rollout("gp")).meta
+        n_train = len(Transitions.read(job.clustered(cfg.system.closed_loop.dataset)))
         rows.append({"n_train": n_train, "goals_reached": meta["goals_reached"], "fell": meta["fell"],
                      "success": meta["success"]})
     return sorted(rows, key=lambda r: r["n_train"])
@@ -70,13 +69,13 @@ def figure_number(cfg) -> int:
 
 
 def build(cfg) -> None:
-    out = common.report_dir(cfg)
+    catalog = factories.catalog(cfg)
+    out = catalog.report_dir()
     out.mkdir(parents=True, exist_ok=True)
     dpi, task = cfg.report.dpi, cfg.system.closed_loop
-    system = common.system_model(cfg)
-    model_path = common.fitted(cfg, task.dataset)
-    collected = artifacts.read_artifact(common.collected(cfg, task.dataset, reading=True), artifacts.TRANSITIONS)
-    train = artifacts.read_artifact(common.clustered(cfg, task.dataset), artifacts.TRANSITIONS)
+    system = factories.system_model(cfg, "the segway report")
+    collected = factories.read_transitions(cfg, catalog.transitions(task.dataset, reading=True))
+    train = factories.read_transitions(cfg, catalog.clustered(task.dataset))
     models = [str(m).lower() for m in task.models]
     runs = {name: load_run(cfg, name) for name in models}
     goals = np.asarray(OmegaConf.to_container(task.goals), dtype=np.float64)
@@ -86,12 +85,12 @@ def build(cfg) -> None:
     figs.pitch_figure(out / f"fig{fig}b_pitch.png", runs, psi_index, system.psi_eq, dpi)
     figs.one_step_error_figure(out / f"fig{fig}c_one_step_error.png", runs, dpi)
     period = collected.meta["period"]
-    metrics = {"goals_total": len(goals), "n_transitions": collected.frame.height, "n_train": train.frame.height,
-               "data_seconds": collected.frame.height * period, "control_period_s": period,
+    metrics = {"goals_total": len(goals), "n_transitions": len(collected), "n_train": len(train),
+               "data_seconds": len(collected) * period, "control_period_s": period,
                **{name: _run_metrics(run) for name, run in runs.items()},
-               "prediction_rms": _prediction_errors(cfg, task.dataset, model_path)}
+               "prediction_rms": _prediction_errors(cfg, task.dataset)}
     if "gp" in runs and cfg.report.sweep:
-        main_row = {"n_train": train.frame.height, "goals_reached": metrics["gp"]["goals_reached"],
+        main_row = {"n_train": len(train), "goals_reached": metrics["gp"]["goals_reached"],
                     "fell": metrics["gp"]["fell"], "success": metrics["gp"]["success"]}
         rows = _points_sweep(cfg, Path(cfg.report.sweep), main_row)
         metrics["points_sweep"] = rows
@@ -108,8 +107,25 @@ def build(cfg) -> None:
 
         metrics["robustness"], lines = report_robustness.section(cfg, out, dpi)
         markdown += "\n" + "\n".join(lines) + "\n"
+    if cfg.system.offline is not None:
+        from stages import report_offline
+
+        metrics["offline"], lines = report_offline.section(cfg, out, dpi)
+        markdown += "\n" + "\n".join(lines) + "\n"
     write_outputs(cfg, metrics, markdown, runs)
     print(f"report: {out}/")
+
+
+def _twin_text(cfg) -> str:
+    """Where the logs came from, when the system records them itself (``system.twin``)."""
+    if cfg.system.twin is None:
+        return ""
+    args = factories.plain(cfg.system.plant_args)
+    parts = [f"{args['payload_mass']} kg unmodelled payload" if "payload_mass" in args else None,
+             f"{args['actuation_delay']} s actuation delay" if "actuation_delay" in args else None,
+             "sensor noise" if cfg.system.sensor_noise_std else None]
+    described = ", ".join(p for p in parts if p) or "the plant as configured"
+    return f" (recorded by `stage=twin_logs` from the simulated plant: {described}; see the system config)"
 
 
 def render_markdown(cfg, m: dict, psi_eq: float) -> str:
@@ -118,11 +134,10 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
     ds = cfg.system.datasets[task.dataset]
     goals = OmegaConf.to_container(task.goals)
     if cfg.system.logs is not None:
-        title = "# Segway hardware path (simulated twin): the paper's Fig. 5, move forward"
+        title = ("# Segway hardware path" + (" (simulated twin)" if cfg.system.twin is not None else "")
+                 + ": the paper's Fig. 5, move forward")
         source = (f"{m['n_transitions']} transitions ({m['data_seconds']:.0f} s at T = {m['control_period_s']} s) "
-                  f"ingested from the logs {list(cfg.system.logs.files)} (recorded from the simulated twin: "
-                  f"{cfg.system.twin.payload_mass} kg unmodelled payload, {cfg.system.twin.actuation_delay} s actuation "
-                  "delay, sensor noise; see the system config); ")
+                  f"ingested from the logs {list(cfg.system.logs.files)}" + _twin_text(cfg) + "; ")
     else:
         title = "# Segway simulation: reproduction of the paper's Fig. 4"
         source = (f"{m['n_transitions']} transitions ({m['data_seconds']:.0f} s at T = {m['control_period_s']} s) of "
@@ -150,7 +165,7 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
         "| MPC model | goals reached | fell | max |ψ − ψ_eq| [rad] | mean one-step error | time [s] | QP not solved |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name in ("gp", "nominal"):
+    for name in (str(n).lower() for n in task.models):
         if name in m:
             r = m[name]
             lines.append(f"| {name} | {r['goals_reached']}/{m['goals_total']} | {r['fell']} | "
@@ -170,14 +185,16 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
     names = list(p["nominal_all"])
     lines += ["## PyBullet plant against the nominal model", "",
               "One-step RMS prediction error per state on the collected transitions: the nominal (reference) "
-              "model on all of them and near equilibrium, and the GP on the transitions clustering did not keep. "
+              "model on all of them and near equilibrium; the GP and the affine least-squares model (both fitted "
+              "on the same points) on the transitions clustering did not keep. "
               "The PyBullet build differs from the reference model in the wheels' transverse inertia (J_w/2, the "
               "least a rigid body allows), in the yaw–pitch coupling terms and in contact.", "",
               "| state | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for key, label in (("nominal_all", "nominal, all"),
                        ("nominal_near_equilibrium", f"nominal, near eq. (n={p['n_near_equilibrium']})"),
-                       ("gp_held_out", f"GP, held out (n={p['n_held_out']})")):
-        if p[key] is not None:
+                       ("gp_held_out", f"GP, held out (n={p['n_held_out']})"),
+                       ("affine_held_out", f"affine least squares, held out (n={p['n_held_out']})")):
+        if p.get(key) is not None:
             lines.append(f"| {label} | " + " | ".join(fmt(p[key][n]) for n in names) + " |")
     lines += ["", "## Controller step time", "", TIMING_NOTE, ""]
     return "\n".join(lines) + "\n"

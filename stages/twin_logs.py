@@ -1,7 +1,8 @@
 """twin_logs: record robot-style logs from the simulated twin (kept apart from ingesting them).
 
-The nominal-model MPC drives ``system.twin.log_goals`` (cycled) on the twin plant (payload,
-actuation delay, sensor noise from ``system.twin``) with Gaussian input noise for exploration.
+The nominal-model MPC drives ``system.twin.log_goals`` (cycled) on the system's plant (with its
+``plant_args``: payload, actuation delay; and its ``sensor_noise_std``) with Gaussian input noise
+for exploration.
 Logged: the measured (noisy) state at every control instant t_k on ``/segway/state`` (CSV:
 the state columns), the command computed from it stamped t_k + command_latency on
 ``/segway/cmd`` (CSV: the input columns). Writes every path of ``system.twin.outputs`` under
@@ -20,30 +21,31 @@ import numpy as np
 from pipeline.errors import ConfigError, PipelineError
 from pipeline.logs.writers import may_overwrite, write_csv, write_mcap_json, write_rosbag2
 from pipeline.sampling import dataset_rng
-from stages import common
+from stages import factories
 
 
 def run(cfg) -> None:
     twin = cfg.system.twin
     if twin is None or not twin.outputs or not twin.log_goals:
         raise ConfigError(f"system '{cfg.system.name}' needs system.twin.outputs and system.twin.log_goals")
-    outputs = [common.logs_dir(cfg) / p for p in twin.outputs]
+    outputs = [factories.catalog(cfg).logs_dir() / p for p in twin.outputs]
     for out in outputs:
         if not may_overwrite(out):
             raise PipelineError(f"{out}: exists and is not a log twin_logs wrote; move it away or choose "
                                 "another system.twin.outputs (nothing was written)")
-    system = common.system_model(cfg)
+    system = factories.coordinates(cfg)
     period = next(cfg.system.datasets[n].period for n in cfg.system.datasets)
     steps = int(round(twin.log_duration_s / period))
     rng = dataset_rng(cfg.seed, "twin_exploration")
-    with common.make_plant(cfg) as plant:
-        roll = common.record_nominal_mpc(cfg, plant, period, steps,
-                                         common.make_task(cfg, cycle=True, goals=twin.log_goals),
-                                         twin.exploration_std, rng, "twin_logs", "retune system.twin")
+    with factories.make_plant(cfg) as plant:
+        roll = factories.record_nominal_mpc(cfg, plant, period, steps,
+                                            factories.make_task(cfg, cycle=True, goals=twin.log_goals),
+                                            twin.exploration_std, rng, "twin_logs", "retune system.twin")
     t_state = np.append(roll.t, roll.t[-1] + period)
     states = np.vstack([roll.x, roll.x_next[-1:]])
     t_cmd = roll.t + twin.command_latency_s
-    described = {**common.plain(twin), "outputs": [out.as_posix() for out in outputs]}
+    described = {**factories.plain(cfg.system.plant_args), "noise_std": factories.plain(cfg.system.sensor_noise_std),
+                 **factories.plain(twin), "outputs": [out.as_posix() for out in outputs]}
     meta = {"source": "simulated twin (PyBullet), not a real robot",
             "system": cfg.system.name, "twin": json.dumps(described, sort_keys=True),
             "state_names": ",".join(system.state_names), "input_names": ",".join(system.input_names),

@@ -46,18 +46,20 @@ def chain(tmp_path_factory):
 
 
 def _expected(cfg, stage: str):
-    """(path, schema) of each artifact the stage writes, from the catalog in stages/common.py."""
-    from stages import common
+    """(path, schema) of each artifact the stage writes, from the catalog (pipeline/catalog.py)."""
+    from pipeline.catalog import Catalog
+
+    catalog = Catalog.of(cfg)
 
     datasets = list(cfg.system.datasets)
     models = [str(m).lower() for m in cfg.system.closed_loop.models]
     return {
-        "collect": [(common.collected(cfg, d), artifacts.TRANSITIONS) for d in datasets],
-        "cluster": [(common.clustered(cfg, d), artifacts.TRANSITIONS) for d in datasets],
-        "fit": [(common.fitted(cfg, d), artifacts.GP_MODEL) for d in datasets],
-        "derive": [(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)],
-        "evaluate": [(common.evaluated(cfg, m), artifacts.CLOSED_LOOP) for m in models]
-                    + [(common.timing(cfg, m), artifacts.STEP_TIMING) for m in models],
+        "collect": [(catalog.transitions(d), artifacts.TRANSITIONS) for d in datasets],
+        "cluster": [(catalog.clustered(d), artifacts.TRANSITIONS) for d in datasets],
+        "fit": [(catalog.gp_model(d), artifacts.GP_MODEL) for d in datasets],
+        "derive": [(catalog.derived("phase"), artifacts.AFFINE_GRID)],
+        "evaluate": [(catalog.rollout(m), artifacts.CLOSED_LOOP) for m in models]
+                    + [(catalog.timing(m), artifacts.STEP_TIMING) for m in models],
     }[stage]
 
 
@@ -83,28 +85,30 @@ def test_artifact_contents(chain):
     root, cfg, procs = chain
     for stage in ORDER[:-1]:
         _ran(procs, stage)
-    from stages import common
+    from pipeline.catalog import Catalog
+    from stages import factories
 
+    catalog = Catalog.of(cfg)
     for d in ("phase", "swingup"):
-        col = artifacts.read_artifact(common.collected(cfg, d), artifacts.TRANSITIONS)
-        clu = artifacts.read_artifact(common.clustered(cfg, d), artifacts.TRANSITIONS)
+        col = artifacts.read_artifact(catalog.transitions(d), artifacts.TRANSITIONS)
+        clu = artifacts.read_artifact(catalog.clustered(d), artifacts.TRANSITIONS)
         assert col.frame.height == 12 and clu.frame.height == 12  # passthrough
         assert col.meta["period"] == cfg.system.datasets[d].period
-        assert clu.provenance["inputs"] == {common.collected(cfg, d).as_posix():
-                                           artifacts.sha256_file(common.collected(cfg, d))}
-        fit = artifacts.read_artifact(common.fitted(cfg, d), artifacts.GP_MODEL)
+        assert clu.provenance["inputs"] == {catalog.transitions(d).as_posix():
+                                           artifacts.sha256_file(catalog.transitions(d))}
+        fit = artifacts.read_artifact(catalog.gp_model(d), artifacts.GP_MODEL)
         assert artifacts.to_numpy(fit.frame, "s").shape == (12, len(cfg.system.datasets[d].gp_inputs))
         x, xn = artifacts.to_numpy(clu.frame, "x"), artifacts.to_numpy(clu.frame, "x_next")
         np.testing.assert_array_equal(artifacts.to_numpy(fit.frame, "y"), xn - x)
     # the collected phase data really is the pendulum: x_next ≈ RK4 step, unactuated
-    col = artifacts.read_artifact(common.collected(cfg, "phase"), artifacts.TRANSITIONS)
+    col = artifacts.read_artifact(catalog.transitions("phase"), artifacts.TRANSITIONS)
     x, u, xn = (artifacts.to_numpy(col.frame, c) for c in ("x", "u", "x_next"))
     np.testing.assert_array_equal(u, 0.0)
-    ode = common.system_model(cfg).step_numpy(x, u, 0.01, 100)
+    ode = factories.system_model(cfg).step_numpy(x, u, 0.01, 100)
     np.testing.assert_allclose(xn, ode, rtol=0, atol=2e-4)
-    grid = artifacts.read_artifact(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)
+    grid = artifacts.read_artifact(catalog.derived("phase"), artifacts.AFFINE_GRID)
     assert grid.frame.height == 8 * 8
-    ev = artifacts.read_artifact(common.evaluated(cfg, "true"), artifacts.CLOSED_LOOP)
+    ev = artifacts.read_artifact(catalog.rollout("true"), artifacts.CLOSED_LOOP)
     assert ev.frame.height == 10
     np.testing.assert_allclose(np.abs(artifacts.to_numpy(ev.frame, "u")).max(), 0.6, atol=1e-6)  # saturates
 
@@ -127,9 +131,11 @@ def test_report_metrics(chain):
     assert _get(metrics, "n_train.phase") == 12 and _get(metrics, "n_train.swingup") == 12
     assert isinstance(_get(metrics, "swingup.gp.success"), bool)
     # the phase numbers are those of the derive artifact
-    from stages import common
+    from pipeline.catalog import Catalog
 
-    grid = artifacts.read_artifact(common.derived(cfg, "phase"), artifacts.AFFINE_GRID)
+    catalog = Catalog.of(cfg)
+
+    grid = artifacts.read_artifact(catalog.derived("phase"), artifacts.AFFINE_GRID)
     for key in ("rms_error", "rms_true_field", "rel_rms_error"):
         assert _get(metrics, f"phase.{key}") == pytest.approx(grid.meta[key], rel=1e-12)
     assert _get(metrics, "phase.rel_rms_error") == pytest.approx(
@@ -140,13 +146,14 @@ def test_report_metrics(chain):
 def test_wrong_schema_input_is_a_one_line_error(chain, tmp_path):
     root, cfg, procs = chain
     _ran(procs, "fit")
-    from stages import common
+    from pipeline.catalog import Catalog
 
     copy = tmp_path / "copy"
     shutil.copytree(root / "data", copy / "data")
     with compose_config(["system=pendulum", f"paths.data={copy}/data", *TINY]) as c2:
-        target = common.clustered(c2, "phase")
-        shutil.copyfile(common.fitted(c2, "phase"), target)  # a gp_model where transitions belong
+        catalog = Catalog.of(c2)
+        target = catalog.clustered("phase")
+        shutil.copyfile(catalog.gp_model("phase"), target)  # a gp_model where transitions belong
     proc = run_cli(*_args("fit", copy))
     assert proc.returncode != 0
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
@@ -184,7 +191,7 @@ def test_help_lists_the_stages():
 
 def test_collect_twice_is_byte_identical(tmp_path):
     """Two runs of stage=collect into two directories (back to back, same code) give the same bytes."""
-    from stages import common
+    from pipeline.catalog import Catalog
 
     runs = [tmp_path / "one", tmp_path / "two"]
     for root in runs:
@@ -192,7 +199,8 @@ def test_collect_twice_is_byte_identical(tmp_path):
     files = []
     for root in runs:
         with compose_config(["system=pendulum", *_paths(root), *TINY]) as cfg:
-            files.append({d: common.collected(cfg, d) for d in cfg.system.datasets})
+            catalog = Catalog.of(cfg)
+            files.append({d: catalog.transitions(d) for d in cfg.system.datasets})
     assert files[0].keys() == files[1].keys() and len(files[0]) == 2
     for d, first in files[0].items():
         second = files[1][d]
@@ -205,13 +213,14 @@ def test_default_swingup_with_true_model_succeeds(tmp_path):
     proc = run_cli("stage=evaluate", "system=pendulum", *_paths(tmp_path), "system.closed_loop.models=[true]",
                    timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    from stages import common
+    from pipeline.catalog import Catalog
 
     with compose_config(["system=pendulum", *_paths(tmp_path)]) as cfg:
-        art = artifacts.read_artifact(common.evaluated(cfg, "true"), artifacts.CLOSED_LOOP)
+        catalog = Catalog.of(cfg)
+        art = artifacts.read_artifact(catalog.rollout("true"), artifacts.CLOSED_LOOP)
         task = cfg.system.closed_loop
         target, tolerance = list(task.target), list(task.tolerance)
-        assert not common.evaluated(cfg, "gp").exists()
+        assert not catalog.rollout("gp").exists()
     assert art.meta["success"] is True
     t_up = art.meta["time_to_target_s"]
     assert t_up is not None and 0.5 < t_up < 6.0

@@ -25,19 +25,27 @@ def _groups() -> dict[str, list[str]]:
             for d in sorted(CONF_DIR.iterdir()) if d.is_dir() and any(d.glob("*.yaml"))}
 
 
+def _defaults_keys(path: Path) -> list[str]:
+    entries = (yaml.safe_load(path.read_text()) or {}).get("defaults", []) or []
+    return [next(iter(e)) if isinstance(e, dict) else e for e in entries]
+
+
 def _default_groups() -> set[str]:
-    """Groups named in conf/config.yaml's defaults list (selected by ``group=option``)."""
+    """Groups selected by ``group=option``: named in conf/config.yaml's defaults list, or chosen by
+    every system config for the whole config (``- /mpc@_global_.mpc: pendulum``)."""
     defaults = yaml.safe_load((CONF_DIR / "config.yaml").read_text())["defaults"]
-    return {next(iter(d)) for d in defaults if isinstance(d, dict) and not next(iter(d)).startswith("override")}
+    top = {next(iter(d)) for d in defaults if isinstance(d, dict) and not next(iter(d)).startswith("override")}
+    chosen = [{k[1:].split("@")[0] for k in _defaults_keys(p) if isinstance(k, str) and "@_global_." in k}
+              for p in (CONF_DIR / "system").glob("*.yaml")]
+    return top | set.intersection(*chosen)
 
 
 def _included_groups() -> set[str]:
     """Groups only ever included by other configs (``- /segway@params: ninebot``), never selected."""
     found = set()
     for path in CONF_DIR.rglob("*.yaml"):
-        for entry in (yaml.safe_load(path.read_text()) or {}).get("defaults", []) or []:
-            key = next(iter(entry)) if isinstance(entry, dict) else entry
-            if isinstance(key, str) and key.startswith("/") and "@" in key:
+        for key in _defaults_keys(path):
+            if isinstance(key, str) and key.startswith("/") and "@" in key and "@_global_." not in key:
                 found.add(key[1:].split("@")[0])
     return found
 
@@ -206,12 +214,12 @@ def _read_plain(key: str, source: str) -> bool:
 def _aliases(parent: str, source: str) -> set[str]:
     """Names the source gives the parent node: its own name plus simple (tuple) assignments
     ``task = cfg.system.closed_loop``, ``phase_cfg, task = cfg.system.phase, ...``,
-    ``ds = common.dataset_config(cfg, name)``."""
+    ``ds = factories.dataset_config(cfg, name)``."""
     last = "cfg" if not parent else parent.split(".")[-1]
     names = {last}
     for lhs, rhs in re.findall(r"^\s*([\w ,]+?)\s*=\s*(.+?)\s*$", source, flags=re.M):
         for name, expr in zip([n.strip() for n in lhs.split(",")], [e.strip() for e in rhs.split(",")]):
-            if parent.endswith(".*") and expr.startswith(("dataset_config(", "common.dataset_config(")):
+            if parent.endswith(".*") and expr.startswith(("dataset_config(", "factories.dataset_config(")):
                 names.add(name)
             elif last != "*" and re.search(rf"(^|\.){re.escape(last)}$", expr):
                 names.add(name)
@@ -270,8 +278,12 @@ from pipeline.errors import ConfigError  # noqa: E402
 FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConfig.topic", "LogSignalConfig.field",
              "LogsConfig.files", "LogsConfig.time_column", "DatasetConfig.gp_inputs", "DatasetConfig.gp_outputs",
              "PhaseConfig.dataset", "ClosedLoopConfig.dataset", "ClosedLoopConfig.models", "TwinConfig.outputs",
-             "RobustnessConfig.dataset", "RobustnessConfig.models", "SystemConfig.name", "PathsConfig.data",
-             "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "BenchConfig.output"}
+             "RobustnessConfig.dataset", "RobustnessConfig.models", "OfflineConfig.files", "OfflineConfig.datasets",
+             "SystemConfig.name", "PathsConfig.data",
+             "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "BenchConfig.output",
+             # import paths of plug-ins (checked when located), coordinate and state names
+             "SystemConfig.model", "SystemConfig.plant", "SystemConfig.report", "SystemConfig.states",
+             "SystemConfig.inputs", "SystemConfig.angle_states", "ClosedLoopConfig.position", "ClosedLoopConfig.pitch"}
 
 
 def _value_types(hint) -> set:
@@ -308,19 +320,16 @@ def test_every_choice_valued_key_is_an_enum():
     assert texts == FREE_TEXT, f"str keys not declared free text: {sorted(texts - FREE_TEXT)}; stale: {sorted(FREE_TEXT - texts)}"
     enums = {key for key, types in _schema_fields() if any(isinstance(t, type) and issubclass(t, schema.StrEnum)
                                                              for t in types)}
-    assert {"MPCConfig.candidate", "MPCConfig.qp_form", "SystemConfig.plant", "SystemConfig.model",
-            "DatasetConfig.method", "DatasetConfig.cluster", "ClosedLoopConfig.kind", "BenchConfig.fast_form",
+    assert {"MPCConfig.candidate", "MPCConfig.qp_form", "DatasetConfig.method", "DatasetConfig.cluster", "ClosedLoopConfig.kind", "BenchConfig.fast_form",
             "StageConfig.name"} <= enums
 
 
 def test_enum_choices_are_the_codes_registries():
     from pipeline.mpc.controller import QP_FORMS
-    from pipeline.systems import SYSTEMS
     from stages import STAGES
     from stages.collect import METHODS
 
     assert set(schema.QPForm) == set(QP_FORMS)
-    assert set(schema.SystemModel) == set(SYSTEMS)
     assert set(schema.StageName) == {*STAGES, "all"}
     assert set(schema.DatasetMethod) == {*METHODS, "logs"}
     assert all(member.name == member.value for enum in (schema.QPForm, schema.Candidate, schema.StageName)
@@ -328,8 +337,8 @@ def test_enum_choices_are_the_codes_registries():
     assert schema.Candidate.rollout == "rollout" and {"sparse": 1}[schema.QPForm.sparse] == 1
 
 
-@pytest.mark.parametrize("override", ["mpc.candidate=rolout", "mpc.qp_form=condensd", "system.plant=analytc",
-                                      "system.model=pendulm", "system.datasets.phase.method=unifrom",
+@pytest.mark.parametrize("override", ["mpc.candidate=rolout", "mpc.qp_form=condensd",
+                                      "system.datasets.phase.method=unifrom",
                                       "system.datasets.phase.cluster=agglo", "system.closed_loop.kind=hld",
                                       "bench.fast_form=dense", "stage.name=fitt", "stage.chain=[fit,fitt]"])
 def test_a_choice_typo_fails_composition(override):
@@ -366,7 +375,7 @@ BAD_VALUES = [
     (["system.closed_loop.tolerance=[0.05,-0.2]"], "system.closed_loop.tolerance[1]"),
     (["system.closed_loop.models=[gp,tru]"], "system.closed_loop.models"),
     (["system.closed_loop.true_model_substeps=0"], "system.closed_loop.true_model_substeps"),
-    (["system.closed_loop.kind=goals", "system.closed_loop.goals=[[1.0,0.0]]"], "system.closed_loop.kind"),
+    (["system.closed_loop.kind=goals", "system.closed_loop.goals=[[1.0,0.0]]"], "system.closed_loop.position"),
     (["mpc.horizon=0"], "mpc.horizon"),
     (["mpc.Q=[1.0]"], "mpc.Q"),
     (["mpc.R=[-0.01]"], "mpc.R[0]"),
@@ -394,8 +403,20 @@ BAD_VALUES = [
     (["system=segway_hw", "system.logs.max_gap_s=0.1"], "system.logs.max_gap_s"),
     (["system=segway_hw", "system.logs.plausible.psi=[1.5,-1.2]"], "system.logs.plausible.psi"),
     (["system=segway_hw", "+system.logs.plausible.pitch=[0.0,1.0]"], "system.logs.plausible"),
-    (["system=segway_hw", "system.twin.actuation_delay=0.0105"], "system.twin.actuation_delay"),
-    (["system=segway_hw", "system.twin.noise_std=[0.001]"], "system.twin.noise_std"),
+    (["system.plant=analytc"], "system.plant"),
+    (["system.model=pendulm"], "system.model"),
+    (["system.model=pipeline.systems.pendulum.Pendulm"], "system.model"),
+    (["system.model=pipeline.plants.base.Plant"], "system.model"),
+    (["~system.params.mass"], "system.model"),
+    (["system.model=null"], "system.states"),
+    (["system.model=null", "system.states=[theta,theta_dot]", "system.inputs=[u]"], "system.closed_loop.models"),
+    (["system.model=null", "system.states=[theta,theta_dot]", "system.inputs=[u]", "system.plant=analytic"],
+     "system.plant"),
+    (["system.plant=null"], "system.plant"),
+    (["system=segway_hw", "system.plant=analytic"], "system.plant_args"),
+    (["system=segway_hw", "system.sensor_noise_std=[0.001]"], "system.sensor_noise_std"),
+    (["system=segway_sim", "system.closed_loop.pitch=pitch"], "system.closed_loop.pitch"),
+    (["system=segway_sim", "system.closed_loop.position=[X]"], "system.closed_loop.position"),
     (["system=segway_hw", "system.twin.outputs=[../escape.csv]"], "system.twin.outputs[0]"),
     (["system=segway_hw", "system.twin.outputs=[/tmp/abs_bag]"], "system.twin.outputs[0]"),
     (["system=segway_hw", "system.datasets.move_forward.n_clusters=20000"], "system.datasets.move_forward.n_clusters"),

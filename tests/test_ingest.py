@@ -6,6 +6,8 @@
    through the CLI for a bag) → the same transitions, with the heading wrapped at ±π in the log.
 3. Irregular rates: jittered state samples, 20 Hz commands, latency, gaps that split the log.
 4. The committed twin logs: the CSV and the bag of one run ingest to the same transitions.
+5. Commands averaged or held (``logs.commands``): closed forms, the latency shift, averaging
+   equal to holding at the control rate, the rates in the summary and the meta, an exact model.
 
 The CLI runs (~2.5 s each, mostly imports) start together in a small thread pool the first time
 a test needs one, so the module stays well under a minute.
@@ -86,12 +88,13 @@ def heading_rate() -> dict[str, float]:
     return {"theta": max(map(abs, hw().plausible["theta_dot"]))}
 
 
-def ingest(path: Path, latency: float | None = None):
+def ingest(path: Path, latency: float | None = None, commands: str = "average"):
     """read_signals + resample_transitions with the segway_hw settings: (x, u, x_next, segment, t0)."""
     c = hw()
     signals = read_signals(path, c.mapping, plausible=c.plausible, angles=heading_rate())
     return resample_transitions(signals, STATES, INPUTS, c.period, c.split_gap, c.max_gap, ("theta",),
-                                source=str(path), command_latency=c.latency if latency is None else latency)
+                                source=str(path), command_latency=c.latency if latency is None else latency,
+                                commands=commands)
 
 
 # --- simulated segway logs --------------------------------------------------------------------
@@ -779,13 +782,13 @@ def test_ingest_stage_counts_the_segments(tmp_path, capsys):
 
 
 # --- 4. the committed twin logs ---------------------------------------------------------------
-def run_ingest_stage(log: Path, root: Path):
+def run_ingest_stage(log: Path, root: Path, *extra: str):
     """stages/ingest.py in process on ``log`` (paths.data = root/data_<log name>); its artifact."""
     from stages import ingest as ingest_stage
 
     data = root / f"data_{log.name}"
-    with compose_config(["stage=ingest", "system=segway_hw", f"paths.data={data}",
-                         f"paths.reports={root / 'reports'}", f'system.logs.files=["{log}"]', *short_logs()]) as cfg:
+    with compose_config(["stage=ingest", "system=segway_hw", f"paths.data={data}", f"paths.reports={root / 'reports'}",
+                         f'system.logs.files=["{log}"]', *short_logs(), *extra]) as cfg:
         ingest_stage.run(cfg)
     return artifacts.read_artifact(data / "segway_hw" / "collect" / f"{DATASET}.parquet", artifacts.TRANSITIONS)
 
@@ -840,3 +843,200 @@ def test_twin_logs_say_they_come_from_a_simulated_twin():
     assert bag_meta["input_names"].split(",") == list(INPUTS)
     assert float(bag_meta["rate_hz"]) == pytest.approx(1 / T)
     assert math.isclose(json.loads(bag_meta["twin"])["command_latency_s"], 0.002)
+
+
+# --- 5. commands averaged or held -------------------------------------------------------------
+H = 0.01  # s: the 100 Hz command period of these logs, T = 5 H
+
+
+def fast_command_signals(cmd: Callable[[np.ndarray], np.ndarray], duration: float = 5.0) -> dict:
+    """The LINEAR / SMOOTH states at 100 Hz over [0, duration] and both inputs commanded
+    ``cmd(t_j)`` at t_j = j H, 0.1 s past the states (so the last one never holds in the tests' windows)."""
+    t = H * np.arange(int(round(duration / H)) + 1)
+    t_cmd = H * np.arange(int(round((duration + 0.1) / H)) + 1)
+    out = {n: (t, f(t)) for n, f in LINEAR.items()}
+    out.update({n: (t, f(t)) for n, (f, _) in SMOOTH.items()})
+    out.update({n: (t_cmd, sign * cmd(t_cmd)) for n, sign in zip(INPUTS, (1.0, -1.0))})
+    return out
+
+
+def test_command_modes_are_the_configs():
+    from pipeline import config as schema
+    from pipeline.logs.resample import COMMAND_MODES
+
+    assert set(schema.CommandMode) == set(COMMAND_MODES)
+    assert schema.LogsConfig().commands == schema.CommandMode.average == "average"
+    with pytest.raises(ValueError, match="commands = 'held'"):
+        resample_transitions({}, (), (), T, 0.2, 2.0, commands="held")
+    with pytest.raises(Exception, match="system.logs.commands=averge"):  # a typo fails composition
+        with compose_config(["stage=ingest", "system=segway_hw", "system.logs.commands=averge"]):
+            pass
+
+
+@pytest.mark.parametrize("latency", [0.0, 0.004, 0.013, 0.02, 0.037])
+def test_averaged_commands_are_the_mean_of_a_100_hz_ramp_shifted_by_the_latency(tmp_path, latency):
+    """Commands u(t_j) = t_j at 100 Hz, each held for H: the piecewise-constant ramp is t − (t mod H),
+    and (t mod H) averages H/2 over any window of 5 H, so u_k = t_k + L + 2H for every latency L
+    (the window [t_k + L, t_{k+1} + L) cuts commands at any phase). Holding takes the command of
+    t_k + L alone: H ⌊(t_k + L)/H⌋."""
+    p = write_table(tmp_path / "log.csv", fast_command_signals(lambda t: t))
+    x, u, x_next, segment, t0 = ingest(p, latency=latency)
+    assert t0 == 0.0 and len(x) == 100
+    grid = T * np.arange(len(x))
+    np.testing.assert_allclose(u[:, 0], grid + latency + 2 * H, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(u[:, 1], -(grid + latency + 2 * H), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(x[:, STATES.index("X")], LINEAR["X"](grid), rtol=0, atol=1e-12)  # states as before
+    held = ingest(p, latency=latency, commands="hold")
+    np.testing.assert_allclose(held[1][:, 0], H * np.floor((grid + latency) / H + 1e-6), rtol=0, atol=1e-12)
+    for a, b in zip((x, x_next, segment, t0), (held[0], held[2], held[3], held[4])):
+        np.testing.assert_array_equal(a, b)  # only the inputs differ
+
+
+def test_averaged_commands_of_a_100_hz_square_wave(tmp_path):
+    """±1 alternating every H: five commands per interval, starting +1 on even intervals: ±1/5.
+    The window boundaries 0.05 k and stamps 0.01 j agree to rounding only (0.05 · 3 ≠ 0.01 · 15)."""
+    p = write_table(tmp_path / "log.csv", fast_command_signals(lambda t: np.where(np.round(t / H) % 2, -1.0, 1.0)))
+    x, u, *_ = ingest(p, latency=0.0)
+    k = np.arange(len(x))
+    np.testing.assert_allclose(u[:, 0], np.where(k % 2, -0.2, 0.2), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(ingest(p, latency=0.0, commands="hold")[1][:, 0], np.where(k % 2, -1.0, 1.0))
+
+
+@pytest.mark.parametrize(("cmd_offset", "latency"), [(0.0, None), (0.002, None), (0.002, 0.03), (0.0, 0.0)])
+def test_averaging_is_holding_at_the_control_rate(tmp_path, cmd_offset, latency):
+    """20 Hz commands at a 0.05 s period: one command per interval, held in either mode bit for bit,
+    the stamp inside the window (0.002 + 0.05 within [0.03, 0.08)) or on its boundary."""
+    p = write_log(tmp_path / "log.csv", simulated_log(cmd_offset=cmd_offset))
+    for a, b in zip(ingest(p, latency, "average"), ingest(p, latency, "hold")):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("latency", [0.0, 0.03, 0.037, 0.045])
+def test_averaging_is_holding_for_the_irregular_20_hz_commands(tmp_path, latency):
+    p = write_table(tmp_path / "log.csv", irregular_signals(np.random.default_rng(1)))
+    for a, b in zip(ingest(p, latency, "average"), ingest(p, latency, "hold")):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["twin.csv", "twin_bag"])
+def test_the_twin_logs_give_the_same_transitions_averaged_or_held(name):
+    """The committed 20 Hz twin logs (commands stamped 2 ms after their states, command_latency_s
+    0.01): bit for bit the transitions of ``hold``. Averaged over [t_k + 0.01, t_{k+1} + 0.01), each
+    u_k would be 0.84 u_k + 0.16 u_{k+1}; the 20 Hz commands are held instead."""
+    from pipeline.logs.resample import averages
+
+    sig = read_signals(TWIN_LOGS / name, hw().mapping, plausible=hw().plausible, angles=heading_rate())
+    assert not any(averages(sig[n], T, "average") for n in INPUTS)
+    c = hw()
+    run = functools.partial(resample_transitions, sig, STATES, INPUTS, c.period, c.split_gap, c.max_gap, ("theta",),
+                            command_latency=c.latency)
+    for a, b in zip(run(commands="average"), run(commands="hold")):
+        np.testing.assert_array_equal(a, b)
+
+
+def _log_with_100_hz_commands(path: Path) -> tuple[Path, Log]:
+    """simulated_log()'s 20 Hz states; each u_k sent 5 times (u_k + 0.1 (m − 2), m = 0..4) at
+    t_k + 0.002 + m H."""
+    log = simulated_log()
+    t_cmd = (log.t_cmd[:, None] + H * np.arange(5)).ravel()
+    cmds = (log.cmds[:, None, :] + 0.1 * (np.arange(5) - 2)[None, :, None]).reshape(-1, len(INPUTS))
+    sig = log_signals(log)
+    sig.update({n: (t_cmd, cmds[:, i]) for i, n in enumerate(INPUTS)})
+    return write_table(path, sig), log
+
+
+@pytest.mark.parametrize("mode", ["average", "hold"])
+def test_ingest_stage_reports_the_rates_and_the_command_mode(tmp_path, capsys, mode):
+    p, log = _log_with_100_hz_commands(tmp_path / "log.csv")
+    art = run_ingest_stage(p, tmp_path, f"system.logs.commands={mode}")
+    out = capsys.readouterr().out
+    x, u, x_next, segment, _ = ingest(p, commands=mode)
+    np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "u"), u)
+    np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "x"), x)
+    assert art.meta["commands"] == mode
+    assert art.meta["commands_per_interval"] == pytest.approx(5.0)
+    assert art.meta["averaged_inputs"] == (list(INPUTS) if mode == "average" else [])
+    rates = art.meta["rates"]
+    assert set(rates) == set(STATES + INPUTS)
+    assert rates["X"]["samples"] == log.n + 1 and rates["X"]["hz"] == pytest.approx(20.0)
+    assert rates["u_left"]["samples"] == 5 * log.n and rates["u_left"]["hz"] == pytest.approx(100.0)
+    assert "ingest: median sample rates: X 20 Hz (101 samples), " in out
+    assert "u_left 100 Hz (500 samples), u_right 100 Hz (500 samples)" in out
+    summary = {"average": "commands averaged over each 0.05 s interval (median 5.0 commands per interval)",
+               "hold": "commands held (median 5.0 commands per interval)"}[mode]
+    assert f"{DATASET}: {len(x)} transitions of 0.05 s in 1 segment(s) from 1 log(s), {summary} -> " in out
+    assert "warning" not in out
+
+
+def test_the_twin_logs_say_their_commands_are_held(twin_ingested):
+    _, out, _, _ = twin_ingested
+    for art in out.values():
+        assert art.meta["commands"] == "average" and art.meta["averaged_inputs"] == []
+        assert art.meta["commands_per_interval"] == pytest.approx(1.0)
+        assert art.meta["rates"]["u_left"] == {"hz": pytest.approx(20.0), "samples": 1200}
+
+
+@pytest.mark.parametrize(("time_scale", "warned"), [("1.0", True), ("0.001", False)])
+def test_a_log_stamped_in_milliseconds_warns_to_check_the_time_scale(tmp_path, capsys, time_scale, warned):
+    log = simulated_log()
+    p = write_log(tmp_path / "log.csv", Log(log.t_state * 1000, log.states, log.t_cmd * 1000, log.cmds))
+    overrides = (f"system.logs.time_scale={time_scale}",)
+    if warned:  # then the 50 s steps exceed max_gap_s: the error says it too
+        with pytest.raises(LogError, match="check logs.time_scale"):
+            run_ingest_stage(p, tmp_path, *overrides)
+    else:
+        assert run_ingest_stage(p, tmp_path, *overrides).frame.height == log.n
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if "warning" in line]
+    if not warned:
+        assert lines == []
+        return
+    assert len(lines) == len(STATES + INPUTS)  # one per signal
+    assert lines[0] == (f"ingest: warning: {p}: X: the median sample interval is 50 s (0.02 Hz): check "
+                        "logs.time_scale (times x time_scale must be seconds: 0.001 for a log stamped in milliseconds)")
+
+
+@pytest.mark.parametrize(("dt", "warned"), [(2.0, True), (1.0, False), (1e-3, False), (2e-5, False), (5e-6, True)])
+def test_rate_warnings_flag_a_rate_below_1_hz_or_above_100_khz(dt, warned):
+    from pipeline.logs.resample import rate_warnings
+    from pipeline.logs.signals import Signal
+
+    sig = {"a": Signal(t=dt * np.arange(10), values=np.zeros(10)), "b": Signal(t=np.array([0.0]), values=np.zeros(1))}
+    lines = rate_warnings(sig, "log.csv")
+    assert len(lines) == int(warned)
+    if warned:
+        assert lines[0].startswith("log.csv: a: the median sample interval is") and "check logs.time_scale" in lines[0]
+
+
+def test_averaged_commands_give_the_exact_model_of_a_100_hz_log_a_far_lower_error_floor(tmp_path):
+    """The pendulum of conf/system/pendulum.yaml near hanging, driven by a torque changing every
+    H = 0.01 s (U(−0.5, 0.5) N·m), states and commands logged at 100 Hz; at T = 0.05 s the RK4 map
+    of the exact model from (x_k, u_k) against x_{k+1}, RMS per state / std(Δx). Held, u_k is the
+    first of five torques: θ̇ is off by about its whole change (1.4). Averaged, θ̇ is exact to
+    0.005 (the model is affine in u); θ keeps 0.05, the within-interval ∫(T − s) u(s) ds that no
+    constant input reproduces. Measured: 0.055 / 0.0046 against 0.18 / 1.40."""
+    from conftest import pendulum
+
+    model = pendulum()
+    rng = np.random.default_rng(0)
+    torques = rng.uniform(-0.5, 0.5, 500)
+    xs = [np.array([np.pi, 0.0])]
+    for tau in torques:
+        xs.append(model.step_numpy(xs[-1][None], np.array([[tau]]), H, 10)[0])
+    xs = np.array(xs)
+    t = H * np.arange(len(xs))
+    p = write_table(tmp_path / "pendulum.csv", {"theta": (t, xs[:, 0]), "theta_dot": (t, xs[:, 1]),
+                                                 "u": (t[:-1], torques)})
+    names = model.state_names + model.input_names
+    signals = read_signals(p, {n: SignalSource(column=n) for n in names})
+    err = {}
+    for mode in ("average", "hold"):
+        x, u, x_next, segment, t0 = resample_transitions(signals, model.state_names, model.input_names, T, 0.2, 2.0,
+                                                         model.angle_states, commands=mode)
+        assert len(x) == 100 and t0 == 0.0
+        pred = model.step_numpy(x, u, T, 50)
+        err[mode] = np.sqrt(np.mean((pred - x_next) ** 2, axis=0)) / np.std(x_next - x, axis=0)
+    np.testing.assert_array_less(err["average"], [0.1, 0.01])
+    np.testing.assert_array_less([0.1, 1.0], err["hold"])
+    assert err["hold"][1] / err["average"][1] > 100  # θ̇: measured 305
+    assert err["hold"].max() / err["average"].max() > 10  # the worse state: measured 26

@@ -438,7 +438,7 @@ def segway_gp():
     """A GP on 80 analytic transitions of 0.05 s near equilibrium; theta periodic, the rest RBF."""
     from pipeline.gp.fit import fit_gps
     from pipeline.gp.posterior import GPPosterior
-    from stages.common import input_index, output_layout
+    from pipeline.gp.layout import input_index, output_layout
 
     system = segway()
     out_idx, kin = output_layout(system, GP_OUTPUTS)
@@ -540,13 +540,13 @@ def test_nominal_mpc_balances_pybullet_segway():
     """
     from pipeline.closed_loop import run_closed_loop
     from pipeline.plants.pybullet_segway import PyBulletSegway
-    from stages import common
+    from stages import factories
 
     with compose_config(_hold_origin_overrides("mpc.horizon=20")) as cfg:
-        plant = common.make_plant(cfg)
+        plant = factories.make_plant(cfg)
         assert isinstance(plant, PyBulletSegway) and plant.physics_dt == 1e-3
-        controller = common.make_controller(cfg, common.analytic_dynamics(cfg, T))
-        task = common.make_task(cfg)
+        controller = factories.make_controller(cfg, factories.analytic_dynamics(cfg, T))
+        task = factories.make_task(cfg)
         x0 = np.array(cfg.system.closed_loop.x0, dtype=np.float64)
         assert x0[PSI] == pytest.approx(PSI_EQ, abs=1e-12)
         x0[PSI] += 0.05
@@ -563,12 +563,12 @@ def test_nominal_mpc_balances_pybullet_segway():
 
 def _analytic_loop(horizon: int, warm: bool, d_psi: float = 0.01):
     from pipeline.closed_loop import run_closed_loop
-    from stages import common
+    from stages import factories
 
     with compose_config(_hold_origin_overrides(f"mpc.horizon={horizon}", "system.plant=analytic")) as cfg:
-        plant = common.make_plant(cfg)
-        controller = common.make_controller(cfg, common.analytic_dynamics(cfg, T))
-        task = common.make_task(cfg)
+        plant = factories.make_plant(cfg)
+        controller = factories.make_controller(cfg, factories.analytic_dynamics(cfg, T))
+        task = factories.make_task(cfg)
     x0 = equilibrium(psi=d_psi)
     if not warm:
         return run_closed_loop(plant, controller, x0, T, 60, task=task).x_next

@@ -97,8 +97,13 @@ def test_wrap_angle():
 
 
 def test_make_system():
-    assert make_system("pendulum", PARAMS).gravity == 9.81
-    with pytest.raises(ConfigError, match="unknown system model 'cartpole'"):
-        make_system("cartpole", PARAMS)
+    assert make_system("pipeline.systems.pendulum.Pendulum", PARAMS).gravity == 9.81
+    assert make_system("pipeline.systems.pendulum:Pendulum", PARAMS).gravity == 9.81
+    with pytest.raises(ConfigError, match="has no 'Cartpole'"):
+        make_system("pipeline.systems.pendulum.Cartpole", PARAMS)
+    with pytest.raises(ConfigError, match="cannot import module 'nosuch'"):
+        make_system("nosuch.Pendulum", PARAMS)
+    with pytest.raises(ConfigError, match="not an import path"):
+        make_system("pendulum", PARAMS)
     with pytest.raises(ConfigError, match="bad parameters"):
-        make_system("pendulum", {"mass": 1.0, "length": 1.0})
+        make_system("pipeline.systems.pendulum.Pendulum", {"mass": 1.0, "length": 1.0})

@@ -1,7 +1,12 @@
 # Inverted pendulum (shared/reference/pendulum.md): theta = 0 upright, u a torque in N*m.
+defaults:
+  - /mpc@_global_.mpc: pendulum   # the MPC tuning this system uses (mpc=<name> picks another)
+  - _self_
+
 name: pendulum
-model: pendulum
-plant: pybullet        # pybullet | analytic (RK4 at physics_dt)
+model: pipeline.systems.pendulum.Pendulum          # the analytic model, built with params
+plant: pipeline.plants.pybullet_pendulum.PyBulletPendulum   # or: analytic (RK4 of the model at physics_dt)
+report: stages.report_pendulum                      # the paper's Figs. 2-3
 physics_dt: 1.0e-4     # s; every hold period must be a multiple
 params:
   mass: 0.25
@@ -40,5 +45,5 @@ closed_loop:
   duration_s: 6.0
   target: [0.0, 0.0]
   tolerance: [0.05, 0.2]     # upright: |wrap(theta)| < 0.05 rad, |theta_dot| < 0.2 rad/s, held to the end
-  models: [gp, "true"]
+  models: [gp, affine, "true"]   # affine: least squares on the same points (the baseline the GP must beat)
   true_model_substeps: 5

@@ -58,10 +58,10 @@ def swingup_figure(path: Path, runs: dict[str, dict], dpi: int) -> None:
     """Fig. 3a: θ (wrapped), θ̇ and u over time for each model's closed loop."""
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     for name, run in runs.items():
-        t = run["t"] + run["period"]
-        axes[0].plot(t, wrap_angle(run["x_next"][:, 0]), label=name)
-        axes[1].plot(t, run["x_next"][:, 1], label=name)
-        axes[2].step(run["t"], run["u"][:, 0], where="post", label=name)
+        t = run.t + run.period
+        axes[0].plot(t, wrap_angle(run.x_next[:, 0]), label=name)
+        axes[1].plot(t, run.x_next[:, 1], label=name)
+        axes[2].step(run.t, run.u[:, 0], where="post", label=name)
     axes[0].axhline(0.0, color="k", lw=0.5)
     axes[0].set_ylabel("wrap(θ) [rad]")
     axes[1].set_ylabel("θ̇ [rad/s]")

@@ -18,10 +18,10 @@ def path_figure(path: Path, runs: dict[str, dict], goals: np.ndarray, radius: fl
         ax.annotate(f"goal {k + 1}", (gx, gy), textcoords="offset points", xytext=(6, 6), fontsize=8)
     ax.plot(goals[:, 0], goals[:, 1], "k*", ms=10)
     for name, run in runs.items():
-        x = np.vstack([run["x"][:1], run["x_next"]])
-        label = f"{name}: {run['meta']['goals_reached']}/{len(goals)} goals" + (" (fell)" if run["meta"]["fell"] else "")
+        x = np.vstack([run.x[:1], run.x_next])
+        label = f"{name}: {run.meta['goals_reached']}/{len(goals)} goals" + (" (fell)" if run.meta["fell"] else "")
         ax.plot(x[:, 0], x[:, 1], label=label)
-        if run["meta"]["fell"]:
+        if run.meta["fell"]:
             ax.plot(x[-1, 0], x[-1, 1], "rx", ms=10)
     ax.set(xlabel="X [m]", ylabel="Y [m]", title="Goal reaching in PyBullet", aspect="equal")
     ax.legend(fontsize=8)
@@ -32,7 +32,7 @@ def pitch_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: floa
     """ψ over time for each controller, with the equilibrium pitch."""
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for name, run in runs.items():
-        ax.plot(run["t"] + run["period"], run["x_next"][:, psi_index], label=name)
+        ax.plot(run.t + run.period, run.x_next[:, psi_index], label=name)
     ax.axhline(psi_eq, color="k", lw=0.6, ls="--", label="ψ_eq")
     ax.set(xlabel="t [s]", ylabel="ψ [rad]", title="Body pitch")
     ax.legend(fontsize=8)
@@ -58,18 +58,18 @@ def push_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: float
     """Figs. 6-7: wheel torques T_l, T_r, pitch and one-step error of each controller under pushes."""
     fig, axes = plt.subplots(3, len(runs), figsize=(5.5 * len(runs), 7), sharex=True, squeeze=False)
     for col, (name, run) in enumerate(runs.items()):
-        t = run["t"]
+        t = run.t
         ax = axes[0, col]
-        ax.step(t, torque_constant * run["u"][:, 0], where="post", label="T_l")
-        ax.step(t, torque_constant * run["u"][:, 1], where="post", label="T_r")
-        fell = " (fell)" if run["meta"]["fell"] else ""
-        ax.set(title=f"{name}: {run['meta']['pushes_survived']}/{len(push_times)} pushes survived{fell}",
+        ax.step(t, torque_constant * run.u[:, 0], where="post", label="T_l")
+        ax.step(t, torque_constant * run.u[:, 1], where="post", label="T_r")
+        fell = " (fell)" if run.meta["fell"] else ""
+        ax.set(title=f"{name}: {run.meta['pushes_survived']}/{len(push_times)} pushes survived{fell}",
                ylabel="wheel torque [N·m]")
         ax.legend(fontsize=8)
-        axes[1, col].plot(t + run["period"], run["x_next"][:, psi_index])
+        axes[1, col].plot(t + run.period, run.x_next[:, psi_index])
         axes[1, col].axhline(psi_eq, color="k", lw=0.6, ls="--")
         axes[1, col].set(ylabel="ψ [rad]")
-        axes[2, col].semilogy(t, np.maximum(run["one_step_error"], 1e-12))
+        axes[2, col].semilogy(t, np.maximum(run.one_step_error, 1e-12))
         axes[2, col].set(ylabel="one-step error", xlabel="t [s]")
         for row in axes[:, col]:
             for tp in push_times:

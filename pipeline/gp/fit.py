@@ -1,12 +1,21 @@
 """GPyTorch hyperparameter fit: one exact GP per output, several restarts, best marginal likelihood.
 
-Per output o the model is ỹ_o ~ GP(0, σ² Periodic_P · RBF_R) + N(0, σ_n²) on standardised
+Per output o the model is ỹ_o ~ GP(h̃_o, σ² Periodic_P · RBF_R) + N(0, σ_n²) on standardised
 targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, period fixed; the
 kernel is :class:`pipeline.gp.gpytorch_kernel.PeriodicRBFKernel` (GPyTorch's product of
-kernels, in one module).
-Each restart draws initial lengthscales log-uniformly around the data's spread and runs
-L-BFGS on the negative exact marginal log likelihood (per data point); a restart whose line
-search steps into NaN keeps its best finite iterate.
+kernels, in one module). The prior mean h̃ is zero (``mean="constant"``: the constant μ in raw
+units) or ``mean="affine"``: GPyTorch's ``LinearMean`` h̃(s) = w̃ᵀ s + c̃, started at the least
+squares fit and learnt with the kernel; it is returned in raw units, W = σ w̃, b = μ + σ c̃.
+
+``lengthscale_bounds`` = (lo, hi) confines every lengthscale to [lo, hi] × that input's
+training std (periodic inputs through their equivalent ℓ = p √λ / (2π)), by GPyTorch's
+``Interval`` constraint; None leaves them only positive. Far below the data's spacing or far
+above its extent a lengthscale turns the fit into spikes or into a polynomial with a huge
+outputscale, which is how the few-point fits degenerate.
+
+Each restart draws initial lengthscales log-uniformly around the data's spread (clipped into
+the bounds) and runs L-BFGS on the negative exact marginal log likelihood (per data point); a
+restart whose line search steps into NaN keeps its best finite iterate.
 
 The (output, restart) fits are independent: their initial values are drawn first, in a fixed
 order, and the fits then run in ``workers`` forked processes (one torch thread each), so the
@@ -33,7 +42,9 @@ import torch
 
 from pipeline.errors import PipelineError
 from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
-from pipeline.gp.kernel import KernelHypers
+from pipeline.gp.kernel import KernelHypers, input_spread
+
+MEANS = ("constant", "affine")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
 
 
 @dataclass(frozen=True)
@@ -46,15 +57,99 @@ class FitSettings:
     seed: int
     init_log_range: float = 1.5  # initial lengthscales: spread · exp(U(−r, r))
     workers: int = 1  # processes for the independent (output, restart) fits
+    mean: str = "constant"  # prior mean: "constant" (zero on ỹ) | "affine" (LinearMean)
+    lengthscale_bounds: tuple[float, float] | None = None  # × each input's training std; None: unbounded
+
+    def __post_init__(self):
+        if self.mean not in MEANS:
+            raise ValueError(f"FitSettings.mean: {self.mean!r} is not one of {MEANS}")
+        if self.lengthscale_bounds is not None:
+            lo, hi = self.lengthscale_bounds
+            if not 0 < lo < hi:
+                raise ValueError(f"FitSettings.lengthscale_bounds: need 0 < lo < hi (hi may be inf), got {lo}, {hi}")
+
+
+@dataclass(frozen=True)
+class _Band:
+    """Absolute bounds of one fit: periodic λ (|P|,) and RBF ℓ (|R|,), each (lo, hi); None: positive."""
+
+    periodic: tuple[np.ndarray, np.ndarray] | None
+    rbf: tuple[np.ndarray, np.ndarray] | None
+
+
+def _band(inputs: np.ndarray, periodic_dims, rbf_dims, settings: FitSettings) -> _Band:
+    """[lo, hi] × std_i as λ bounds (from ℓ = p √λ / (2π)) and ℓ bounds; unbounded if unset."""
+    if settings.lengthscale_bounds is None:
+        return _Band(None, None)
+    std = input_spread(inputs).numpy()
+    lo, hi = settings.lengthscale_bounds
+    per = rbf = None
+    if periodic_dims:
+        unit = (2 * math.pi * std[list(periodic_dims)] / settings.period) ** 2  # λ per (ℓ/std)²
+        per = (lo**2 * unit, hi**2 * unit)
+    if rbf_dims:
+        rbf = (lo * std[list(rbf_dims)], hi * std[list(rbf_dims)])
+    return _Band(per, rbf)
+
+
+def _interval(bounds: tuple[np.ndarray, np.ndarray] | None):
+    """GPyTorch's Interval (GreaterThan where hi = inf) on exact float64 bounds (its constructor
+    rounds them to float32)."""
+    if bounds is None:
+        return None
+    lo, hi = (torch.as_tensor(b, dtype=torch.float64) for b in bounds)
+    if torch.isinf(hi).all():
+        constraint = gpytorch.constraints.GreaterThan(lo)
+    else:
+        constraint = gpytorch.constraints.Interval(lo, hi)
+    constraint.lower_bound, constraint.upper_bound = lo, hi
+    return constraint
+
+
+def _inside(value: np.ndarray | None, bounds: tuple[np.ndarray, np.ndarray] | None):
+    """A start clipped into the open band (a start on a bound maps to an infinite raw value)."""
+    if value is None or bounds is None:
+        return value
+    lo, hi = bounds
+    return np.clip(value, lo * (1 + 1e-6), hi * (1 - 1e-6))
+
+
+class AffineMean(gpytorch.means.LinearMean):
+    """GPyTorch's ``LinearMean`` w̃ᵀ s_D + c̃ on the inputs ``dims`` D only."""
+
+    def __init__(self, dims):
+        super().__init__(len(dims))
+        self.dims = list(dims)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        return x[..., self.dims]
+
+    def forward(self, x):
+        return super().forward(self.features(x))
+
+    def full_weights(self, d: int) -> torch.Tensor:
+        """w̃ over all d inputs, zero off D (d,)."""
+        w = torch.zeros(d, dtype=self.weights.dtype)
+        w[self.dims] = self.weights.reshape(-1)
+        return w
+
+
+def mean_dims(periodic_dims, rbf_dims) -> list[int]:
+    """The inputs the affine mean is linear in: the non-periodic ones, so that the mean, like the
+    kernel, is 2π-periodic in the angles (a slope in θ would jump by 2π·w at the wrap)."""
+    return sorted(rbf_dims)
 
 
 class _TrainingGP(gpytorch.models.ExactGP):
-    """Zero mean, the fused product kernel of :mod:`pipeline.gp.gpytorch_kernel`."""
+    """Zero or affine mean, the fused product kernel of :mod:`pipeline.gp.gpytorch_kernel`."""
 
-    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, period: float):
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, period: float, mean: str = "constant",
+                 band: _Band = _Band(None, None)):
         super().__init__(x, y, likelihood)
-        self.mean_module = gpytorch.means.ZeroMean()
-        self.covar_module = PeriodicRBFKernel(periodic_dims, rbf_dims, period)
+        self.mean_module = (AffineMean(mean_dims(periodic_dims, rbf_dims)) if mean == "affine"
+                            else gpytorch.means.ZeroMean())
+        self.covar_module = PeriodicRBFKernel(periodic_dims, rbf_dims, period, _interval(band.periodic),
+                                              _interval(band.rbf))
 
     def forward(self, x):
         return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
@@ -73,21 +168,33 @@ def _initial_lengthscales(spread: np.ndarray, periodic_dims, rbf_dims, settings:
     return starts
 
 
+def _least_squares(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The affine least-squares fit y ≈ x w + c: w (d,), c (); the minimum-norm one if underdetermined."""
+    design = torch.cat([x, torch.ones_like(x[:, :1])], dim=1)
+    coef = torch.linalg.lstsq(design, y[:, None], driver="gelsd").solution[:, 0]
+    return coef[:-1], coef[-1]
+
+
 def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings,
-                 start: tuple[np.ndarray | None, np.ndarray | None]) -> tuple[dict, float] | None:
+                 start: tuple[np.ndarray | None, np.ndarray | None], band: _Band = _Band(None, None)
+                 ) -> tuple[dict, float] | None:
     """One L-BFGS run from ``start``: (hyperparameters, loss) at its best finite iterate, or None."""
     likelihood = gpytorch.likelihoods.GaussianLikelihood(
         noise_constraint=gpytorch.constraints.GreaterThan(
             torch.tensor(settings.noise_floor, dtype=torch.float64)))  # float64: no rounding below
-    model = _TrainingGP(x, y, likelihood, periodic_dims, rbf_dims, settings.period).double()
+    model = _TrainingGP(x, y, likelihood, periodic_dims, rbf_dims, settings.period, settings.mean, band).double()
     kernel = model.covar_module
     with torch.no_grad():
         likelihood.noise = max(settings.noise_init, 2 * settings.noise_floor)
         kernel.outputscale = 1.0
         if periodic_dims:
-            kernel.periodic_lengthscale = start[0]
+            kernel.periodic_lengthscale = _inside(start[0], band.periodic)
         if rbf_dims:
-            kernel.rbf_lengthscale = start[1]
+            kernel.rbf_lengthscale = _inside(start[1], band.rbf)
+        if settings.mean == "affine":
+            w, c = _least_squares(model.mean_module.features(x), y)
+            model.mean_module.weights.copy_(w[:, None])
+            model.mean_module.bias.copy_(c.reshape(1))
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter,
                                   line_search_fn="strong_wolfe", tolerance_grad=1e-9,
@@ -121,10 +228,10 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
 
 def _run_task(task):
     """A worker's job: one restart of one output (torch pinned to one thread, seeded per output)."""
-    output, x, y, periodic_dims, rbf_dims, settings, start = task
+    output, x, y, periodic_dims, rbf_dims, settings, start, band = task
     torch.set_num_threads(1)
     torch.manual_seed(settings.seed * 1000 + output)
-    return _fit_restart(x, y, periodic_dims, rbf_dims, settings, start)
+    return _fit_restart(x, y, periodic_dims, rbf_dims, settings, start, band)
 
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
@@ -170,6 +277,9 @@ def _read_hypers(model: _TrainingGP, likelihood) -> dict:
             out["period"] = [kernel.period] * len(kernel.periodic_dims)
         if kernel.rbf_dims:
             out["rbf_lengthscale"] = kernel.rbf_lengthscale.reshape(-1).tolist()
+        if isinstance(model.mean_module, AffineMean):  # standardised units: w̃, c̃
+            out["mean_weight"] = model.mean_module.full_weights(model.train_inputs[0].shape[-1]).tolist()
+            out["mean_bias"] = float(model.mean_module.bias.reshape(-1)[0])
     return out
 
 
@@ -177,7 +287,8 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
             settings: FitSettings):
     """Fit one GP per column of ``targets`` (M, n_out) on ``inputs`` (M, d).
 
-    Returns (KernelHypers, y_mean (n_out,), y_std (n_out,), per-output negative MLL list).
+    Returns (KernelHypers, y_mean (n_out,), y_std (n_out,), per-output negative MLL list); with
+    ``settings.mean == "affine"`` the hypers carry the fitted mean in raw units.
     """
     x = torch.as_tensor(np.asarray(inputs, dtype=np.float64))
     y_all = np.asarray(targets, dtype=np.float64)
@@ -185,11 +296,12 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
     y_std = y_all.std(0)
     y_std = np.where(y_std > 0, y_std, 1.0)
     spread = (x.max(0).values - x.min(0).values).clamp_min(1e-3).numpy()
+    band = _band(x.numpy(), periodic_dims, rbf_dims, settings)
     tasks = []
     for o in range(y_all.shape[1]):
         y = torch.as_tensor((y_all[:, o] - y_mean[o]) / y_std[o])
         starts = _initial_lengthscales(spread, periodic_dims, rbf_dims, settings, np.random.default_rng([settings.seed, o]))
-        tasks += [(o, x, y, list(periodic_dims), list(rbf_dims), settings, start) for start in starts]
+        tasks += [(o, x, y, list(periodic_dims), list(rbf_dims), settings, start, band) for start in starts]
     results = _map(tasks, settings.workers)
     fitted, losses = [], []
     for o in range(y_all.shape[1]):
@@ -197,6 +309,9 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
         if not runs:
             raise PipelineError(f"GP fit of output {o} failed on every restart (non-finite marginal likelihood)")
         hyp, loss = min(runs, key=lambda r: r[1])  # the first of equal losses, as restarts run in order
+        if "mean_weight" in hyp:  # raw units: h(s) = μ + σ (w̃ᵀ s + c̃) = (σ w̃)ᵀ s + (μ + σ c̃)
+            hyp = {**hyp, "mean_weight": (y_std[o] * np.asarray(hyp["mean_weight"])).tolist(),
+                   "mean_bias": float(y_mean[o] + y_std[o] * hyp["mean_bias"])}
         fitted.append(hyp)
         losses.append(loss)
     hypers = KernelHypers.from_dict({

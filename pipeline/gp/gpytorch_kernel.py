@@ -9,7 +9,8 @@ the same function, with the same positive (softplus) parametrisation, as GPyTorc
 ``ScaleKernel(PeriodicKernel(P) * RBFKernel(R))`` with a fixed period p, but without the three
 kernel modules and the lazy product between them: a marginal-likelihood evaluation of the fit
 costs about 30 % less. (The reference path, :mod:`pipeline.gp.gpytorch_reference`, keeps
-GPyTorch's own kernels; tests check that both give the same matrix.)
+GPyTorch's own kernels; tests check that both give the same matrix.) Either lengthscale may
+carry another constraint (the fit's bounds: a GPyTorch ``Interval``) in place of ``Positive``.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def _positive(raw_name: str, doc: str) -> property:
 class PeriodicRBFKernel(gpytorch.kernels.Kernel):
     """σ² Periodic(periodic_dims; fixed ``period``) × RBF-ARD(rbf_dims), for float64 inputs."""
 
-    def __init__(self, periodic_dims, rbf_dims, period: float):
+    def __init__(self, periodic_dims, rbf_dims, period: float, periodic_lengthscale_constraint=None,
+                 rbf_lengthscale_constraint=None):
         super().__init__()
         self.periodic_dims, self.rbf_dims = list(periodic_dims), list(rbf_dims)
         self.period = float(period)
@@ -47,10 +49,10 @@ class PeriodicRBFKernel(gpytorch.kernels.Kernel):
         if self.periodic_dims:
             self.register_parameter("raw_periodic_lengthscale",
                                     torch.nn.Parameter(torch.zeros(len(self.periodic_dims))))
-            self.register_constraint("raw_periodic_lengthscale", Positive())
+            self.register_constraint("raw_periodic_lengthscale", periodic_lengthscale_constraint or Positive())
         if self.rbf_dims:
             self.register_parameter("raw_rbf_lengthscale", torch.nn.Parameter(torch.zeros(len(self.rbf_dims))))
-            self.register_constraint("raw_rbf_lengthscale", Positive())
+            self.register_constraint("raw_rbf_lengthscale", rbf_lengthscale_constraint or Positive())
 
     outputscale = _positive("raw_outputscale", "σ²")
     periodic_lengthscale = _positive("raw_periodic_lengthscale", "λ (|P|,)")

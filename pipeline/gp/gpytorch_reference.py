@@ -12,11 +12,12 @@ from pipeline.gp.posterior import GPPosterior
 
 
 class StockExactGP(gpytorch.models.ExactGP):
-    """Zero mean, GPyTorch's own ScaleKernel(PeriodicKernel(P) * RBFKernel(R))."""
+    """Zero (or ``affine``: GPyTorch's LinearMean) mean, GPyTorch's own
+    ScaleKernel(PeriodicKernel(P) * RBFKernel(R))."""
 
-    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims):
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, affine: bool = False):
         super().__init__(x, y, likelihood)
-        self.mean_module = gpytorch.means.ZeroMean()
+        self.mean_module = gpytorch.means.LinearMean(x.shape[-1]) if affine else gpytorch.means.ZeroMean()
         parts = []
         if periodic_dims:
             parts.append(gpytorch.kernels.PeriodicKernel(
@@ -38,12 +39,20 @@ def gpytorch_models(posterior: GPPosterior) -> list:
     x = posterior.inputs
     models = []
     for o in range(h.n_out):
-        # Standardised targets: ỹ = (y − μ)/σ, recovered from α = K⁻¹ ỹ.
+        # Standardised targets ỹ = (y − μ)/σ: the residual r = ỹ − h̃(S) from α = K⁻¹ r, plus the
+        # standardised prior mean h̃ = (h − μ)/σ, so h̃(s) = w̃ᵀ s + c̃ with w̃ = w/σ, c̃ = (b − μ)/σ.
         y = (posterior.cholesky[o] @ (posterior.cholesky[o].T @ posterior.alpha[o])).detach()
+        if h.affine_mean:
+            w = h.mean_weight[o] / posterior.y_std[o]
+            c = (h.mean_bias[o] - posterior.y_mean[o]) / posterior.y_std[o]
+            y = y + x @ w + c
         likelihood = gpytorch.likelihoods.GaussianLikelihood(
             noise_constraint=gpytorch.constraints.GreaterThan(torch.tensor(0.0, dtype=torch.float64)))
-        model = StockExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims)).double()
+        model = StockExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims), h.affine_mean).double()
         with torch.no_grad():
+            if h.affine_mean:
+                model.mean_module.weights.copy_(w[:, None])
+                model.mean_module.bias.copy_(c.reshape(1))
             likelihood.noise = h.noise[o]
             model.covar_module.outputscale = h.outputscale[o]
             if model.periodic is not None:

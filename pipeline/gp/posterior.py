@@ -1,14 +1,18 @@
 """Exact GP posterior mean and its Jacobian, rebuilt from training data and hyperparameters.
 
-For output o with standardised targets ỹ_o = (y_o − μ_o)/σ_o:
+For output o with prior mean h_o(s) (the constant μ_o, or the affine w_oᵀ s + b_o of
+:class:`pipeline.gp.kernel.KernelHypers`, raw units) and standardised residuals
+r_o = (y_o − h_o(S))/σ_o:
 
 .. math::
 
-    α_o = (K_o + σ_{n,o}^2 I)^{-1} ỹ_o, \\qquad
-    m_o(s) = μ_o + σ_o \\, k_o(s, S) α_o, \\qquad
-    ∂m_o/∂s = σ_o \\sum_j α_{oj} \\, ∂k_o(s, s_j)/∂s
+    α_o = (K_o + σ_{n,o}^2 I)^{-1} r_o, \\qquad
+    m_o(s) = h_o(s) + σ_o \\, k_o(s, S) α_o, \\qquad
+    ∂m_o/∂s = ∂h_o/∂s + σ_o \\sum_j α_{oj} \\, ∂k_o(s, s_j)/∂s
 
-α comes from a float64 Cholesky factor; no pass through GPyTorch's prediction code.
+with ∂h_o/∂s = 0 or w_o. The fitted mean is a point estimate (GPyTorch's ``LinearMean``), so
+the predictive variance is the kernel's alone. α comes from a float64 Cholesky factor; no pass
+through GPyTorch's prediction code.
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ class GPPosterior:
         self.hypers = hypers
         self.y_mean = torch.as_tensor(np.asarray(y_mean, dtype=np.float64))
         self.y_std = torch.as_tensor(np.asarray(y_std, dtype=np.float64))
-        ystd = (torch.as_tensor(np.array(targets, dtype=np.float64)) - self.y_mean) / self.y_std
+        targets = torch.as_tensor(np.array(targets, dtype=np.float64))
+        ystd = (targets - self.prior_mean(self.inputs)) / self.y_std
         K = kernel_matrix(hypers, self.inputs, self.inputs)
         K = K + hypers.noise[:, None, None] * torch.eye(self.inputs.shape[0], dtype=torch.float64)
         self.cholesky = torch.linalg.cholesky(K)  # (n_out, M, M)
@@ -38,10 +43,15 @@ class GPPosterior:
     def n_out(self) -> int:
         return self.hypers.n_out
 
+    def prior_mean(self, s: torch.Tensor) -> torch.Tensor:
+        """h(s) in raw units: μ (n_out,), broadcasting, or W s + b (Q, n_out)."""
+        h = self.hypers
+        return self.y_mean if not h.affine_mean else s @ h.mean_weight.T + h.mean_bias
+
     def mean_torch(self, s: torch.Tensor) -> torch.Tensor:
         """m(s) for s (Q, d) as a differentiable torch expression: (Q, n_out)."""
         k = kernel_matrix(self.hypers, s, self.inputs)
-        return self.y_mean + self.y_std * torch.einsum("oqm,om->qo", k, self.alpha)
+        return self.prior_mean(s) + self.y_std * torch.einsum("oqm,om->qo", k, self.alpha)
 
     def mean(self, s: np.ndarray) -> np.ndarray:
         """m(s) for s (Q, d): (Q, n_out)."""
@@ -53,8 +63,10 @@ class GPPosterior:
         st = torch.as_tensor(np.asarray(s, dtype=np.float64))
         with torch.no_grad():
             k, grad = kernel_and_grad(self.hypers, st, self.inputs)
-            m = self.y_mean + self.y_std * torch.einsum("oqm,om->qo", k, self.alpha)
+            m = self.prior_mean(st) + self.y_std * torch.einsum("oqm,om->qo", k, self.alpha)
             jac = self.y_std[None, :, None] * torch.einsum("oqmd,om->qod", grad, self.alpha)
+            if self.hypers.affine_mean:
+                jac = jac + self.hypers.mean_weight
         return m.numpy(), jac.numpy()
 
     def variance(self, s: np.ndarray) -> np.ndarray:

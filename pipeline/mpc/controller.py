@@ -8,8 +8,11 @@ At step t with measured state x̂ and the previous optimum (x*_{0:N}, u*_{0:N−
    (centred on ū_k, x̄_k projected onto the bounds, so the box is never empty);
 4. apply u*_0.
 
-Angle coordinates of x̂ are wrapped into [−π, π) and the candidate is shifted by the same
-multiple of 2π, so the reference r is the goal's copy nearest the measured state.
+Angle coordinates of x̂ are wrapped into [−π, π). The previous optimum is moved by the multiple
+of 2π that puts its next node nearest x̂ (a measurement crossing the ±π seam, or a plant that
+reports unwrapped angles, keeps its plan), and the reference r takes the goal's copy nearest the
+plan's last node (a swing through the seam does not flip which upright the plan aims for); at
+the first step, the copy nearest x̂.
 With ``candidate = "rollout"`` the candidate states are the model's rollout of the shifted
 inputs from x̂ (dynamically consistent, as in real-time-iteration SQP); a state trust
 region |x_k − x̄_k| ≤ δ_x keeps the plan where its linearisation holds.
@@ -133,7 +136,22 @@ class LTVMPC:
             return self._rollout(x0, u_bar), u_bar
         return np.vstack([x0, px[2:], px[-1:]]), u_bar
 
-    def _solve_once(self, x0, x_bar, u_bar) -> tuple[QPSolution, float, float]:
+    def _align_plan(self, x0: np.ndarray) -> np.ndarray:
+        """Move the stored plan into x0's 2π branch (its next node nearest x0); the reference's
+        angle copies nearest the plan's last node (nearest x0 without a plan)."""
+        ref = self.x_ref.copy()
+        end = x0 if self._plan is None else None
+        if self._plan is not None:
+            px = self._plan[0].copy()
+            for i in self.angles:
+                px[:, i] += 2 * math.pi * np.round((x0[i] - px[1, i]) / (2 * math.pi))
+            self._plan = (px, self._plan[1])
+            end = px[-1]
+        for i in self.angles:
+            ref[i] += 2 * math.pi * np.round((end[i] - ref[i]) / (2 * math.pi))
+        return ref
+
+    def _solve_once(self, x0, x_bar, u_bar, ref) -> tuple[QPSolution, float, float]:
         t0 = time.perf_counter()
         A, B, C = self.model.affine(x_bar[:-1], u_bar)
         t1 = time.perf_counter()
@@ -151,7 +169,7 @@ class LTVMPC:
             centre = np.clip(u_bar, u_lo, u_hi)
             u_lo = np.maximum(u_lo, centre - self.s.trust_u)
             u_hi = np.minimum(u_hi, centre + self.s.trust_u)
-        sol = self.qp.solve(x0, A, B, C, self.x_ref, x_lo, x_hi, u_lo, u_hi, warm=(x_bar, u_bar))
+        sol = self.qp.solve(x0, A, B, C, ref, x_lo, x_hi, u_lo, u_hi, warm=(x_bar, u_bar))
         return sol, t1 - t0, time.perf_counter() - t1
 
     def step(self, x_measured: np.ndarray) -> StepResult:
@@ -159,13 +177,12 @@ class LTVMPC:
         t_start = time.perf_counter()
         offset = self._branch_offset(x_measured)
         x0 = np.asarray(x_measured, dtype=np.float64) + offset
-        if self._plan is not None:
-            self._plan = (self._plan[0] + offset, self._plan[1])
+        ref = self._align_plan(x0)
         x_bar, u_bar = self._candidate(x0)
         iterations = self.s.first_step_iterations if self._plan is None else 1
         lin_s = solve_s = 0.0
         for _ in range(iterations):
-            sol, lin, slv = self._solve_once(x0, x_bar, u_bar)
+            sol, lin, slv = self._solve_once(x0, x_bar, u_bar, ref)
             lin_s, solve_s = lin_s + lin, solve_s + slv
             if sol.status not in SOLVED:
                 break

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -17,6 +18,30 @@ from torch.func import jacrev, vmap
 def wrap_angle(angle):
     """Wrap radians into [−π, π)."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class Coordinates:
+    """A system's named coordinates: what every stage needs to know of it, model or not.
+
+    ``angle_states`` are the states on which the dynamics are 2π-periodic.
+    """
+
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    angle_states: tuple[str, ...] = ()
+
+    @property
+    def nx(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def nu(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def angle_indices(self) -> list[int]:
+        return [self.state_names.index(name) for name in self.angle_states]
 
 
 class ControlSystem(ABC):
@@ -41,6 +66,10 @@ class ControlSystem(ABC):
     @property
     def angle_indices(self) -> list[int]:
         return [self.state_names.index(name) for name in self.angle_states]
+
+    @property
+    def coordinates(self) -> Coordinates:
+        return Coordinates(tuple(self.state_names), tuple(self.input_names), tuple(self.angle_states))
 
     @abstractmethod
     def f(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,185 @@
+"""Config → objects: the system's coordinates and model, its plant, tasks, models and controllers.
+
+Everything a stage builds from the composed config is built here, once. Paths come from the
+catalog (pipeline/catalog.py); artifacts are read and written as records (pipeline/records.py).
+"""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from pipeline.catalog import Catalog
+from pipeline.closed_loop import Rollout, run_closed_loop
+from pipeline.config import ANALYTIC_PLANT
+from pipeline.dynamics import SystemDynamics
+from pipeline.errors import ConfigError, PipelineError
+from pipeline.mpc.controller import LTVMPC, MPCSettings
+from pipeline.mpc.qp import QPSettings
+from pipeline.plants.analytic import AnalyticPlant
+from pipeline.plants.base import Plant
+from pipeline.plugins import locate
+from pipeline.records import AffineModel, GPModel, Transitions
+from pipeline.systems import ControlSystem, Coordinates, system_coordinates
+from pipeline.tasks import GoalSequence, HoldTask
+
+
+def plain(node) -> object:
+    """A resolved plain-Python copy of a config node (hashable into provenance)."""
+    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+
+
+def catalog(cfg: DictConfig) -> Catalog:
+    return Catalog.of(cfg)
+
+
+def _resolve(cfg: DictConfig) -> tuple[Coordinates, ControlSystem | None]:
+    sc = cfg.system
+    return system_coordinates(sc.model, plain(sc.params), plain(sc.states), plain(sc.inputs), plain(sc.angle_states))
+
+
+def coordinates(cfg: DictConfig) -> Coordinates:
+    """The system's state, input and angle names (the model's, or ``system.states`` / ``inputs``)."""
+    return _resolve(cfg)[0]
+
+
+def system_model(cfg: DictConfig, needed_by: str = "this stage") -> ControlSystem:
+    """The analytic model ``system.model``; an error when the system has none."""
+    model = _resolve(cfg)[1]
+    if model is None:
+        raise ConfigError(f"system '{cfg.system.name}' has no analytic model (system.model is null): "
+                          f"{needed_by} needs one")
+    return model
+
+
+def make_plant(cfg: DictConfig, plant_args: dict | None = None) -> Plant:
+    """The simulator ``system.plant`` built with physics_dt, params and ``system.plant_args``
+    (``plant_args`` replaces some of those), read through ``system.sensor_noise_std`` if set."""
+    sc = cfg.system
+    if sc.plant is None:
+        raise ConfigError(f"system '{sc.name}' has no plant (system.plant is null): this stage simulates; "
+                          "a robot known from its logs alone can be fitted and evaluated offline")
+    if sc.plant == ANALYTIC_PLANT:
+        plant = AnalyticPlant(system_model(cfg, "plant: analytic"), sc.physics_dt)
+    else:
+        cls = locate(sc.plant, "system.plant", Plant)
+        args = {**plain(sc.params), **plain(sc.plant_args), **(plant_args or {})}
+        key = "system.robustness.plant_args" if plant_args else "system.plant_args"
+        try:
+            inspect.signature(cls).bind(physics_dt=sc.physics_dt, **args)
+        except TypeError as exc:
+            raise ConfigError(f"{key}: {sc.plant} does not take physics_dt and {sorted(args)} as keywords "
+                              f"(system.params and plant_args): {exc}") from None
+        try:
+            plant = cls(physics_dt=sc.physics_dt, **args)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {sc.plant} rejected its arguments: {exc}") from None
+    if sc.sensor_noise_std:
+        from pipeline.plants.twin import NoisySensor
+        from pipeline.sampling import dataset_rng
+
+        return NoisySensor(plant, np.asarray(sc.sensor_noise_std, dtype=np.float64),
+                           dataset_rng(cfg.seed, "sensor_noise"))
+    return plant
+
+
+def dataset_config(cfg: DictConfig, name: str) -> DictConfig:
+    if name not in cfg.system.datasets:
+        raise ConfigError(f"system '{cfg.system.name}' has no dataset '{name}' "
+                          f"(has: {', '.join(cfg.system.datasets)})")
+    return cfg.system.datasets[name]
+
+
+def read_transitions(cfg: DictConfig, path: Path) -> Transitions:
+    """A Transitions record of this system's layout (names and widths checked)."""
+    return Transitions.read(path, coordinates(cfg), f"system '{cfg.system.name}'")
+
+
+def read_gp_model(cfg: DictConfig, path: Path) -> GPModel:
+    """A GPModel record fitted for this system (names checked)."""
+    return GPModel.read(path, coordinates(cfg), f"system '{cfg.system.name}'")
+
+
+def analytic_dynamics(cfg: DictConfig, period: float) -> SystemDynamics:
+    """The analytic ("true" / "nominal") model's RK4 map over one hold period."""
+    substeps = cfg.system.closed_loop.true_model_substeps if cfg.system.closed_loop is not None else 5
+    return SystemDynamics(system_model(cfg, "the true / nominal model"), period, substeps)
+
+
+ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each paper figure uses
+
+
+def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str):
+    """The MPC model called ``name``: the GP or the affine least-squares model fitted on
+    ``dataset``, or the analytic model. ``key`` names the config list the name came from."""
+    if name == "gp":
+        return read_gp_model(cfg, catalog(cfg).gp_model(dataset)).dynamics()
+    if name == "affine":
+        return AffineModel.read(catalog(cfg).affine_model(dataset), coordinates(cfg),
+                                f"system '{cfg.system.name}'").dynamics()
+    if name in ANALYTIC_NAMES:
+        return analytic_dynamics(cfg, period)
+    raise ConfigError(f"{key}: unknown model '{name}' (gp | affine | {' | '.join(ANALYTIC_NAMES)})")
+
+
+def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
+    """The artifacts model ``name`` is read from (provenance of a closed loop)."""
+    fitted = {"gp": catalog(cfg).gp_model, "affine": catalog(cfg).affine_model}
+    return [fitted[name](dataset)] if name in fitted else []
+
+
+def state_index(cfg: DictConfig, name: str, key: str) -> int:
+    names = list(coordinates(cfg).state_names)
+    if name not in names:
+        raise ConfigError(f"{key}: '{name}' is not a state of system '{cfg.system.name}' ({', '.join(names)})")
+    return names.index(name)
+
+
+def make_task(cfg: DictConfig, cycle: bool = False, goals=None):
+    """The closed-loop task of ``system.closed_loop`` (``cycle`` restarts a goal sequence;
+    ``goals`` replaces its goals)."""
+    task = cfg.system.closed_loop
+    if task.kind == "hold":
+        return HoldTask(task.target)
+    if task.kind == "goals":
+        goals = task.goals if goals is None else goals
+        if not goals:
+            raise ConfigError("closed_loop.kind=goals needs closed_loop.goals")
+        position = tuple(state_index(cfg, n, "system.closed_loop.position") for n in task.position)
+        pitch = state_index(cfg, task.pitch, "system.closed_loop.pitch") if task.pitch is not None else None
+        return GoalSequence(plain(goals), task.goal_radius, task.target, position_index=position, pitch_index=pitch,
+                            pitch_limit=task.fall_pitch_limit, cycle=cycle, lookahead=task.goal_lookahead)
+    raise ConfigError(f"closed_loop.kind: unknown task '{task.kind}' (hold | goals)")
+
+
+def mpc_settings(cfg: DictConfig) -> MPCSettings:
+    m = plain(cfg.mpc)
+    qp = QPSettings(**m.pop("qp"))
+    return MPCSettings(x_ref=list(cfg.system.closed_loop.target), qp=qp, **m)
+
+
+def make_controller(cfg: DictConfig, dynamics) -> LTVMPC:
+    return LTVMPC(dynamics, mpc_settings(cfg), coordinates(cfg).angle_indices)
+
+
+def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,
+                       rng: np.random.Generator, stage: str, hint: str) -> Rollout:
+    """``steps`` of the nominal-model MPC on ``plant`` from ``closed_loop.x0``, doing ``task``, with
+    N(0, diag(exploration_std²)) added to every applied input; a fall, or a short run, is an error."""
+    controller = make_controller(cfg, analytic_dynamics(cfg, period))
+    std = np.asarray(exploration_std or [0.0] * controller.nu, dtype=np.float64)
+    noise = (lambda: rng.normal(0.0, std)) if np.any(std > 0) else None
+    roll = run_closed_loop(plant, controller, np.asarray(cfg.system.closed_loop.x0, dtype=np.float64), period,
+                           steps, task=task, input_noise=noise)
+    if roll.fell or len(roll.t) < steps:
+        raise PipelineError(f"{stage}: the nominal MPC fell after {len(roll.t)} of {steps} steps; {hint}")
+    return roll
+
+
+def pin_threads(n: int) -> None:
+    """Fix torch's thread count: results then repeat bit for bit on one machine."""
+    torch.set_num_threads(int(n))

@@ -1,0 +1,312 @@
+"""The affine prior mean and the lengthscale bounds of the GP fit.
+
+The posterior and its Jacobian against GPyTorch's own ``LinearMean`` model with autograd; the fit
+against the affine least-squares fit far from a few points and against the constant mean on many;
+the bounds; old artifacts (no mean keys) read back as the constant mean; the config keys.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gpytorch
+import numpy as np
+import pytest
+import torch
+
+from conftest import central_jacobian, compose_config, fit_settings, gpytorch_kernel, random_hypers
+
+from pipeline import config as schema
+from pipeline.errors import ConfigError
+from pipeline.gp.fast import FastMeanJacobian
+from pipeline.gp.fit import MEANS, FitSettings, fit_gps
+from pipeline.gp.gpytorch_reference import GPyTorchEvaluator
+from pipeline.gp.kernel import KernelHypers, lengthscales_in_spread
+from pipeline.gp.posterior import GPPosterior
+
+PERIODIC, RBF = [0], [1, 2]
+
+
+def _data(n: int, seed: int):
+    """s = [θ, v, w]: targets 2π-periodic in θ, with a slope and curvature in v, w (two outputs)."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform([-np.pi, -2.0, -1.0], [np.pi, 2.0, 1.0], (n, 3))
+    y = np.column_stack([np.sin(s[:, 0]) + 0.8 * s[:, 1] + 0.3 * s[:, 1] * np.cos(2 * s[:, 0]),
+                         3.0 + np.cos(s[:, 0]) * s[:, 2] - 0.2 * s[:, 1] ** 2 - 1.5 * s[:, 2]])
+    return s, y
+
+
+def _with_affine_mean(h: KernelHypers, rng, d: int) -> KernelHypers:
+    """``h`` with a random affine mean (weights on every input, periodic ones too: the posterior
+    algebra must not rely on the fit's zero columns)."""
+    return KernelHypers.from_dict({**h.to_dict(), "mean_weight": rng.uniform(-2, 2, (h.n_out, d)).tolist(),
+                                   "mean_bias": rng.uniform(-1, 1, h.n_out).tolist()})
+
+
+class _LinearMeanGP(gpytorch.models.ExactGP):
+    def __init__(self, x, y, likelihood, kernel):
+        super().__init__(x, y, likelihood)
+        self.mean_module = gpytorch.means.LinearMean(x.shape[-1])
+        self.covar_module = kernel
+
+    def forward(self, x):
+        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
+
+
+def _gpytorch_linear_mean(s, y, post: GPPosterior, query):
+    """m, ∂m/∂s (autograd) and the latent variance from GPyTorch's ExactGP with LinearMean, built
+    from the data: ỹ = (y − μ)/σ, h̃(s) = (W/σ) s + (b − μ)/σ, the posterior's kernel hypers."""
+    h = post.hypers
+    mu, sd = post.y_mean.numpy(), post.y_std.numpy()
+    x, q = torch.as_tensor(s), torch.as_tensor(query).clone().requires_grad_(True)
+    means, jacs, variances = [], [], []
+    for o in range(h.n_out):
+        likelihood = gpytorch.likelihoods.GaussianLikelihood(
+            noise_constraint=gpytorch.constraints.GreaterThan(1e-12)).double()
+        likelihood.noise = h.noise[o]
+        model = _LinearMeanGP(x, torch.as_tensor((y[:, o] - mu[o]) / sd[o]), likelihood, gpytorch_kernel(h, o)).double()
+        with torch.no_grad():
+            model.mean_module.weights.copy_(h.mean_weight[o, :, None] / sd[o])
+            model.mean_module.bias.copy_(((h.mean_bias[o] - mu[o]) / sd[o]).reshape(1))
+        model.eval(); likelihood.eval()
+        with gpytorch.settings.fast_pred_var(False), gpytorch.settings.max_cholesky_size(10_000):
+            pred = model(q)
+            m = mu[o] + sd[o] * pred.mean
+            (grad,) = torch.autograd.grad(m.sum(), q)
+        means.append(m.detach().numpy())
+        jacs.append(grad.numpy())
+        variances.append(sd[o] ** 2 * pred.variance.detach().numpy())
+    return np.column_stack(means), np.stack(jacs, 1), np.column_stack(variances)
+
+
+@pytest.fixture(scope="module")
+def moderate_affine():
+    """The data under fixed, well-scaled hypers and a random affine mean."""
+    s, y = _data(40, 0)
+    rng = np.random.default_rng(30)
+    h = _with_affine_mean(random_hypers(rng, 2, PERIODIC, RBF), rng, 3)
+    return s, y, GPPosterior(s, y, h, y.mean(0), y.std(0))
+
+
+@pytest.fixture(scope="module")
+def fitted_affine():
+    s, y = _data(40, 0)
+    # noise floor 1e-4 (standardised): K well conditioned, so GPyTorch and the closed form agree tightly
+    hypers, y_mean, y_std, losses = fit_gps(s, y, PERIODIC, RBF, fit_settings(
+        restarts=2, max_iter=100, noise_floor=1e-4, noise_init=1e-3, mean="affine", lengthscale_bounds=(0.1, math.inf)))
+    return s, y, GPPosterior(s, y, hypers, y_mean, y_std), losses
+
+
+# --- the posterior with an affine mean: closed form and fast path against GPyTorch ---------------
+# Measured max |ours − GPyTorch| / max|·|: moderate 2e-15 (mean), 4e-15 (Jacobian), 1e-15
+# (variance / max var); fitted (outputscale ~1e2..1e3) 5e-13, 2e-12, 3e-13. Tolerance 1e-9.
+@pytest.mark.parametrize("which", ["moderate_affine", "fitted_affine"])
+def test_affine_posterior_and_jacobian_equal_gpytorch_linear_mean(which, request):
+    s, y, post, *_ = request.getfixturevalue(which)
+    assert post.hypers.affine_mean
+    query = np.vstack([_data(25, 1)[0], s[:5]])
+    ref_m, ref_j, ref_v = _gpytorch_linear_mean(s, y, post, query)
+    m, j = post.mean_and_jacobian(query)
+    m_fast, j_fast = FastMeanJacobian(post)(query)
+    assert np.abs(j).max() > 0.1 and np.abs(m - y.mean(0)).max() > 0.1  # not trivial
+    for ours_m, ours_j in ((m, j), (post.mean(query), j), (m_fast, j_fast), (FastMeanJacobian(post).mean(query), j_fast)):
+        np.testing.assert_allclose(ours_m, ref_m, rtol=0, atol=1e-9 * np.abs(ref_m).max())
+        np.testing.assert_allclose(ours_j, ref_j, rtol=0, atol=1e-9 * np.abs(ref_j).max())
+    np.testing.assert_allclose(post.variance(query), ref_v, rtol=0, atol=1e-9 * ref_v.max())
+    # the reference evaluator (targets recovered from α) agrees too
+    m_ref2, j_ref2 = GPyTorchEvaluator(post)(query)
+    np.testing.assert_allclose(m_ref2, ref_m, rtol=0, atol=1e-9 * np.abs(ref_m).max())
+    np.testing.assert_allclose(j_ref2, ref_j, rtol=0, atol=1e-9 * np.abs(ref_j).max())
+
+
+def test_affine_jacobian_against_finite_differences(moderate_affine):
+    _, _, post = moderate_affine
+    query = _data(15, 3)[0]
+    _, jac = post.mean_and_jacobian(query)
+    np.testing.assert_allclose(jac, central_jacobian(post.mean, query, 1e-5), rtol=1e-5, atol=1e-7 * np.abs(jac).max())
+    # the mean's slope is in the Jacobian: without it the kernel part alone differs by W
+    const = GPPosterior(*moderate_affine[:2], KernelHypers.from_dict(
+        {k: v for k, v in post.hypers.to_dict().items() if not k.startswith("mean_")}), post.y_mean, post.y_std)
+    assert np.abs(jac - const.mean_and_jacobian(query)[1]).max() > 0.1
+
+
+def test_fit_stores_the_mean_in_raw_units(fitted_affine):
+    """The stored hypers reproduce the fit's own optimum: GPyTorch's marginal likelihood with a
+    LinearMean of weights W/σ, bias (b − μ)/σ on ỹ = (y − μ)/σ equals the loss the fit reports,
+    and the mean is periodic in the angle (zero weight on θ)."""
+    s, y, post, losses = fitted_affine
+    h = post.hypers
+    np.testing.assert_array_equal(h.mean_weight[:, PERIODIC].numpy(), 0.0)
+    # the targets' slopes: 0.8 in v (output 0), −1.5 in w (output 1)
+    assert h.mean_weight[0, 1] == pytest.approx(0.8, abs=0.2) and h.mean_weight[1, 2] == pytest.approx(-1.5, abs=0.2)
+    mu, sd = post.y_mean.numpy(), post.y_std.numpy()
+    for o in range(2):
+        likelihood = gpytorch.likelihoods.GaussianLikelihood(
+            noise_constraint=gpytorch.constraints.GreaterThan(1e-12)).double()
+        likelihood.noise = h.noise[o]
+        x, yo = torch.as_tensor(s), torch.as_tensor((y[:, o] - mu[o]) / sd[o])
+        model = _LinearMeanGP(x, yo, likelihood, gpytorch_kernel(h, o)).double()
+        with torch.no_grad():
+            model.mean_module.weights.copy_(h.mean_weight[o, :, None] / sd[o])
+            model.mean_module.bias.copy_(((h.mean_bias[o] - mu[o]) / sd[o]).reshape(1))
+        model.train(); likelihood.train()
+        with torch.no_grad():
+            loss = -gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)(model(x), yo)
+        # measured relative difference 1.4e-9: the fit's fused kernel against GPyTorch's stock one on
+        # this fitted, less well-conditioned K (tests/test_gp.py: 1e-12 on moderate hypers)
+        assert float(loss) == pytest.approx(losses[o], rel=1e-7)
+    theta = s[:6].copy()
+    shifted = theta + np.array([2 * np.pi, 0.0, 0.0])
+    np.testing.assert_allclose(post.mean(shifted), post.mean(theta), rtol=0, atol=1e-9)
+
+
+# --- behaviour of the fit ------------------------------------------------------------------------
+def _line(s, y):
+    coef = np.linalg.lstsq(np.column_stack([s, np.ones(len(s))]), y, rcond=None)[0]
+    return lambda q: np.column_stack([q, np.ones(len(q))]) @ coef
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_few_points_revert_to_the_affine_fit_far_from_the_data(seed):
+    """5 points of an affine map with a little curvature in [−1, 1]²: 5 to 10 units away the
+    affine-mean GP predicts what the least-squares line does, the constant-mean GP does not.
+
+    Measured (seeds 0-2): max |GP − line| / max |line − ȳ| at most 0.023 (affine), at least 0.38
+    (constant).
+    """
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(-1, 1, (5, 2))
+    y = (2.0 + 1.5 * s[:, 0] - 0.7 * s[:, 1] + 0.1 * s[:, 0] ** 2)[:, None]
+    far = np.array([[8.0, -6.0], [-7.0, 9.0], [10.0, 10.0], [-5.0, -9.0]])
+    line = _line(s, y)(far)
+    scale = np.abs(line - y.mean()).max()  # how far the line has moved from the data's mean
+    off = {}
+    for mean in MEANS:
+        hypers, y_mean, y_std, _ = fit_gps(s, y, [], [0, 1], fit_settings(
+            restarts=5, max_iter=200, mean=mean, lengthscale_bounds=(0.1, math.inf) if mean == "affine" else None))
+        off[mean] = np.abs(GPPosterior(s, y, hypers, y_mean, y_std).mean(far) - line).max() / scale
+    assert off["affine"] < 0.05, off
+    assert off["constant"] > 0.25, off
+
+
+def _held_out_error(mean, bounds, n, seed):
+    s, y = _data(n, seed)
+    q, truth = _data(400, 100 + seed)
+    hypers, y_mean, y_std, _ = fit_gps(s, y, PERIODIC, RBF, fit_settings(
+        restarts=2, max_iter=150, seed=seed, mean=mean, lengthscale_bounds=bounds))
+    pred = GPPosterior(s, y, hypers, y_mean, y_std).mean(q)
+    return np.sqrt(((pred - truth) ** 2).mean(0)) / truth.std(0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_affine_mean_is_as_accurate_as_the_constant_on_many_points(seed):
+    """60 points of the nonlinear targets: held-out RMSE / std no worse than the constant mean's.
+
+    Measured (see the report table in the fit's docstring): both < 1e-2 per output.
+    """
+    constant = _held_out_error("constant", None, 60, seed)
+    affine = _held_out_error("affine", (0.1, math.inf), 60, seed)
+    assert np.all(affine < 1e-2), affine
+    assert np.all(affine <= 1.5 * constant + 2e-3), (affine, constant)
+
+
+@pytest.mark.parametrize("mean", MEANS)
+def test_fitted_lengthscales_stay_in_the_band(mean):
+    """Pendulum-like targets drive lengthscales to 20-1000 × the input std unbounded; with the
+    band [0.5, 2] every (equivalent) lengthscale ends inside it."""
+    rng = np.random.default_rng(5)
+    s = rng.uniform([-np.pi, -5.0, -0.6], [np.pi, 5.0, 0.6], (20, 3))
+    y = np.column_stack([0.05 * s[:, 1] + 0.02 * np.sin(s[:, 0]), 0.98 * np.sin(s[:, 0]) + 0.8 * s[:, 2]])
+    band = (0.5, 2.0)
+    free, *_ = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=100, mean=mean))
+    bounded, *_ = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=100, mean=mean, lengthscale_bounds=band))
+    free_ls, bounded_ls = np.array(lengthscales_in_spread(free, s)), np.array(lengthscales_in_spread(bounded, s))
+    assert free_ls.shape == bounded_ls.shape == (2, 3)
+    assert np.any((free_ls < band[0]) | (free_ls > band[1])), free_ls  # the band binds
+    assert np.all(bounded_ls >= band[0] * (1 - 1e-9)) and np.all(bounded_ls <= band[1] * (1 + 1e-9)), bounded_ls
+    # in spread units: ℓ_j / std_j on RBF inputs, p √λ / (2π) / std on the periodic one
+    std = s.std(0)
+    np.testing.assert_allclose(bounded_ls[:, 1:], bounded.rbf_lengthscale.numpy() / std[1:], rtol=1e-12)
+    np.testing.assert_allclose(bounded_ls[:, 0], np.sqrt(bounded.periodic_lengthscale.numpy()[:, 0]) / std[0], rtol=1e-12)
+
+
+def test_affine_fit_is_the_same_for_any_worker_count():
+    s, y = _data(25, 4)
+    one = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=30, seed=3, workers=1, mean="affine",
+                                                      lengthscale_bounds=(0.1, math.inf)))
+    two = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=30, seed=3, workers=2, mean="affine",
+                                                      lengthscale_bounds=(0.1, math.inf)))
+    assert one[0].to_dict() == two[0].to_dict() and one[3] == two[3]
+
+
+# --- stored hypers: old artifacts, round trips -----------------------------------------------------
+def test_old_meta_without_mean_keys_loads_as_the_constant_mean(moderate_affine):
+    s, y, affine = moderate_affine
+    old = {k: v for k, v in affine.hypers.to_dict().items() if k not in ("mean_weight", "mean_bias")}
+    h = KernelHypers.from_dict(old)
+    assert not h.affine_mean and h.mean_weight is None and h.mean_bias is None
+    assert h.to_dict() == old  # a constant-mean dict gains no keys (artifacts stay byte-identical)
+    post = GPPosterior(s, y, h, y.mean(0), y.std(0))
+    q = _data(10, 7)[0]
+    # the constant mean: μ + σ K α with α = K⁻¹ (y − μ)/σ
+    np.testing.assert_array_equal(post.prior_mean(torch.as_tensor(q)).numpy(), y.mean(0))
+    far = np.array([[0.0, 1e3, -1e3]])  # k → 0 in the RBF inputs: the mean reverts to μ
+    np.testing.assert_allclose(post.mean(far), y.mean(0)[None], rtol=1e-12)
+    np.testing.assert_allclose(FastMeanJacobian(post)(q)[0], post.mean(q), rtol=1e-10, atol=1e-12)
+
+
+def test_affine_hypers_round_trip_and_must_come_in_pairs(moderate_affine):
+    h = moderate_affine[2].hypers
+    back = KernelHypers.from_dict(h.to_dict())
+    assert back.affine_mean
+    torch.testing.assert_close(back.mean_weight, h.mean_weight, rtol=0, atol=0)
+    torch.testing.assert_close(back.mean_bias, h.mean_bias, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="mean_weight and mean_bias"):
+        KernelHypers.from_dict({k: v for k, v in h.to_dict().items() if k != "mean_bias"})
+
+
+def test_fit_settings_refuse_unknown_means_and_empty_bands():
+    with pytest.raises(ValueError, match="mean"):
+        fit_settings(mean="linear")
+    for band in ((0.0, 1.0), (2.0, 1.0), (1.0, 1.0)):
+        with pytest.raises(ValueError, match="lengthscale_bounds"):
+            fit_settings(lengthscale_bounds=band)
+    assert FitSettings(restarts=1, max_iter=1, noise_floor=1e-8, noise_init=1e-4, period=1.0, seed=0).mean == "constant"
+
+
+# --- config ---------------------------------------------------------------------------------------
+def test_mean_choices_are_the_fits():
+    assert set(schema.GPMean) == set(MEANS)
+
+
+def test_bounds_default_off_for_the_constant_mean_and_on_for_the_affine():
+    with compose_config(["stage=fit"]) as cfg:
+        schema.check(cfg)
+        assert cfg.model.mean == "constant" and schema.lengthscale_bounds(cfg.model) is None
+    with compose_config(["stage=fit", "model.mean=affine"]) as cfg:
+        schema.check(cfg)
+        assert schema.lengthscale_bounds(cfg.model) == (0.1, math.inf)
+    with compose_config(["stage=fit", "model.mean=affine", "model.lengthscale_bounds.affine=null"]) as cfg:
+        assert schema.lengthscale_bounds(cfg.model) is None
+    with compose_config(["stage=fit", "model.lengthscale_bounds.constant=[0.2,50.0]"]) as cfg:
+        assert schema.lengthscale_bounds(cfg.model) == (0.2, 50.0)
+
+
+@pytest.mark.parametrize(("override", "key"), [("model.lengthscale_bounds.affine=[2.0,1.0]", "model.lengthscale_bounds.affine[1]"),
+                                                ("model.lengthscale_bounds.affine=[0.0,1.0]", "model.lengthscale_bounds.affine[0]"),
+                                                ("model.lengthscale_bounds.constant=[1.0]", "model.lengthscale_bounds.constant")])
+def test_a_bad_band_is_one_config_error_naming_its_key(override, key):
+    with compose_config(["stage=fit", override]) as cfg:
+        with pytest.raises(ConfigError) as err:
+            schema.check(cfg)
+    assert str(err.value).startswith(f"{key}: "), str(err.value)
+
+
+@pytest.mark.parametrize("override", ["model.mean=linear", "model.lengthscale_bounds.afine=[0.1,10.0]"])
+def test_a_misspelled_mean_fails_composition(override):
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    with pytest.raises((HydraException, OmegaConfBaseException)):
+        with compose_config(["stage=fit", override]) as cfg:
+            schema.check(cfg)
