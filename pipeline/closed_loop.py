@@ -55,7 +55,8 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
         if input_noise is not None:
             u = controller.clip_input(u + input_noise())
         x_next = plant.step(u, period)
-        for key, value in zip(keys, (x, u, x_next, result.x_pred_next, ref, task.goals_reached, result.plan_x,
+        x_pred = _same_branch(result.x_pred_next, x_next, controller.angles)
+        for key, value in zip(keys, (x, u, x_next, x_pred, ref, task.goals_reached, result.plan_x,
                                      result.plan_u, result.status, result.linearize_s, result.solve_s,
                                      result.step_s)):
             rec[key].append(value)
@@ -74,3 +75,13 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
                    plan_x=np.array(rec["plan_x"]), plan_u=np.array(rec["plan_u"]), status=rec["status"],
                    linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]),
                    fell=fell, goals_total_reached=task.goals_reached, stop_reason=stop, period=period)
+
+
+def _same_branch(x_pred: np.ndarray, x_next: np.ndarray, angles) -> np.ndarray:
+    """The prediction with each angle moved by whole turns next to the plant's report of it
+    (a plant may report an angle wrapped, or not: the one-step error is the physical one)."""
+    x_pred = np.array(x_pred, dtype=np.float64)
+    for i in angles:
+        if np.isfinite(x_pred[i]) and np.isfinite(x_next[i]):
+            x_pred[i] += 2 * np.pi * np.round((x_next[i] - x_pred[i]) / (2 * np.pi))
+    return x_pred

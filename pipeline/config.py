@@ -68,7 +68,7 @@ class QPForm(StrEnum):  # pipeline.mpc.controller.QP_FORMS (tests/test_config.py
 
 class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them)
     constant = "constant"  # the targets' mean: the fit before the affine mean, bit for bit
-    affine = "affine"  # wᵀ s + c per output, learnt with the kernel by the marginal likelihood
+    affine = "affine"  # affine in the non-angle inputs, first harmonic in the angles; weights integrated out
 
 
 class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES

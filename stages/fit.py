@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.config import lengthscale_bounds
 from pipeline.gp.fit import FitSettings, fit_gps
+from pipeline.gp.kernel import lengthscales_in_spread
 from pipeline.gp.layout import input_index, output_layout
 from pipeline.linear_model import fit_affine
 from pipeline.records import AffineModel, GPModel
@@ -32,13 +34,15 @@ def run(cfg) -> None:
         settings = FitSettings(restarts=cfg.model.restarts, max_iter=cfg.model.max_iter,
                                noise_floor=cfg.model.noise_floor, noise_init=cfg.model.noise_init,
                                period=cfg.model.periodic_period, seed=cfg.seed,
-                               workers=cfg.model.workers)
+                               workers=cfg.model.workers, mean=str(cfg.model.mean),
+                               lengthscale_bounds=lengthscale_bounds(cfg.model))
         hypers, y_mean, y_std, losses = fit_gps(s, y, periodic, rbf, settings)
         meta = {"hypers": hypers.to_dict(), "y_mean": y_mean.tolist(), "y_std": y_std.tolist(),
                 "neg_mll_per_point": losses, "gp_inputs": list(ds.gp_inputs), "input_index": index,
                 "output_index": outputs, "kinematics": kinematics,
                 "state_names": list(system.state_names), "input_names": list(system.input_names),
-                "period": ds.period, "dataset": name}
+                "period": ds.period, "dataset": name, "mean": str(cfg.model.mean),
+                "lengthscales_in_spread": lengthscales_in_spread(hypers, s)}
         out = catalog.gp_model(name)
         GPModel(s, y, meta).write(out, config={"model": factories.plain(cfg.model), "seed": cfg.seed,
                                                "gp_inputs": list(ds.gp_inputs),

@@ -154,7 +154,9 @@ def test_misspelled_key_in_group_file_fails(tmp_path, file, good, bad):
 # Allow-list, and why:
 #   stage.description  documentation: shown by `--cfg job` for humans, read by no code.
 # `hydra.*` is not in the composed job config at all (compose without return_hydra_config).
-ALLOW = {"stage.description"}
+ALLOW = {"stage.description",
+         # read as model.lengthscale_bounds[model.mean] (pipeline.config.lengthscale_bounds), by the mean's name
+         "model.lengthscale_bounds.constant", "model.lengthscale_bounds.affine"}
 
 # The code that may read a key: everything under pipeline/ and stages/ except the schema
 # (pipeline/config.py declares every key, so it would match all of them).

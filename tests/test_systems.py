@@ -99,8 +99,8 @@ def test_wrap_angle():
 def test_make_system():
     assert make_system("pipeline.systems.pendulum.Pendulum", PARAMS).gravity == 9.81
     assert make_system("pipeline.systems.pendulum:Pendulum", PARAMS).gravity == 9.81
-    with pytest.raises(ConfigError, match="has no 'Cartpole'"):
-        make_system("pipeline.systems.pendulum.Cartpole", PARAMS)
+    with pytest.raises(ConfigError, match="has no 'Nosuch'"):
+        make_system("pipeline.systems.pendulum.Nosuch", PARAMS)
     with pytest.raises(ConfigError, match="cannot import module 'nosuch'"):
         make_system("nosuch.Pendulum", PARAMS)
     with pytest.raises(ConfigError, match="not an import path"):

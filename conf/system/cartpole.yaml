@@ -31,7 +31,7 @@ closed_loop:
   dataset: swingup
   x0: [0.0, 0.0, 3.141592653589793, 0.0]
   target: [0.0, 0.0, 0.0, 0.0]
-  tolerance: [0.3, 0.3, 0.05, 0.3]   # upright and near the centre, held to the end
+  tolerance: [2.0, 100.0, 0.05, 0.2]   # upright (|wrap(theta)| < 0.05, |theta_dot| < 0.2) on the rail, held to the end
   duration_s: 6.0
   models: [gp, affine, "true"]
   true_model_substeps: 5

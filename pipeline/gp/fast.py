@@ -18,8 +18,9 @@ the mean and the Jacobian need:
     ∂m/∂s_i = −σ_y \\frac{2π}{p_i λ_i} \\big(\\sin a_i \\, (w · \\cos a'_i) − \\cos a_i \\, (w · \\sin a'_i)\\big),
     \\quad ∂m/∂s_j = −σ_y \\big(z_j (w · 1) − w · z'_j\\big) / ℓ_j
 
-With an affine prior mean h(s) = W s + b (raw units), m gains W s + b in place of μ_y and
-∂m/∂s gains W; with the constant mean it is m = μ_y + σ_y Σ_m w_m.
+With the constant prior mean m = μ_y + σ_y Σ_m w_m; the affine one
+(:class:`pipeline.gp.kernel.AffineMeanHypers`) puts h(s) = W s + A·sin a + B·cos a + b in place
+of μ_y and adds W + ω (A cos a − B sin a) to ∂m/∂s, from the query's cos a and sin a above.
 Everything is cached from a :class:`pipeline.gp.posterior.GPPosterior` once; a call costs
 two batched BLAS products of O(n_out · Q · M · d) and one exponential of n_out · Q · M numbers.
 """
@@ -66,13 +67,17 @@ class FastMeanJacobian:
         # Jacobian factors with σ_y folded in: −σ_y 2π/(p λ) and σ_y/ℓ, (o, 1, |·|).
         self._jac_P = -(self.omega * per_scale * self.y_std[:, None])[:, None, :]
         self._jac_R = (self.inv_ls * self.y_std[:, None])[:, None, :]
-        # affine prior mean, raw units: W (o, d), b (o,); None for the constant μ_y
-        self._W = h.mean_weight.numpy() if h.affine_mean else None
-        self._b = h.mean_bias.numpy() if h.affine_mean else None
+        # affine prior mean, raw units: W (o, d), A, B (o, 1, |P|), b (o,); None: the constant μ_y
+        self._affine = h.mean is not None
+        if self._affine:
+            self._W, self._b = h.mean.weight.numpy(), h.mean.bias.numpy()
+            self._A, self._B = h.mean.sin.numpy()[:, None, :], h.mean.cos.numpy()[:, None, :]
 
-    def _prior(self, s: np.ndarray) -> np.ndarray:
-        """h(s): μ_y (o,), broadcasting, or W s + b (Q, o)."""
-        return self.y_mean if self._W is None else s @ self._W.T + self._b
+    def _prior(self, s: np.ndarray, cos_q: np.ndarray, sin_q: np.ndarray) -> np.ndarray:
+        """h(s): μ_y (o,), broadcasting, or W s + A·sin a + B·cos a + b (Q, o)."""
+        if not self._affine:
+            return self.y_mean
+        return s @ self._W.T + self._b + (self._A * sin_q + self._B * cos_q).sum(-1).T
 
     def _sums(self, s: np.ndarray):
         """K α-weighted sums (o, Q, 2|P| + |R| + 1) and the query's cos a, sin a, z (views of Φ)."""
@@ -91,23 +96,26 @@ class FastMeanJacobian:
         return np.matmul(k, self._alpha_feats), phi[..., sc], phi[..., ss], z_q
 
     def mean(self, s: np.ndarray) -> np.ndarray:
-        sums, *_ = self._sums(np.atleast_2d(np.asarray(s, dtype=np.float64)))
+        s = np.atleast_2d(np.asarray(s, dtype=np.float64))
+        sums, cos_q, sin_q, _ = self._sums(s)
         # The same products as __call__: predictions and affine models agree to the last bit.
-        return self._prior(s) + self.y_std * sums[..., -1].T
+        return self._prior(s, cos_q, sin_q) + self.y_std * sums[..., -1].T
 
     def __call__(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = np.atleast_2d(np.asarray(s, dtype=np.float64))
         sums, cos_q, sin_q, z_q = self._sums(s)
         sc, ss, sz = self._slices
         w_sum = sums[..., -1]  # (o, Q)
-        mean = self._prior(s) + self.y_std * w_sum.T
+        mean = self._prior(s, cos_q, sin_q) + self.y_std * w_sum.T
         jac = np.empty((self.y_std.shape[0], s.shape[0], self.d))
         if self.P:
             jac[:, :, self._P] = self._jac_P * (sin_q * sums[..., sc] - cos_q * sums[..., ss])
         if self.R:
             jac[:, :, self._R] = self._jac_R * (sums[..., sz] - z_q * w_sum[..., None])
-        if self._W is not None:
+        if self._affine:
             jac += self._W[:, None, :]
+            if self.P:
+                jac[:, :, self._P] += self.omega[:, None, :] * (self._A * cos_q - self._B * sin_q)
         return mean, jac.transpose(1, 0, 2)
 
 

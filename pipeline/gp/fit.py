@@ -3,15 +3,22 @@
 Per output o the model is ỹ_o ~ GP(h̃_o, σ² Periodic_P · RBF_R) + N(0, σ_n²) on standardised
 targets ỹ = (y − μ)/σ, float64, noise bounded below by ``noise_floor``, period fixed; the
 kernel is :class:`pipeline.gp.gpytorch_kernel.PeriodicRBFKernel` (GPyTorch's product of
-kernels, in one module). The prior mean h̃ is zero (``mean="constant"``: the constant μ in raw
-units) or ``mean="affine"``: GPyTorch's ``LinearMean`` h̃(s) = w̃ᵀ s + c̃, started at the least
-squares fit and learnt with the kernel; it is returned in raw units, W = σ w̃, b = μ + σ c̃.
+kernels, in one module).
+
+The prior mean h̃ is zero (``mean="constant"``: the constant μ in raw units) or, with
+``mean="affine"``, h̃ = β · φ(s) on the features φ of :mod:`pipeline.gp.gpytorch_mean` (affine in
+the non-angle inputs, a first harmonic in the angles) with β ~ N(0, b² I), b =
+``mean_prior_std``. β is integrated out: the kernel hyperparameters maximise the marginal
+likelihood of the zero-mean GP with kernel k + b² φ·φ' (R&W eq. 2.39), and the stored mean is
+β's posterior mean β̄ (R&W eq. 2.41), in raw units as :class:`pipeline.gp.kernel.AffineMeanHypers`;
+the posterior mean of GP(β̄ · φ, k) is exactly that of the summed kernel. (Learning β as a
+plain parameter — GPyTorch's LinearMean under ExactMarginalLogLikelihood — was measured to
+overfit: at 12 pendulum points it explains the targets by the mean plus noise, outputscale → 0,
+with 6-9x the held-out error of the constant mean; integrating β out charges its Occam factor.)
 
 ``lengthscale_bounds`` = (lo, hi) confines every lengthscale to [lo, hi] × that input's
 training std (periodic inputs through their equivalent ℓ = p √λ / (2π)), by GPyTorch's
-``Interval`` constraint; None leaves them only positive. Far below the data's spacing or far
-above its extent a lengthscale turns the fit into spikes or into a polynomial with a huge
-outputscale, which is how the few-point fits degenerate.
+``Interval`` (``GreaterThan`` where hi = inf); None leaves them only positive.
 
 Each restart draws initial lengthscales log-uniformly around the data's spread (clipped into
 the bounds) and runs L-BFGS on the negative exact marginal log likelihood (per data point); a
@@ -42,6 +49,7 @@ import torch
 
 from pipeline.errors import PipelineError
 from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
+from pipeline.gp.gpytorch_mean import AffineFeatures, AffineMeanKernel
 from pipeline.gp.kernel import KernelHypers, input_spread
 
 MEANS = ("constant", "affine")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
@@ -57,12 +65,18 @@ class FitSettings:
     seed: int
     init_log_range: float = 1.5  # initial lengthscales: spread · exp(U(−r, r))
     workers: int = 1  # processes for the independent (output, restart) fits
-    mean: str = "constant"  # prior mean: "constant" (zero on ỹ) | "affine" (LinearMean)
+    mean: str = "constant"  # prior mean: "constant" (zero on ỹ) | "affine" (β · φ(s), β integrated out)
     lengthscale_bounds: tuple[float, float] | None = None  # × each input's training std; None: unbounded
+    # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets. Measured on
+    # the pendulum (n = 4..12): b = 10 and 100 alike, b = 1 worse (the slope is shrunk); b² scales
+    # the Φ Φᵀ term of the fit's covariance, so 10 keeps it 100x better conditioned than 100.
+    mean_prior_std: float = 10.0
 
     def __post_init__(self):
         if self.mean not in MEANS:
             raise ValueError(f"FitSettings.mean: {self.mean!r} is not one of {MEANS}")
+        if not self.mean_prior_std > 0:
+            raise ValueError(f"FitSettings.mean_prior_std: need > 0, got {self.mean_prior_std}")
         if self.lengthscale_bounds is not None:
             lo, hi = self.lengthscale_bounds
             if not 0 < lo < hi:
@@ -114,45 +128,32 @@ def _inside(value: np.ndarray | None, bounds: tuple[np.ndarray, np.ndarray] | No
     return np.clip(value, lo * (1 + 1e-6), hi * (1 - 1e-6))
 
 
-class AffineMean(gpytorch.means.LinearMean):
-    """GPyTorch's ``LinearMean`` w̃ᵀ s_D + c̃ on the inputs ``dims`` D only."""
-
-    def __init__(self, dims):
-        super().__init__(len(dims))
-        self.dims = list(dims)
-
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        return x[..., self.dims]
-
-    def forward(self, x):
-        return super().forward(self.features(x))
-
-    def full_weights(self, d: int) -> torch.Tensor:
-        """w̃ over all d inputs, zero off D (d,)."""
-        w = torch.zeros(d, dtype=self.weights.dtype)
-        w[self.dims] = self.weights.reshape(-1)
-        return w
-
-
-def mean_dims(periodic_dims, rbf_dims) -> list[int]:
-    """The inputs the affine mean is linear in: the non-periodic ones, so that the mean, like the
-    kernel, is 2π-periodic in the angles (a slope in θ would jump by 2π·w at the wrap)."""
-    return sorted(rbf_dims)
-
-
 class _TrainingGP(gpytorch.models.ExactGP):
-    """Zero or affine mean, the fused product kernel of :mod:`pipeline.gp.gpytorch_kernel`."""
+    """Zero mean, the fused product kernel of :mod:`pipeline.gp.gpytorch_kernel`; with
+    ``affine`` (an :class:`AffineMeanKernel`) the integrated affine mean's covariance added."""
 
-    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, period: float, mean: str = "constant",
-                 band: _Band = _Band(None, None)):
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, period: float,
+                 band: _Band = _Band(None, None), affine: AffineMeanKernel | None = None):
         super().__init__(x, y, likelihood)
-        self.mean_module = (AffineMean(mean_dims(periodic_dims, rbf_dims)) if mean == "affine"
-                            else gpytorch.means.ZeroMean())
+        self.mean_module = gpytorch.means.ZeroMean()
         self.covar_module = PeriodicRBFKernel(periodic_dims, rbf_dims, period, _interval(band.periodic),
                                               _interval(band.rbf))
+        self.affine = affine
 
     def forward(self, x):
-        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
+        covar = self.covar_module(x)
+        if self.affine is not None:
+            covar = covar + self.affine(x)
+        return gpytorch.distributions.MultivariateNormal(self.mean_module(x), covar)
+
+    def affine_weights(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """β̄ = (I/b² + Φᵀ K⁻¹ Φ)⁻¹ Φᵀ K⁻¹ y (F,), K = k(x, x) + σ_n² I without the affine part."""
+        K = self.covar_module(x).to_dense() + self.likelihood.noise.reshape(()) * torch.eye(len(x), dtype=x.dtype)
+        L = torch.linalg.cholesky(K)
+        phi = self.affine.features(x)
+        solved = torch.cholesky_solve(torch.cat([phi, y[:, None]], dim=1), L)  # K⁻¹ [Φ, y]
+        A = phi.T @ solved[:, :-1] + torch.eye(phi.shape[1], dtype=x.dtype) / self.affine.prior_var
+        return torch.linalg.solve(A, phi.T @ solved[:, -1])
 
 
 def _initial_lengthscales(spread: np.ndarray, periodic_dims, rbf_dims, settings: FitSettings,
@@ -168,11 +169,13 @@ def _initial_lengthscales(spread: np.ndarray, periodic_dims, rbf_dims, settings:
     return starts
 
 
-def _least_squares(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The affine least-squares fit y ≈ x w + c: w (d,), c (); the minimum-norm one if underdetermined."""
-    design = torch.cat([x, torch.ones_like(x[:, :1])], dim=1)
-    coef = torch.linalg.lstsq(design, y[:, None], driver="gelsd").solution[:, 0]
-    return coef[:-1], coef[-1]
+def _affine_kernel(x: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings) -> AffineMeanKernel | None:
+    """The integrated affine mean's kernel on features centred and scaled by the training inputs."""
+    if settings.mean != "affine":
+        return None
+    R = list(rbf_dims)
+    features = AffineFeatures(periodic_dims, rbf_dims, settings.period, x[:, R].mean(0), input_spread(x[:, R]))
+    return AffineMeanKernel(features, settings.mean_prior_std)
 
 
 def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings,
@@ -182,7 +185,8 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
     likelihood = gpytorch.likelihoods.GaussianLikelihood(
         noise_constraint=gpytorch.constraints.GreaterThan(
             torch.tensor(settings.noise_floor, dtype=torch.float64)))  # float64: no rounding below
-    model = _TrainingGP(x, y, likelihood, periodic_dims, rbf_dims, settings.period, settings.mean, band).double()
+    model = _TrainingGP(x, y, likelihood, periodic_dims, rbf_dims, settings.period, band,
+                        _affine_kernel(x, periodic_dims, rbf_dims, settings)).double()
     kernel = model.covar_module
     with torch.no_grad():
         likelihood.noise = max(settings.noise_init, 2 * settings.noise_floor)
@@ -191,10 +195,6 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
             kernel.periodic_lengthscale = _inside(start[0], band.periodic)
         if rbf_dims:
             kernel.rbf_lengthscale = _inside(start[1], band.rbf)
-        if settings.mean == "affine":
-            w, c = _least_squares(model.mean_module.features(x), y)
-            model.mean_module.weights.copy_(w[:, None])
-            model.mean_module.bias.copy_(c.reshape(1))
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter,
                                   line_search_fn="strong_wolfe", tolerance_grad=1e-9,
@@ -223,7 +223,14 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
     with torch.no_grad():
         for p, value in zip(params, best_seen["params"]):
             p.copy_(value)
-    return _read_hypers(model, likelihood), best_seen["loss"]
+    hypers = _read_hypers(model, likelihood)
+    if model.affine is not None:
+        try:
+            with torch.no_grad():
+                hypers["mean"] = model.affine.features.raw(model.affine_weights(x, y), x.shape[1])
+        except RuntimeError:  # K not positive definite at this iterate: the restart is dropped
+            return None
+    return hypers, best_seen["loss"]
 
 
 def _run_task(task):
@@ -277,9 +284,6 @@ def _read_hypers(model: _TrainingGP, likelihood) -> dict:
             out["period"] = [kernel.period] * len(kernel.periodic_dims)
         if kernel.rbf_dims:
             out["rbf_lengthscale"] = kernel.rbf_lengthscale.reshape(-1).tolist()
-        if isinstance(model.mean_module, AffineMean):  # standardised units: w̃, c̃
-            out["mean_weight"] = model.mean_module.full_weights(model.train_inputs[0].shape[-1]).tolist()
-            out["mean_bias"] = float(model.mean_module.bias.reshape(-1)[0])
     return out
 
 
@@ -309,13 +313,14 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
         if not runs:
             raise PipelineError(f"GP fit of output {o} failed on every restart (non-finite marginal likelihood)")
         hyp, loss = min(runs, key=lambda r: r[1])  # the first of equal losses, as restarts run in order
-        if "mean_weight" in hyp:  # raw units: h(s) = μ + σ (w̃ᵀ s + c̃) = (σ w̃)ᵀ s + (μ + σ c̃)
-            hyp = {**hyp, "mean_weight": (y_std[o] * np.asarray(hyp["mean_weight"])).tolist(),
-                   "mean_bias": float(y_mean[o] + y_std[o] * hyp["mean_bias"])}
+        if "mean" in hyp:  # raw units: h = μ + σ (w̃ · φ + c̃), so weights × σ, bias μ + σ c̃
+            m = hyp["mean"]
+            hyp = {**hyp, "mean": {**{k: (y_std[o] * np.asarray(m[k])).tolist() for k in ("weight", "sin", "cos")},
+                                   "bias": float(y_mean[o] + y_std[o] * m["bias"])}}
         fitted.append(hyp)
         losses.append(loss)
-    hypers = KernelHypers.from_dict({
-        "periodic_dims": list(periodic_dims), "rbf_dims": list(rbf_dims),
-        **{key: [h[key] for h in fitted] for key in fitted[0]},
-    })
+    stacked = {key: [h[key] for h in fitted] for key in fitted[0] if key != "mean"}
+    if settings.mean == "affine":
+        stacked["mean"] = {key: [h["mean"][key] for h in fitted] for key in ("weight", "sin", "cos", "bias")}
+    hypers = KernelHypers.from_dict({"periodic_dims": list(periodic_dims), "rbf_dims": list(rbf_dims), **stacked})
     return hypers, y_mean, y_std, losses

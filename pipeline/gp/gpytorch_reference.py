@@ -5,19 +5,22 @@ Used by the benchmark (the paper's "generic GP path") and by tests against the c
 
 from __future__ import annotations
 
+import math
+
 import gpytorch
 import torch
 
+from pipeline.gp.kernel import KernelHypers
 from pipeline.gp.posterior import GPPosterior
 
 
 class StockExactGP(gpytorch.models.ExactGP):
-    """Zero (or ``affine``: GPyTorch's LinearMean) mean, GPyTorch's own
+    """Zero mean (or ``mean``, a GPyTorch mean module), GPyTorch's own
     ScaleKernel(PeriodicKernel(P) * RBFKernel(R))."""
 
-    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, affine: bool = False):
+    def __init__(self, x, y, likelihood, periodic_dims, rbf_dims, mean=None):
         super().__init__(x, y, likelihood)
-        self.mean_module = gpytorch.means.LinearMean(x.shape[-1]) if affine else gpytorch.means.ZeroMean()
+        self.mean_module = gpytorch.means.ZeroMean() if mean is None else mean
         parts = []
         if periodic_dims:
             parts.append(gpytorch.kernels.PeriodicKernel(
@@ -40,19 +43,16 @@ def gpytorch_models(posterior: GPPosterior) -> list:
     models = []
     for o in range(h.n_out):
         # Standardised targets ỹ = (y − μ)/σ: the residual r = ỹ − h̃(S) from α = K⁻¹ r, plus the
-        # standardised prior mean h̃ = (h − μ)/σ, so h̃(s) = w̃ᵀ s + c̃ with w̃ = w/σ, c̃ = (b − μ)/σ.
+        # standardised prior mean h̃ = (h − μ)/σ.
         y = (posterior.cholesky[o] @ (posterior.cholesky[o].T @ posterior.alpha[o])).detach()
-        if h.affine_mean:
-            w = h.mean_weight[o] / posterior.y_std[o]
-            c = (h.mean_bias[o] - posterior.y_mean[o]) / posterior.y_std[o]
-            y = y + x @ w + c
+        mean = None if h.mean is None else standardised_mean(h, o, posterior.y_mean[o], posterior.y_std[o])
+        if mean is not None:
+            with torch.no_grad():
+                y = y + mean(x)
         likelihood = gpytorch.likelihoods.GaussianLikelihood(
             noise_constraint=gpytorch.constraints.GreaterThan(torch.tensor(0.0, dtype=torch.float64)))
-        model = StockExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims), h.affine_mean).double()
+        model = StockExactGP(x, y, likelihood, list(h.periodic_dims), list(h.rbf_dims), mean).double()
         with torch.no_grad():
-            if h.affine_mean:
-                model.mean_module.weights.copy_(w[:, None])
-                model.mean_module.bias.copy_(c.reshape(1))
             likelihood.noise = h.noise[o]
             model.covar_module.outputscale = h.outputscale[o]
             if model.periodic is not None:
@@ -63,6 +63,29 @@ def gpytorch_models(posterior: GPPosterior) -> list:
         model.eval(); likelihood.eval()
         models.append(model)
     return models
+
+
+class HarmonicLinearMean(gpytorch.means.LinearMean):
+    """GPyTorch's LinearMean on [s, sin(ω s_P), cos(ω s_P)], ω = 2π/p per periodic input."""
+
+    def __init__(self, d: int, periodic_dims, omega: torch.Tensor):
+        super().__init__(d + 2 * len(periodic_dims))
+        self.periodic_dims, self.omega = list(periodic_dims), omega
+
+    def forward(self, x):
+        a = x[..., self.periodic_dims] * self.omega
+        return super().forward(torch.cat([x, torch.sin(a), torch.cos(a)], dim=-1))
+
+
+def standardised_mean(h: KernelHypers, o: int, y_mean, y_std) -> HarmonicLinearMean:
+    """Output o's affine mean on standardised targets, h̃ = (h − μ)/σ: weights [W, A, B]/σ,
+    bias (b − μ)/σ."""
+    m = h.mean
+    mean = HarmonicLinearMean(m.weight.shape[1], h.periodic_dims, 2 * math.pi / h.period[o]).double()
+    with torch.no_grad():
+        mean.weights.copy_(torch.cat([m.weight[o], m.sin[o], m.cos[o]])[:, None] / y_std)
+        mean.bias.copy_(((m.bias[o] - y_mean) / y_std).reshape(1))
+    return mean
 
 
 def autograd_mean_and_jacobian(models: list, posterior: GPPosterior, s: torch.Tensor):

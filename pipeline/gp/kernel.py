@@ -26,6 +26,36 @@ import torch
 
 
 @dataclass(frozen=True)
+class AffineMeanHypers:
+    """The affine prior mean of ``n_out`` outputs, in the raw units of s and y (float64):
+
+    .. math::
+
+        h_o(s) = \\sum_{j} W_{oj} s_j
+                 + \\sum_{i∈P} \\big(A_{oi} \\sin(2π s_i/p_{oi}) + B_{oi} \\cos(2π s_i/p_{oi})\\big) + b_o
+
+    weight W (n_out, d), sin A and cos B (n_out, |P|), bias b (n_out,). The fit leaves W zero on
+    the periodic inputs P: there the first harmonic stands in for the slope, so h is as periodic
+    as the kernel, and affine to first order about any angle.
+    """
+
+    weight: torch.Tensor
+    sin: torch.Tensor
+    cos: torch.Tensor
+    bias: torch.Tensor
+
+    def to_dict(self) -> dict:
+        return {key: getattr(self, key).tolist() for key in ("weight", "sin", "cos", "bias")}
+
+    @classmethod
+    def from_dict(cls, d: dict, n_out: int) -> "AffineMeanHypers":
+        def t(key):
+            return torch.tensor(d[key], dtype=torch.float64).reshape(n_out, -1)
+
+        return cls(weight=t("weight"), sin=t("sin"), cos=t("cos"), bias=t("bias").reshape(n_out))
+
+
+@dataclass(frozen=True)
 class KernelHypers:
     """Hyperparameters of ``n_out`` independent GPs: product kernel, noise, prior mean (float64).
 
@@ -33,10 +63,10 @@ class KernelHypers:
     rbf_lengthscale (n_out, |R|), noise (n_out,) act on standardised targets ỹ = (y − μ)/σ;
     ``periodic_dims`` P and ``rbf_dims`` R index the GP input s.
 
-    The prior mean is the constant μ (the targets' mean) when ``mean_weight`` is None, else the
-    affine m(s) = W s + b with mean_weight W (n_out, d) and mean_bias b (n_out,) in the raw
-    units of s and y. A dict without the mean keys (every artifact before the affine mean)
-    reads back as the constant mean, and a constant-mean dict has no mean keys.
+    ``mean`` None is the constant prior mean μ (the targets' mean); else the affine mean of
+    :class:`AffineMeanHypers`. Its dict form is the key ``"mean"``: a dict without it (every
+    artifact before the affine mean) reads back as the constant mean, and a constant-mean
+    dict has no such key.
     """
 
     periodic_dims: tuple[int, ...]
@@ -46,20 +76,11 @@ class KernelHypers:
     period: torch.Tensor
     rbf_lengthscale: torch.Tensor
     noise: torch.Tensor
-    mean_weight: torch.Tensor | None = None
-    mean_bias: torch.Tensor | None = None
-
-    def __post_init__(self):
-        if (self.mean_weight is None) != (self.mean_bias is None):
-            raise ValueError("KernelHypers: mean_weight and mean_bias go together (both or neither)")
+    mean: AffineMeanHypers | None = None
 
     @property
     def n_out(self) -> int:
         return int(self.outputscale.shape[0])
-
-    @property
-    def affine_mean(self) -> bool:
-        return self.mean_weight is not None
 
     def to_dict(self) -> dict:
         return {
@@ -70,8 +91,7 @@ class KernelHypers:
             "period": self.period.tolist(),
             "rbf_lengthscale": self.rbf_lengthscale.tolist(),
             "noise": self.noise.tolist(),
-            **({"mean_weight": self.mean_weight.tolist(), "mean_bias": self.mean_bias.tolist()}
-               if self.affine_mean else {}),
+            **({} if self.mean is None else {"mean": self.mean.to_dict()}),
         }
 
     @classmethod
@@ -80,7 +100,6 @@ class KernelHypers:
             return torch.tensor(v, dtype=torch.float64).reshape(rows, -1)
 
         n = len(d["outputscale"])
-        weight, bias = d.get("mean_weight"), d.get("mean_bias")
         return cls(
             periodic_dims=tuple(d["periodic_dims"]),
             rbf_dims=tuple(d["rbf_dims"]),
@@ -89,8 +108,7 @@ class KernelHypers:
             period=t(d["period"], n),
             rbf_lengthscale=t(d["rbf_lengthscale"], n),
             noise=torch.tensor(d["noise"], dtype=torch.float64),
-            mean_weight=None if weight is None else t(weight, n),
-            mean_bias=None if bias is None else torch.tensor(bias, dtype=torch.float64),
+            mean=None if d.get("mean") is None else AffineMeanHypers.from_dict(d["mean"], n),
         )
 
     def equivalent_lengthscales(self, d: int) -> torch.Tensor:
@@ -113,6 +131,29 @@ def lengthscales_in_spread(h: KernelHypers, inputs) -> list[list[float]]:
     what ``lengthscale_bounds`` constrains, for the fit's meta."""
     s = torch.as_tensor(inputs, dtype=torch.float64)
     return (h.equivalent_lengthscales(s.shape[1]) / input_spread(s)).tolist()
+
+
+def _harmonics(h: KernelHypers, s: torch.Tensor):
+    """2π/p (n_out, |P|) and sin, cos of 2π s_P/p (Q, n_out, |P|)."""
+    omega = 2 * math.pi / h.period
+    a = s[:, None, list(h.periodic_dims)] * omega[None]
+    return omega, torch.sin(a), torch.cos(a)
+
+
+def affine_mean(h: KernelHypers, s: torch.Tensor) -> torch.Tensor:
+    """The affine prior mean h(s) of ``h.mean`` (not None), raw units: (Q, n_out)."""
+    m = h.mean
+    _, sin, cos = _harmonics(h, s)
+    return s @ m.weight.T + m.bias + (m.sin * sin + m.cos * cos).sum(-1)
+
+
+def affine_mean_grad(h: KernelHypers, s: torch.Tensor) -> torch.Tensor:
+    """∂h/∂s (Q, n_out, d): W_j, plus (2π/p_j)(A_j cos(2π s_j/p_j) − B_j sin(2π s_j/p_j)) on j ∈ P."""
+    m = h.mean
+    omega, sin, cos = _harmonics(h, s)
+    grad = m.weight.expand(s.shape[0], -1, -1).clone()
+    grad[..., list(h.periodic_dims)] += omega * (m.sin * cos - m.cos * sin)
+    return grad
 
 
 def _exponent_parts(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor):

@@ -1,7 +1,7 @@
 """Exact GP posterior mean and its Jacobian, rebuilt from training data and hyperparameters.
 
-For output o with prior mean h_o(s) (the constant μ_o, or the affine w_oᵀ s + b_o of
-:class:`pipeline.gp.kernel.KernelHypers`, raw units) and standardised residuals
+For output o with prior mean h_o(s) (the constant μ_o, or the affine mean of
+:class:`pipeline.gp.kernel.AffineMeanHypers`, raw units) and standardised residuals
 r_o = (y_o − h_o(S))/σ_o:
 
 .. math::
@@ -10,8 +10,8 @@ r_o = (y_o − h_o(S))/σ_o:
     m_o(s) = h_o(s) + σ_o \\, k_o(s, S) α_o, \\qquad
     ∂m_o/∂s = ∂h_o/∂s + σ_o \\sum_j α_{oj} \\, ∂k_o(s, s_j)/∂s
 
-with ∂h_o/∂s = 0 or w_o. The fitted mean is a point estimate (GPyTorch's ``LinearMean``), so
-the predictive variance is the kernel's alone. α comes from a float64 Cholesky factor; no pass
+with ∂h_o/∂s = 0 for the constant mean. The fitted mean is a point estimate (a GPyTorch
+``LinearMean``), so the predictive variance is the kernel's alone. α comes from a float64 Cholesky factor; no pass
 through GPyTorch's prediction code.
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from pipeline.gp.kernel import KernelHypers, kernel_and_grad, kernel_matrix
+from pipeline.gp.kernel import KernelHypers, affine_mean, affine_mean_grad, kernel_and_grad, kernel_matrix
 
 
 class GPPosterior:
@@ -44,9 +44,8 @@ class GPPosterior:
         return self.hypers.n_out
 
     def prior_mean(self, s: torch.Tensor) -> torch.Tensor:
-        """h(s) in raw units: μ (n_out,), broadcasting, or W s + b (Q, n_out)."""
-        h = self.hypers
-        return self.y_mean if not h.affine_mean else s @ h.mean_weight.T + h.mean_bias
+        """h(s) in raw units: μ (n_out,), broadcasting, or the affine mean (Q, n_out)."""
+        return self.y_mean if self.hypers.mean is None else affine_mean(self.hypers, s)
 
     def mean_torch(self, s: torch.Tensor) -> torch.Tensor:
         """m(s) for s (Q, d) as a differentiable torch expression: (Q, n_out)."""
@@ -65,8 +64,8 @@ class GPPosterior:
             k, grad = kernel_and_grad(self.hypers, st, self.inputs)
             m = self.prior_mean(st) + self.y_std * torch.einsum("oqm,om->qo", k, self.alpha)
             jac = self.y_std[None, :, None] * torch.einsum("oqmd,om->qod", grad, self.alpha)
-            if self.hypers.affine_mean:
-                jac = jac + self.hypers.mean_weight
+            if self.hypers.mean is not None:
+                jac = jac + affine_mean_grad(self.hypers, st)
         return m.numpy(), jac.numpy()
 
     def variance(self, s: np.ndarray) -> np.ndarray:
