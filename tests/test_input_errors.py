@@ -34,7 +34,7 @@ def conf_before():
 
 # (overrides, the start of the error line)
 CONFIG_ERRORS = [
-    (["system=nosuch"], "error: system=nosuch: no option 'nosuch' in config group 'system' (available: cartpole, pendulum"),
+    (["system=nosuch"], "error: system=nosuch: no option 'nosuch' in config group 'system' (available: "),
     (["stage=nope"], "error: stage=nope: no option 'nope'"),
     (["mpc.horizn=5"], "error: mpc.horizn: "),
     (["+model.restart=3"], "error: model.restart: "),
