@@ -1,8 +1,9 @@
 """The affine prior mean and the lengthscale bounds of the GP fit.
 
 The posterior and its Jacobian against GPyTorch's own ``LinearMean`` model with autograd; the fit
-against the affine least-squares fit far from a few points and against the constant mean on many;
-the bounds; old artifacts (no mean keys) read back as the constant mean; the config keys.
+against GPyTorch's GP with the mean integrated out (kernel k + b² φ·φ'), against the affine
+least-squares fit far from a few points and against the constant mean on many; the bounds; old
+artifacts (no ``mean`` key) read back as the constant mean; the config keys.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from pipeline.gp.kernel import KernelHypers, lengthscales_in_spread
 from pipeline.gp.posterior import GPPosterior
 
 PERIODIC, RBF = [0], [1, 2]
+BAND = tuple(schema.ModelConfig().lengthscale_bounds[schema.GPMean.affine])  # the affine mean's default band
 
 
 def _data(n: int, seed: int):
@@ -115,7 +117,7 @@ def fitted_affine():
     s, y = _data(40, 0)
     # noise floor 1e-4 (standardised): K well conditioned, so GPyTorch and the closed form agree tightly
     hypers, y_mean, y_std, losses = fit_gps(s, y, PERIODIC, RBF, fit_settings(
-        restarts=2, max_iter=100, noise_floor=1e-4, noise_init=1e-3, mean="affine", lengthscale_bounds=(0.1, math.inf)))
+        restarts=2, max_iter=100, noise_floor=1e-4, noise_init=1e-3, mean="affine", lengthscale_bounds=BAND))
     return s, y, GPPosterior(s, y, hypers, y_mean, y_std), losses
 
 
@@ -168,8 +170,6 @@ class _SumKernelGP(gpytorch.models.ExactGP):
         return gpytorch.distributions.MultivariateNormal(torch.zeros(len(x), dtype=x.dtype), covar)
 
 
-@pytest.mark.xfail(strict=False, reason="affine-mean GP work in progress (issue #14): failing at the end of the "
-                   "session that added it; the default constant mean is unaffected")
 def test_fit_integrates_the_affine_mean_out(fitted_affine):
     """The stored mean is the posterior mean of the weights: GPyTorch's zero-mean GP with kernel
     k + b² φ·φ' (φ = [sin θ, cos θ, (s_R − s̄_R)/σ_R, 1], b = 10) on ỹ has the marginal likelihood
@@ -217,29 +217,33 @@ def _line(s, y):
     return lambda q: np.column_stack([q, np.ones(len(q))]) @ coef
 
 
-@pytest.mark.xfail(strict=False, reason="affine-mean GP work in progress (issue #14): failing at the end of the "
-                   "session that added it; the default constant mean is unaffected")
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_few_points_revert_to_the_affine_fit_far_from_the_data(seed):
-    """5 points of an affine map with a little curvature in [−1, 1]²: 5 to 10 units away the
-    affine-mean GP predicts what the least-squares line does, the constant-mean GP does not.
+    """5 points of an affine map with a little curvature in [−1, 1]²: the affine mean takes the
+    least-squares slopes, and 100 units away (over 10 fitted lengthscales: k → 0) the GP predicts
+    what the least-squares line does, where the constant-mean GP predicts ȳ.
 
-    Measured (seeds 0-2): max |GP − line| / max |line − ȳ| at most 0.023 (affine), at least 0.38
-    (constant).
+    Measured (seeds 0-2): slopes within 0.03 of the line's; max |GP − line| / max |line − ȳ|
+    0.031-0.039 (affine), 1.0 (constant). (At 10 units the fitted ℓ ≈ 7-10 still carries the
+    curvature: the affine GP is then 0.07-0.12 of the truth's range off the truth, 0.24-0.29 off
+    the line.)
     """
     rng = np.random.default_rng(seed)
     s = rng.uniform(-1, 1, (5, 2))
     y = (2.0 + 1.5 * s[:, 0] - 0.7 * s[:, 1] + 0.1 * s[:, 0] ** 2)[:, None]
-    far = np.array([[8.0, -6.0], [-7.0, 9.0], [10.0, 10.0], [-5.0, -9.0]])
-    line = _line(s, y)(far)
+    far = 100 * np.array([[0.8, -0.6], [-0.6, 0.8], [0.7, 0.7], [-0.7, -0.7]])
+    coef = np.linalg.lstsq(np.column_stack([s, np.ones(len(s))]), y, rcond=None)[0][:, 0]
+    line = far @ coef[:2] + coef[2]
     scale = np.abs(line - y.mean()).max()  # how far the line has moved from the data's mean
     off = {}
     for mean in MEANS:
         hypers, y_mean, y_std, _ = fit_gps(s, y, [], [0, 1], fit_settings(
-            restarts=5, max_iter=200, mean=mean, lengthscale_bounds=(0.1, math.inf) if mean == "affine" else None))
-        off[mean] = np.abs(GPPosterior(s, y, hypers, y_mean, y_std).mean(far) - line).max() / scale
+            restarts=5, max_iter=200, mean=mean, lengthscale_bounds=BAND if mean == "affine" else None))
+        off[mean] = np.abs(GPPosterior(s, y, hypers, y_mean, y_std).mean(far)[:, 0] - line).max() / scale
+        if mean == "affine":
+            np.testing.assert_allclose(hypers.mean.weight[0].numpy(), coef[:2], rtol=0, atol=0.1)
     assert off["affine"] < 0.05, off
-    assert off["constant"] > 0.25, off
+    assert off["constant"] > 0.9, off
 
 
 def _held_out_error(mean, bounds, n, seed):
@@ -253,14 +257,17 @@ def _held_out_error(mean, bounds, n, seed):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_affine_mean_is_as_accurate_as_the_constant_on_many_points(seed):
-    """60 points of the nonlinear targets: held-out RMSE / std no worse than the constant mean's.
+    """60 points of the nonlinear targets: held-out RMSE / std as small as the constant mean's.
 
-    Measured (see the report table in the fit's docstring): both < 1e-2 per output.
+    Measured (seeds 0-3): both 2e-5 to 1.5e-4 per output; affine / constant 0.6 to 2.3. Bound:
+    both < 1e-3 and the ratio < 3. (Not "never worse": at 20 points, seed 0, output 0 — whose
+    residual after the mean is the product 0.3 v cos 2θ — the affine mean's error is 0.088
+    against 0.022.)
     """
     constant = _held_out_error("constant", None, 60, seed)
-    affine = _held_out_error("affine", (0.1, math.inf), 60, seed)
-    assert np.all(affine < 1e-2), affine
-    assert np.all(affine <= 1.5 * constant + 2e-3), (affine, constant)
+    affine = _held_out_error("affine", BAND, 60, seed)
+    assert np.all(constant < 1e-3) and np.all(affine < 1e-3), (affine, constant)
+    assert np.all(affine < 3 * constant), (affine, constant)
 
 
 @pytest.mark.parametrize("mean", MEANS)
@@ -286,9 +293,9 @@ def test_fitted_lengthscales_stay_in_the_band(mean):
 def test_affine_fit_is_the_same_for_any_worker_count():
     s, y = _data(25, 4)
     one = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=30, seed=3, workers=1, mean="affine",
-                                                      lengthscale_bounds=(0.1, math.inf)))
+                                                      lengthscale_bounds=BAND))
     two = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=30, seed=3, workers=2, mean="affine",
-                                                      lengthscale_bounds=(0.1, math.inf)))
+                                                      lengthscale_bounds=BAND))
     assert one[0].to_dict() == two[0].to_dict() and one[3] == two[3]
 
 
@@ -320,6 +327,8 @@ def test_affine_hypers_round_trip(moderate_affine):
 def test_fit_settings_refuse_unknown_means_and_empty_bands():
     with pytest.raises(ValueError, match="mean"):
         fit_settings(mean="linear")
+    with pytest.raises(ValueError, match="mean_prior_std"):
+        fit_settings(mean="affine", mean_prior_std=0.0)
     for band in ((0.0, 1.0), (2.0, 1.0), (1.0, 1.0)):
         with pytest.raises(ValueError, match="lengthscale_bounds"):
             fit_settings(lengthscale_bounds=band)

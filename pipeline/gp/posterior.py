@@ -10,9 +10,10 @@ r_o = (y_o − h_o(S))/σ_o:
     m_o(s) = h_o(s) + σ_o \\, k_o(s, S) α_o, \\qquad
     ∂m_o/∂s = ∂h_o/∂s + σ_o \\sum_j α_{oj} \\, ∂k_o(s, s_j)/∂s
 
-with ∂h_o/∂s = 0 for the constant mean. The fitted mean is a point estimate (a GPyTorch
-``LinearMean``), so the predictive variance is the kernel's alone. α comes from a float64 Cholesky factor; no pass
-through GPyTorch's prediction code.
+with ∂h_o/∂s = 0 for the constant mean. The affine mean enters as fixed weights (the fit's
+posterior mean β̄), so the predictive variance is the kernel's alone, GPyTorch's for a fixed
+``LinearMean``: it leaves out the weights' own uncertainty (the extra term of R&W eq. 2.42).
+α comes from a float64 Cholesky factor; no pass through GPyTorch's prediction code.
 """
 
 from __future__ import annotations
