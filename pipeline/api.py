@@ -40,13 +40,13 @@ from omegaconf import OmegaConf
 
 from pipeline import config as schema
 from pipeline.affine import continuous_from_discrete
-from pipeline.gp.fit import FitSettings, fit_gps
-from pipeline.gp.layout import input_index, output_layout
+from pipeline.gp.fit import FitSettings
+from pipeline.gp.training import fit_record
 from pipeline.mpc.controller import LTVMPC, MPCSettings, StepResult
 from pipeline.mpc.qp import QPSettings
 from pipeline.records import GPModel
 from pipeline.resources import conf_dir
-from pipeline.systems.base import Coordinates
+from pipeline.systems.base import Coordinates, NamedCoordinates
 
 __all__ = ["fit", "fit_record", "LearnedModel", "load_model", "Controller", "mpc_settings", "read_mpc_yaml"]
 
@@ -91,28 +91,6 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
     return LearnedModel(record, provenance)
 
 
-def fit_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, coords: Coordinates, gp_inputs: list[str],
-               gp_outputs: list[str] | None, period: float, settings: FitSettings, dataset: str) -> GPModel:
-    """The fit stage's computation: the GPModel record of these transitions (no file written).
-
-    s = [x; u][:, input_index(gp_inputs)], y = (x_next − x)[:, output_index]; periodic dims: the
-    gp_inputs that are angle states; meta as ``stages/fit.py`` writes it, plus ``angle_states``.
-    """
-    index = input_index(coords, gp_inputs)
-    outputs, kinematics = output_layout(coords, gp_outputs)
-    s = np.concatenate([x, u], axis=1)[:, index]
-    y = (x_next - x)[:, outputs]
-    periodic = [i for i, n in enumerate(gp_inputs) if n in coords.angle_states]
-    rbf = [i for i, n in enumerate(gp_inputs) if n not in coords.angle_states]
-    hypers, y_mean, y_std, losses = fit_gps(s, y, periodic, rbf, settings)
-    meta = {"hypers": hypers.to_dict(), "y_mean": y_mean.tolist(), "y_std": y_std.tolist(),
-            "neg_mll_per_point": losses, "gp_inputs": list(gp_inputs), "input_index": index,
-            "output_index": outputs, "kinematics": kinematics,
-            "state_names": list(coords.state_names), "input_names": list(coords.input_names),
-            "period": period, "dataset": dataset, "angle_states": list(coords.angle_states)}
-    return GPModel(s, y, meta)
-
-
 def _transitions(x, u, x_next) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x, u, x_next = (np.asarray(a, dtype=np.float64) for a in (x, u, x_next))
     if u.ndim == 1:
@@ -147,7 +125,7 @@ def _coordinates(state_names, input_names, angle_states, nx: int, nu: int) -> Co
 
 
 # --- the learned model -------------------------------------------------------------------------
-class LearnedModel:
+class LearnedModel(NamedCoordinates):
     """x⁺ = x + m(x, u): the GP posterior mean of the increment, over one hold period.
 
     Attributes: ``record`` (:class:`pipeline.records.GPModel`), ``dynamics``
@@ -171,18 +149,6 @@ class LearnedModel:
             periodic = {m["gp_inputs"][i] for i in m["hypers"]["periodic_dims"]}
             self.angle_states = tuple(n for n in self.state_names if n in periodic)
         self.learned_states = tuple(self.state_names[i] for i in self.dynamics.output_index)
-
-    @property
-    def nx(self) -> int:
-        return len(self.state_names)
-
-    @property
-    def nu(self) -> int:
-        return len(self.input_names)
-
-    @property
-    def angle_indices(self) -> list[int]:
-        return [self.state_names.index(n) for n in self.angle_states]
 
     def _points(self, x, u) -> tuple[np.ndarray, np.ndarray, bool]:
         x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, ClassVar, Iterable
 
 import numpy as np
 import polars as pl
@@ -73,27 +73,43 @@ class Transitions:
 
 
 @dataclass
-class GPModel:
-    """A fitted GP: inputs s (n, d), targets y (n, n_out) and the fit's meta (hyperparameters,
-    target standardisation, layout: input_index, output_index, kinematics, period)."""
+class _FittedModel:
+    """A model fitted on a training set: inputs s (n, d), targets y (n, n_out) (Δx of the learned
+    states) and the fit's meta (its parameters and layout: input_index, output_index,
+    kinematics, state and input names, period). Subclasses name their SCHEMA and build dynamics."""
 
     s: np.ndarray
     y: np.ndarray
     meta: dict[str, Any]
 
+    SCHEMA: ClassVar[artifacts.Schema]
+
     def write(self, path: Path, *, config: Any, inputs: Iterable = ()) -> Path:
         frame = pl.DataFrame({"s": artifacts.array_column(self.s), "y": artifacts.array_column(self.y)})
-        return artifacts.write_artifact(path, frame, artifacts.GP_MODEL, config=config, inputs=inputs,
-                                        meta=self.meta)
+        return artifacts.write_artifact(path, frame, self.SCHEMA, config=config, inputs=inputs, meta=self.meta)
 
     @classmethod
-    def read(cls, path: Path, coords: Coordinates | None = None, owner: str = "this system") -> "GPModel":
-        art = artifacts.read_artifact(path, artifacts.GP_MODEL)
+    def read(cls, path: Path, coords: Coordinates | None = None, owner: str = "this system"):
+        art = artifacts.read_artifact(path, cls.SCHEMA)
         _check_names(art, coords, owner)
         meta = art.meta
         artifacts.check_widths(art, {"s": len(meta["input_index"]), "y": len(meta["output_index"])},
                                "its own meta (input_index, output_index)")
         return cls(artifacts.to_numpy(art.frame, "s"), artifacts.to_numpy(art.frame, "y"), dict(meta))
+
+    def layout(self) -> dict:
+        """The dynamics' layout keywords from the meta."""
+        m = self.meta
+        return {"input_index": m["input_index"], "nx": len(m["state_names"]), "nu": len(m["input_names"]),
+                "period": m["period"], "output_index": m.get("output_index"),
+                "kinematics": tuple(m["kinematics"]) if m.get("kinematics") is not None else None}
+
+
+@dataclass
+class GPModel(_FittedModel):
+    """A fitted GP: the training set and the fit's hyperparameters and target standardisation."""
+
+    SCHEMA: ClassVar[artifacts.Schema] = artifacts.GP_MODEL
 
     def posterior(self):
         """The exact GP posterior of this training set and these hyperparameters."""
@@ -108,42 +124,22 @@ class GPModel:
         """x⁺ = x + h(x, u) with h the posterior mean (pipeline.dynamics.GPDynamics)."""
         from pipeline.dynamics import GPDynamics
 
-        m = self.meta
-        kinematics = tuple(m["kinematics"]) if m.get("kinematics") is not None else None
-        return GPDynamics(self.posterior(), m["input_index"], len(m["state_names"]), len(m["input_names"]),
-                          m["period"], output_index=m.get("output_index"), kinematics=kinematics)
+        return GPDynamics(self.posterior(), **self.layout())
 
 
 @dataclass
-class AffineModel:
+class AffineModel(_FittedModel):
     """The least-squares baseline Δx ≈ W s + b on the GP's training set and layout
-    (pipeline/linear_model.py); ``meta`` holds W, b (``fit``), the ridge and the layout."""
+    (pipeline/linear_model.py); ``meta`` holds W, b (``fit``) and the ridge."""
 
-    s: np.ndarray
-    y: np.ndarray
-    meta: dict[str, Any]
-
-    def write(self, path: Path, *, config: Any, inputs: Iterable = ()) -> Path:
-        frame = pl.DataFrame({"s": artifacts.array_column(self.s), "y": artifacts.array_column(self.y)})
-        return artifacts.write_artifact(path, frame, artifacts.AFFINE_MODEL, config=config, inputs=inputs,
-                                        meta=self.meta)
-
-    @classmethod
-    def read(cls, path: Path, coords: Coordinates | None = None, owner: str = "this system") -> "AffineModel":
-        art = artifacts.read_artifact(path, artifacts.AFFINE_MODEL)
-        _check_names(art, coords, owner)
-        return cls(artifacts.to_numpy(art.frame, "s"), artifacts.to_numpy(art.frame, "y"), dict(art.meta))
+    SCHEMA: ClassVar[artifacts.Schema] = artifacts.AFFINE_MODEL
 
     def dynamics(self):
         """x⁺ = x + W s + b for the learned states (pipeline.dynamics.AffineDynamics)."""
         from pipeline.dynamics import AffineDynamics
         from pipeline.linear_model import AffineFit
 
-        m = self.meta
-        kinematics = tuple(m["kinematics"]) if m.get("kinematics") is not None else None
-        return AffineDynamics(AffineFit.from_dict(m["fit"]), m["input_index"], len(m["state_names"]),
-                              len(m["input_names"]), m["period"], output_index=m["output_index"],
-                              kinematics=kinematics)
+        return AffineDynamics(AffineFit.from_dict(self.meta["fit"]), **self.layout())
 
 
 # Why a closed loop ended (Rollout.stop_reason).

@@ -99,7 +99,6 @@ def run(cfg) -> None:
         meta = model.meta
         s_all = np.concatenate([x, u], axis=1)[:, meta["input_index"]]
         y_all = (x_next - x)[:, meta["output_index"]]
-        kin = tuple(meta["kinematics"]) if meta.get("kinematics") else None
         rows = []
         print(f"bench: {cfg.system.name}, {len(states)} replayed states, threads {b.threads}")
         print(f"fast path: the {b.fast_form} QP; also timed: every form of pipeline.mpc.controller.QP_FORMS; "
@@ -108,11 +107,10 @@ def run(cfg) -> None:
               f"{'sparse du':>10} {'paper p50 ms':>12} {'paper du':>10} {'ratio':>7}")
         for M in b.M:
             keep = np.arange(len(x)) if M >= len(x) else reduce_transitions(x, u, x_next, "agglomerative", M)
-            posterior = GPModel(s_all[keep], y_all[keep], meta).posterior()
-            fast_model = GPDynamics(posterior, meta["input_index"], system.nx, system.nu, meta["period"],
-                                    meta["output_index"], kin)
-            paper_model = GPDynamics(posterior, meta["input_index"], system.nx, system.nu, meta["period"],
-                                     meta["output_index"], kin, evaluator=GPyTorchEvaluator(posterior))
+            subset = GPModel(s_all[keep], y_all[keep], meta)
+            posterior = subset.posterior()
+            fast_model = GPDynamics(posterior, **subset.layout())
+            paper_model = GPDynamics(posterior, **subset.layout(), evaluator=GPyTorchEvaluator(posterior))
             for N in b.N:
                 settings = factories.mpc_settings(cfg)
                 settings = type(settings)(**{**settings.__dict__, "horizon": int(N), "first_step_iterations": 1})

@@ -27,8 +27,8 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
     out = {"goals_total": len(task.goals), "goals_reached": int(roll.goals_total_reached), "fell": roll.fell,
            "success": success, "duration_s": float(len(roll.t) * period), "final_distance_m": final_distance}
     if task.pitch is not None:
-        dev = np.abs(roll.x_next[:, factories.state_index(cfg, task.pitch, "system.closed_loop.pitch")]
-                     - task.target[factories.state_index(cfg, task.pitch, "system.closed_loop.pitch")])
+        pitch = factories.state_index(cfg, task.pitch, "system.closed_loop.pitch")
+        dev = np.abs(roll.x_next[:, pitch] - task.target[pitch])
         out.update(max_abs_pitch_dev=float(dev.max()), final_abs_pitch_dev=float(dev[-1]))
     return out
 

@@ -9,11 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.config import lengthscale_bounds
-from pipeline.gp.fit import FitSettings, fit_gps
-from pipeline.gp.kernel import lengthscales_in_spread
-from pipeline.gp.layout import input_index, output_layout
+from pipeline.gp.fit import FitSettings
+from pipeline.gp.training import fit_record
 from pipeline.linear_model import fit_affine
-from pipeline.records import AffineModel, GPModel
+from pipeline.records import AffineModel
 from stages import factories
 
 
@@ -25,31 +24,21 @@ def run(cfg) -> None:
         src = catalog.clustered(name)
         data = factories.read_transitions(cfg, src)
         x, u, x_next = data.x, data.u, data.x_next
-        index = input_index(system, ds.gp_inputs)
-        outputs, kinematics = output_layout(system, ds.gp_outputs)
-        s = np.concatenate([x, u], axis=1)[:, index]
-        y = (x_next - x)[:, outputs]
-        periodic = [i for i, n in enumerate(ds.gp_inputs) if n in system.angle_states]
-        rbf = [i for i, n in enumerate(ds.gp_inputs) if n not in system.angle_states]
         settings = FitSettings(restarts=cfg.model.restarts, max_iter=cfg.model.max_iter,
                                noise_floor=cfg.model.noise_floor, noise_init=cfg.model.noise_init,
                                period=cfg.model.periodic_period, seed=cfg.seed,
                                workers=cfg.model.workers, mean=str(cfg.model.mean),
                                lengthscale_bounds=lengthscale_bounds(cfg.model))
-        hypers, y_mean, y_std, losses = fit_gps(s, y, periodic, rbf, settings)
-        meta = {"hypers": hypers.to_dict(), "y_mean": y_mean.tolist(), "y_std": y_std.tolist(),
-                "neg_mll_per_point": losses, "gp_inputs": list(ds.gp_inputs), "input_index": index,
-                "output_index": outputs, "kinematics": kinematics,
-                "state_names": list(system.state_names), "input_names": list(system.input_names),
-                "period": ds.period, "dataset": name, "mean": str(cfg.model.mean),
-                "lengthscales_in_spread": lengthscales_in_spread(hypers, s)}
+        record = fit_record(x, u, x_next, system, list(ds.gp_inputs), factories.plain(ds.gp_outputs), ds.period,
+                            settings, name)
+        s, y, meta = record.s, record.y, record.meta
         out = catalog.gp_model(name)
-        GPModel(s, y, meta).write(out, config={"model": factories.plain(cfg.model), "seed": cfg.seed,
-                                               "gp_inputs": list(ds.gp_inputs),
-                                               "gp_outputs": factories.plain(ds.gp_outputs)}, inputs=[src])
-        print(f"fit: {name}: {len(s)} points, -mll/pt {np.round(losses, 3).tolist()} -> {out}")
+        record.write(out, config={"model": factories.plain(cfg.model), "seed": cfg.seed,
+                                  "gp_inputs": list(ds.gp_inputs), "gp_outputs": factories.plain(ds.gp_outputs)},
+                     inputs=[src])
+        print(f"fit: {name}: {len(s)} points, -mll/pt {np.round(meta['neg_mll_per_point'], 3).tolist()} -> {out}")
         layout = {k: meta[k] for k in ("gp_inputs", "input_index", "output_index", "kinematics", "state_names",
-                                       "input_names", "period", "dataset")}
+                                       "input_names", "angle_states", "period", "dataset")}
         affine = fit_affine(s, y, cfg.model.affine_ridge)
         out = catalog.affine_model(name)
         AffineModel(s, y, {**layout, "fit": affine.to_dict(), "ridge": cfg.model.affine_ridge}).write(

@@ -73,7 +73,7 @@ def test_fit_equals_the_fit_stage(tmp_path, data, model):
     mine = model.record
     np.testing.assert_array_equal(mine.s, stage.s)
     np.testing.assert_array_equal(mine.y, stage.y)
-    assert set(mine.meta) - set(stage.meta) == {"angle_states"}
+    assert set(mine.meta) == set(stage.meta)  # one function writes both
     for key in ("gp_inputs", "input_index", "output_index", "kinematics", "state_names", "input_names", "period"):
         assert mine.meta[key] == stage.meta[key], key
     for key, value in stage.meta["hypers"].items():

@@ -20,12 +20,9 @@ def wrap_angle(angle):
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-@dataclass(frozen=True)
-class Coordinates:
-    """A system's named coordinates: what every stage needs to know of it, model or not.
-
-    ``angle_states`` are the states on which the dynamics are 2π-periodic.
-    """
+class NamedCoordinates:
+    """nx, nu and the angle states' indices of anything with ``state_names``, ``input_names``
+    and ``angle_states`` (the states on which the dynamics are 2π-periodic)."""
 
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
@@ -44,28 +41,21 @@ class Coordinates:
         return [self.state_names.index(name) for name in self.angle_states]
 
 
-class ControlSystem(ABC):
+@dataclass(frozen=True)
+class Coordinates(NamedCoordinates):
+    """A system's named coordinates: what every stage needs to know of it, model or not."""
+
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    angle_states: tuple[str, ...] = ()
+
+
+class ControlSystem(NamedCoordinates, ABC):
     """ẋ = f(x, u) with named coordinates.
 
     Subclasses set ``state_names``, ``input_names`` and ``angle_states`` (the coordinates on
     which the dynamics are 2π-periodic) and implement :meth:`f`.
     """
-
-    state_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    angle_states: tuple[str, ...] = ()
-
-    @property
-    def nx(self) -> int:
-        return len(self.state_names)
-
-    @property
-    def nu(self) -> int:
-        return len(self.input_names)
-
-    @property
-    def angle_indices(self) -> list[int]:
-        return [self.state_names.index(name) for name in self.angle_states]
 
     @property
     def coordinates(self) -> Coordinates:
