@@ -195,3 +195,36 @@ def test_theta_sign_convention():
         plant.reset(np.array([0.0, 0.0, 0.05, 0.0]))
         x = plant.step(np.array([0.0]), 0.05)
         assert x[3] > 0 and x[1] < 0
+
+
+# --- the closed loop's QPs on the fast path, against the reference -------------------------------
+def _swingup_replay(horizon: int, steps: int):
+    """conf/mpc/cartpole.yaml's swing-up MPC with the true model on the RK4 plant, every QP
+    re-solved by the Clarabel reference (one solver instance over the whole run)."""
+    import math
+
+    from pipeline.closed_loop import run_closed_loop
+    from pipeline.dynamics import SystemDynamics
+    from pipeline.mpc.controller import QP_FORMS, LTVMPC, MPCSettings
+    from pipeline.mpc.reference_check import ReferenceCheckedQP
+    from pipeline.plants.analytic import AnalyticPlant
+
+    model = CartPole(**PARAMS)
+    settings = MPCSettings(horizon=horizon, Q=[5.0, 0.1, 10.0, 0.1], R=[0.01], Q_f=[5.0, 0.1, 10.0, 0.1],
+                           x_ref=[0.0] * 4, u_lo=[-10.0], u_hi=[10.0], trust_u=3.0, first_step_iterations=10,
+                           candidate="shifted", qp_form="condensed")
+    controller = LTVMPC(SystemDynamics(model, 0.05, 5), settings, model.angle_indices,
+                        qp_class=ReferenceCheckedQP.of(QP_FORMS["condensed"]))
+    roll = run_closed_loop(AnalyticPlant(model, 1e-3), controller, np.array([0.0, 0.0, math.pi, 0.0]), 0.05,
+                           steps)
+    return np.asarray(controller.qp.first_input_diff), roll
+
+
+def test_the_fast_path_solves_the_swingup_qps_exactly_at_n20():
+    """The horizon the cart-pole runs at: DAQP's first input within 1e-5 of the reference on every
+    step of a swing-up and balance (the QP's condition number is ~1e6 at N = 20)."""
+    diff, roll = _swingup_replay(20, 100)
+    assert len(diff) >= 100 and diff.max() <= 1e-5, diff.max()  # measured: 2.9e-9 (every solve, first-step SQP too)
+    theta = (roll.x_next[-20:, 2] + np.pi) % (2 * np.pi) - np.pi
+    assert np.abs(theta).max() < 0.05  # upright at the end: the replay covers the swing and the balance
+
