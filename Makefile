@@ -4,7 +4,6 @@ VENV := .venv
 BIN := $(VENV)/bin
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 export DVC_NO_ANALYTICS := 1
-export PYTHONWARNINGS := ignore
 
 .PHONY: setup reproduce test test-fast bench clean-data
 

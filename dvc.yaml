@@ -1,23 +1,15 @@
 # The pendulum reproduction: collect -> cluster -> fit -> derive / evaluate -> report,
 # plus a 10-seed Hydra multirun whose spread the report summarises.
-# Every stage lists the code it runs and the config keys it reads, so a change reruns only
-# what depends on it. `make reproduce` runs `dvc repro`.
+# Every stage depends on the whole code (pipeline/, stages/: the stages share factories that import
+# nearly all of it, so a narrower list would let dvc.lock call stale outputs current;
+# tests/test_dvc_deps.py checks that each stage's import closure is covered), on the config keys it
+# reads and on its input data. `make reproduce` runs `dvc repro`.
 stages:
   pendulum_collect:
     cmd: python -m pipeline stage=collect system=pendulum
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/sampling.py
-      - pipeline/systems
-      - pipeline/plants
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/collect.py
+      - pipeline
+      - stages
     params:
       - conf/config.yaml:
           - seed
@@ -45,16 +37,8 @@ stages:
   pendulum_cluster:
     cmd: python -m pipeline stage=cluster system=pendulum
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/clustering.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/cluster.py
+      - pipeline
+      - stages
       - data/pendulum/collect
     params:
       - conf/system/pendulum.yaml:
@@ -68,17 +52,8 @@ stages:
   pendulum_fit:
     cmd: python -m pipeline stage=fit system=pendulum
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/gp
-      - pipeline/linear_model.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/fit.py
+      - pipeline
+      - stages
       - data/pendulum/cluster
     params:
       - conf/config.yaml:
@@ -93,21 +68,8 @@ stages:
   pendulum_derive:
     cmd: python -m pipeline stage=derive system=pendulum
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/affine.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/metrics.py
-      - pipeline/gp
-      - pipeline/systems
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/derive.py
+      - pipeline
+      - stages
       - data/pendulum/fit
     params:
       - conf/system/pendulum.yaml:
@@ -118,23 +80,8 @@ stages:
   pendulum_evaluate:
     cmd: python -m pipeline stage=evaluate system=pendulum
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/closed_loop.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/metrics.py
-      - pipeline/mpc
-      - pipeline/gp
-      - pipeline/systems
-      - pipeline/plants
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/evaluate.py
+      - pipeline
+      - stages
       - data/pendulum/fit
     params:
       - conf/system/pendulum.yaml:
@@ -160,20 +107,8 @@ stages:
   pendulum_report:
     cmd: python -m pipeline stage=report system=pendulum report.sweep=data/pendulum_seeds
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/metrics.py
-      - pipeline/figures
-      - pipeline/recording.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/report.py
-      - stages/report_common.py
-      - stages/report_pendulum.py
+      - pipeline
+      - stages
       - data/pendulum/cluster
       - data/pendulum/derive
       - data/pendulum/evaluate
@@ -204,23 +139,8 @@ stages:
   segway_collect:
     cmd: python -m pipeline stage=collect system=segway_sim
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/closed_loop.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/tasks.py
-      - pipeline/mpc
-      - pipeline/sampling.py
-      - pipeline/systems
-      - pipeline/plants
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/collect.py
+      - pipeline
+      - stages
     params:
       - conf/config.yaml:
           - seed
@@ -242,16 +162,8 @@ stages:
   segway_cluster:
     cmd: python -m pipeline stage=cluster system=segway_sim
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/clustering.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/cluster.py
+      - pipeline
+      - stages
       - data/segway_sim/collect
     params:
       - conf/system/segway_sim.yaml:
@@ -263,17 +175,8 @@ stages:
   segway_fit:
     cmd: python -m pipeline stage=fit system=segway_sim
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/gp
-      - pipeline/linear_model.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/fit.py
+      - pipeline
+      - stages
       - data/segway_sim/cluster
     params:
       - conf/config.yaml:
@@ -288,24 +191,8 @@ stages:
   segway_evaluate:
     cmd: python -m pipeline stage=evaluate system=segway_sim
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/closed_loop.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/metrics.py
-      - pipeline/tasks.py
-      - pipeline/mpc
-      - pipeline/gp
-      - pipeline/systems
-      - pipeline/plants
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/evaluate.py
+      - pipeline
+      - stages
       - data/segway_sim/fit
     params:
       - conf/system/segway_sim.yaml:
@@ -332,21 +219,8 @@ stages:
   segway_report:
     cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_points
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/figures
-      - pipeline/recording.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/report.py
-      - stages/report_common.py
-      - stages/report_segway.py
+      - pipeline
+      - stages
       - data/segway_sim/collect
       - data/segway_sim/cluster
       - data/segway_sim/fit
@@ -377,16 +251,8 @@ stages:
     cmd: python -m pipeline stage=twin_logs system=segway_hw
     frozen: true
     deps:
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/cli.py
-      - pipeline/config.py
-      - stages/factories.py
-      - stages/twin_logs.py
-      - pipeline/logs/writers.py
-      - pipeline/plants
+      - pipeline
+      - stages
     params:
       - conf/system/segway_hw.yaml:
           - plant
@@ -404,16 +270,8 @@ stages:
   segway_hw_ingest:
     cmd: python -m pipeline stage=ingest system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/logs
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/ingest.py
+      - pipeline
+      - stages
       - data/segway_hw/logs/twin_bag
     params:
       - conf/system/segway_hw.yaml:
@@ -428,16 +286,8 @@ stages:
   segway_hw_cluster:
     cmd: python -m pipeline stage=cluster system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/clustering.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/cluster.py
+      - pipeline
+      - stages
       - data/segway_hw/collect
     params:
       - conf/system/segway_hw.yaml:
@@ -451,17 +301,8 @@ stages:
   segway_hw_fit:
     cmd: python -m pipeline stage=fit system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/gp
-      - pipeline/linear_model.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/fit.py
+      - pipeline
+      - stages
       - data/segway_hw/cluster
     params:
       - conf/config.yaml:
@@ -478,24 +319,8 @@ stages:
   segway_hw_evaluate:
     cmd: python -m pipeline stage=evaluate system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/closed_loop.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/metrics.py
-      - pipeline/tasks.py
-      - pipeline/mpc
-      - pipeline/gp
-      - pipeline/systems
-      - pipeline/plants
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/evaluate.py
+      - pipeline
+      - stages
       - data/segway_hw/fit
     params:
       - conf/segway/ninebot.yaml:
@@ -512,24 +337,8 @@ stages:
   segway_hw_robustness:
     cmd: python -m pipeline stage=robustness system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/closed_loop.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/tasks.py
-      - pipeline/mpc
-      - pipeline/gp
-      - pipeline/systems
-      - pipeline/plants
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/evaluate.py
-      - stages/robustness.py
+      - pipeline
+      - stages
       - data/segway_hw/fit
     params:
       - conf/segway/ninebot.yaml:
@@ -547,21 +356,8 @@ stages:
   segway_hw_offline:
     cmd: python -m pipeline stage=offline system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/prediction.py
-      - pipeline/logs
-      - pipeline/gp
-      - pipeline/systems
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/offline.py
+      - pipeline
+      - stages
       - conf/segway/ninebot.yaml
       - data/segway_hw/logs/heldout.csv
       - data/segway_hw/fit
@@ -579,23 +375,8 @@ stages:
   segway_hw_report:
     cmd: python -m pipeline stage=report system=segway_hw
     deps:
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/artifacts.py
-      - pipeline/catalog.py
-      - pipeline/plugins.py
-      - pipeline/records.py
-      - pipeline/dynamics.py
-      - pipeline/linear_model.py
-      - pipeline/figures
-      - pipeline/recording.py
-      - stages/__init__.py
-      - stages/factories.py
-      - stages/report.py
-      - stages/report_common.py
-      - stages/report_segway.py
-      - stages/report_robustness.py
-      - stages/report_offline.py
+      - pipeline
+      - stages
       - data/segway_hw/robustness
       - data/segway_hw/offline
       - data/segway_hw/collect

@@ -5,10 +5,11 @@ defaults:
   - system: pendulum
   - model: gp
   - _self_
-  - override hydra/job_logging: stdout
+  - override hydra/job_logging: diffgp
   - override hydra/hydra_logging: disabled
 
 seed: 0
+workers: 2   # forked processes for a stage's independent closed loops (one per model / impulse); same result for any count
 
 hydra:
   run:

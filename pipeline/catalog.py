@@ -47,6 +47,10 @@ class Catalog:
         """GPModel fitted on ``dataset``'s training set."""
         return self.stage_dir("fit") / f"{dataset}.parquet"
 
+    def gp_affine_model(self, dataset: str) -> Path:
+        """GPModel with the affine prior mean (model.affine_mean_gp) on the same training set."""
+        return self.stage_dir("fit") / f"{dataset}.gp_affine.parquet"
+
     def affine_model(self, dataset: str) -> Path:
         """AffineModel (least squares) fitted on the same training set as the GP."""
         return self.stage_dir("fit") / f"{dataset}.affine.parquet"

@@ -9,6 +9,7 @@ set by the user, composition errors show Hydra's full traceback instead.
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import sys
@@ -77,9 +78,10 @@ def run(cfg: DictConfig) -> None:
     try:
         validate(cfg)
         check(cfg)
+        logging.captureWarnings(True)  # warnings through the job's log (each shown once per place, as usual)
         root = separate_job_data(cfg)
         if root is not None:
-            print(f"multirun job: paths.data={root}")
+            logging.getLogger(__name__).info(f"multirun job: paths.data={root}")
         run_stage(cfg.stage.name, cfg)
     except (PipelineError, OmegaConfBaseException) as exc:
         _fail(exc)  # here, not in main(): Hydra prints a line of its own for a failed job

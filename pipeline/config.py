@@ -78,7 +78,10 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 
 # closed_loop.models / robustness.models stay lists of strings: an unquoted `true` reaches them
 # as a bool, which an Enum field refuses; check() validates them against these names.
-MODEL_NAMES = ("gp", "affine", "true", "nominal")  # affine: the least-squares baseline on the GP's points
+# gp: the GP with prior mean model.mean (the paper's: constant); gp_affine: the GP with the affine
+# prior mean and bounded lengthscales (model.affine_mean_gp); affine: the least-squares baseline
+# on the GP's points; true / nominal: the analytic model.
+MODEL_NAMES = ("gp", "gp_affine", "affine", "true", "nominal")
 
 
 @dataclass
@@ -275,15 +278,17 @@ class ModelConfig:
     workers: int = 2  # processes for the independent (output, restart) fits; results do not depend on it
     affine_ridge: float = 1e-6  # the least-squares baseline's ridge (pipeline.linear_model.fit_affine)
     mean: GPMean = GPMean.constant
+    affine_mean_gp: bool = True  # also fit the affine-mean GP (closed-loop model gp_affine) beside each GP
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
         default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf]})
 
 
-def lengthscale_bounds(model) -> tuple[float, float] | None:
-    """The band ``model.lengthscale_bounds`` gives the configured ``model.mean`` (for FitSettings)."""
-    band = model.lengthscale_bounds[model.mean]
+def lengthscale_bounds(model, mean: str | None = None) -> tuple[float, float] | None:
+    """The band ``model.lengthscale_bounds`` gives ``mean`` (default: the configured ``model.mean``),
+    for FitSettings."""
+    band = model.lengthscale_bounds[model.mean if mean is None else mean]
     return None if band is None else (float(band[0]), float(band[1]))
 
 
@@ -357,6 +362,7 @@ class Config:
     report: ReportConfig = field(default_factory=ReportConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
     seed: int = 0
+    workers: int = 2  # forked processes for a stage's independent closed loops (models, impulses); same result for any count
 
 
 def register_configs() -> None:
@@ -391,6 +397,7 @@ def check(cfg: DictConfig) -> None:
     shape = _Shape(coords)
     _plant(sc, model, shape)
     _count("seed", c["seed"], 0)
+    _count("workers", c["workers"])
     if StageName.all in c["stage"]["chain"]:
         _fail("stage.chain", "cannot contain 'all'")
     for key in ("data", "reports"):
@@ -403,7 +410,7 @@ def check(cfg: DictConfig) -> None:
         _phase(sc["phase"], datasets, shape)
     if sc["closed_loop"] is not None:
         _closed_loop(sc["closed_loop"], datasets, shape)
-        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model)
+        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model, c["model"])
     if sc["logs"] is not None:
         _logs(sc["logs"], shape)
     if sc["offline"] is not None:
@@ -414,7 +421,7 @@ def check(cfg: DictConfig) -> None:
         _robustness(sc["robustness"], datasets)
         if sc["plant"] in (None, ANALYTIC_PLANT):
             _fail("system.robustness", f"pushes need a plant class with push(), not '{sc['plant']}'")
-        _need_model("system.robustness.models", sc["robustness"]["models"], model)
+        _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"])
     _model(c["model"])
     _mpc(c["mpc"], shape)
     _bench(c["bench"])
@@ -664,11 +671,15 @@ def _plant(sc: dict, model, shape: _Shape) -> None:
         _fail(f"{k}.plant", f"'{plant}' is neither '{ANALYTIC_PLANT}' nor an import path (package.module.Class)")
 
 
-def _need_model(key: str, models, model) -> None:
-    """The analytic model names (true, nominal) need system.model."""
-    analytic = [m for m in (str(m).lower() for m in models) if m in ("true", "nominal")]
+def _need_model(key: str, models, model, fit: dict) -> None:
+    """The analytic model names (true, nominal) need system.model; gp_affine needs
+    model.affine_mean_gp (the fit stage writes it only then)."""
+    names = [str(m).lower() for m in models]
+    analytic = [m for m in names if m in ("true", "nominal")]
     if analytic and model is None:
         _fail(key, f"{analytic} need system.model (the analytic model), which is null")
+    if "gp_affine" in names and not fit["affine_mean_gp"]:
+        _fail(key, "gp_affine needs model.affine_mean_gp=true (the fit stage fits it only then)")
 
 
 def _twin(tw: dict, shape: _Shape) -> None:

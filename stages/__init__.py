@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib
+import logging
+import time
 
 from pipeline.config import StageName
 
@@ -19,4 +21,7 @@ def run_stage(name: str, cfg) -> None:
         return
     if name not in STAGES:
         raise ConfigError(f"unknown stage '{name}' (known: {', '.join(STAGES)}, all)")
+    start = time.perf_counter()
     importlib.import_module(f"stages.{name}").run(cfg)
+    logging.getLogger(__name__).info(f"{name}: done in {time.perf_counter() - start:.1f} s "
+                                     f"(system {cfg.system.name}, seed {cfg.seed})")

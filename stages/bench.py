@@ -24,6 +24,7 @@ the same fit). Prints a table, writes ``bench.output``.
 
 from __future__ import annotations
 
+import logging
 import os
 import platform
 import time
@@ -44,6 +45,8 @@ from pipeline.mpc.cvxpy_reference import CvxpyLTVQP
 from pipeline.mpc.reference_check import ReferenceCheckedQP
 from pipeline.records import GPModel, Rollout
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 PACKAGES = ("numpy", "scipy", "torch", "gpytorch", "osqp", "cvxpy", "polars", "pyarrow")
 
@@ -100,11 +103,11 @@ def run(cfg) -> None:
         s_all = np.concatenate([x, u], axis=1)[:, meta["input_index"]]
         y_all = (x_next - x)[:, meta["output_index"]]
         rows = []
-        print(f"bench: {cfg.system.name}, {len(states)} replayed states, threads {b.threads}")
-        print(f"fast path: the {b.fast_form} QP; also timed: every form of pipeline.mpc.controller.QP_FORMS; "
-              "du: max |u0 - u0_ref| against the Clarabel reference on the timed states")
-        print(f"{'M':>5} {'N':>4} {'fast p50 ms':>12} {'fast p99 ms':>12} {'fast du':>10} {'sparse p50':>11} "
-              f"{'sparse du':>10} {'paper p50 ms':>12} {'paper du':>10} {'ratio':>7}")
+        log.info(f"bench: {cfg.system.name}, {len(states)} replayed states, threads {b.threads}")
+        log.info(f"fast path: the {b.fast_form} QP; also timed: every form of pipeline.mpc.controller.QP_FORMS; "
+                 "du: max |u0 - u0_ref| against the Clarabel reference on the timed states")
+        log.info(f"{'M':>5} {'N':>4} {'fast p50 ms':>12} {'fast p99 ms':>12} {'fast du':>10} {'sparse p50':>11} "
+                 f"{'sparse du':>10} {'paper p50 ms':>12} {'paper du':>10} {'ratio':>7}")
         for M in b.M:
             keep = np.arange(len(x)) if M >= len(x) else reduce_transitions(x, u, x_next, "agglomerative", M)
             subset = GPModel(s_all[keep], y_all[keep], meta)
@@ -137,10 +140,10 @@ def run(cfg) -> None:
                           for stat, fn in (("median", np.median), ("p99", lambda a: np.percentile(a, 99)))},
                        **{f"{form}_max_input_diff": d for form, d in diffs.items()}}
                 rows.append(row)
-                print(f"{row['M']:>5} {N:>4} {row['fast_median_ms']:>12.3f} {row['fast_p99_ms']:>12.3f} "
-                      f"{row['fast_max_input_diff']:>10.1e} {row['sparse_median_ms']:>11.3f} "
-                      f"{row['sparse_max_input_diff']:>10.1e} {row['paper_median_ms']:>12.2f} "
-                      f"{row['paper_max_input_diff']:>10.1e} {row['ratio']:>7.1f}")
+                log.info(f"{row['M']:>5} {N:>4} {row['fast_median_ms']:>12.3f} {row['fast_p99_ms']:>12.3f} "
+                         f"{row['fast_max_input_diff']:>10.1e} {row['sparse_median_ms']:>11.3f} "
+                         f"{row['sparse_max_input_diff']:>10.1e} {row['paper_median_ms']:>12.2f} "
+                         f"{row['paper_max_input_diff']:>10.1e} {row['ratio']:>7.1f}")
         fits = []
         for M in b.fit_M:
             keep = reduce_transitions(x, u, x_next, "agglomerative", min(M, len(x)))
@@ -156,15 +159,15 @@ def run(cfg) -> None:
                 fits.append({"M": int(len(keep)), "restarts": int(b.fit_restarts), "seconds": seconds,
                              "outputs": len(meta["output_index"]), "workers": workers,
                              "same_as_one_worker": losses[workers] == losses[1]})
-                print(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts, "
-                      f"{workers} worker{'s' if workers > 1 else ''}): {seconds:.2f} s")
+                log.info(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts, "
+                         f"{workers} worker{'s' if workers > 1 else ''}): {seconds:.2f} s")
     result = {"system": cfg.system.name, "steps": rows, "fit": fits, "machine": _machine(int(b.threads)),
               "settings": {"qp": factories.plain(cfg.mpc.qp), "candidate": str(cfg.mpc.candidate),
                            "max_input_diff": float(b.max_input_diff),
                            "timed_steps": int(b.steps) - 1, "paper_timed_steps": int(b.paper_steps) - 1,
                            "states_from": str(catalog.rollout("gp"))}}
     artifacts.write_json_atomic(b.output, result)
-    print(f"bench: wrote {b.output}")
+    log.info(f"bench: wrote {b.output}")
     worst = max(r["fast_max_input_diff"] for r in rows) if rows else 0.0
     if not worst <= b.max_input_diff:
         raise PipelineError(f"bench: the fast path's first input is off the reference by {worst:.2e} "

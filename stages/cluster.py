@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import logging
+
 from pipeline.clustering import reduce_transitions
 from pipeline.config import ClusterMethod
 from pipeline.errors import ArtifactError
 from pipeline.records import Transitions
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg) -> None:
@@ -24,4 +28,4 @@ def run(cfg) -> None:
         out = catalog.clustered(name)
         Transitions(x[keep], u[keep], x_next[keep], data.source_row[keep], meta).write(
             out, config={"cluster": ds.cluster, "n_clusters": ds.n_clusters}, inputs=[src])
-        print(f"cluster: {name}: {ds.cluster} kept {len(keep)} of {x.shape[0]} -> {out}")
+        log.info(f"cluster: {name}: {ds.cluster} kept {len(keep)} of {x.shape[0]} -> {out}")

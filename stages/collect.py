@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline.errors import ConfigError
 from pipeline.records import Transitions
 from pipeline.sampling import dataset_rng, sample_uniform_transitions
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def _uniform(cfg, ds, plant, rng):
@@ -22,7 +26,7 @@ def _mpc_task(cfg, ds, plant, rng):
     """The nominal-model MPC doing the closed-loop task (goals cycled), input noise added."""
     roll = factories.record_nominal_mpc(cfg, plant, ds.period, ds.n, factories.make_task(cfg, cycle=True),
                                      ds.exploration_std, rng, "collect", "lower exploration_std or retune mpc")
-    print(f"collect: nominal MPC reached {roll.goals_total_reached} goals while collecting")
+    log.info(f"collect: nominal MPC reached {roll.goals_total_reached} goals while collecting")
     return roll.x, roll.u, roll.x_next
 
 
@@ -51,4 +55,4 @@ def run(cfg) -> None:
                     "source": "simulation"}
             out = catalog.transitions(name)
             Transitions(x, u, x_next, np.arange(len(x)), meta).write(out, config=read)
-            print(f"collect: {name}: {len(x)} transitions of {ds.period} s -> {out}")
+            log.info(f"collect: {name}: {len(x)} transitions of {ds.period} s -> {out}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import polars as pl
 
@@ -10,6 +12,8 @@ from pipeline.affine import continuous_from_discrete
 from pipeline.errors import ConfigError
 from pipeline.metrics import phase_errors
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def phase_grid(low, high, n: int) -> np.ndarray:
@@ -43,4 +47,4 @@ def run(cfg) -> None:
     artifacts.write_artifact(catalog.derived("phase"), frame, artifacts.AFFINE_GRID,
                              config={"phase": factories.plain(phase), "params": factories.plain(cfg.system.params)},
                              inputs=[src], meta={"grid": phase.grid, "period": dynamics.period, **summary})
-    print(f"derive: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")
+    log.info(f"derive: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline import artifacts
 from pipeline.closed_loop import Rollout, run_closed_loop
 from pipeline.errors import ConfigError
 from pipeline.metrics import time_to_hold, within_tolerance
+from pipeline.parallel import forked_map
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def outcome(cfg, roll: Rollout, period: float) -> dict:
@@ -33,6 +38,18 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
     return out
 
 
+def _closed_loop_job(job) -> Rollout:
+    """The task's closed loop with the MPC on model ``name`` (one plant, one controller of its own)."""
+    cfg, name, period, steps = job
+    task = cfg.system.closed_loop
+    dynamics = factories.dynamics_for(cfg, name, task.dataset, period, "closed_loop.models")
+    controller = factories.make_controller(cfg, dynamics)
+    with factories.make_plant(cfg) as plant:
+        return run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,
+                               task=factories.make_task(cfg),
+                               stop_when_finished=task.kind == "goals" and task.stop_at_last_goal)
+
+
 def run(cfg) -> None:
     factories.pin_threads(cfg.model.threads)
     task = cfg.system.closed_loop
@@ -41,13 +58,9 @@ def run(cfg) -> None:
     coords, catalog = factories.coordinates(cfg), factories.catalog(cfg)
     period = factories.dataset_config(cfg, task.dataset).period
     steps = int(round(task.duration_s / period))
-    for name in (str(m).lower() for m in task.models):  # YAML may read true as a bool
-        dynamics = factories.dynamics_for(cfg, name, task.dataset, period, "closed_loop.models")
-        controller = factories.make_controller(cfg, dynamics)
-        with factories.make_plant(cfg) as plant:
-            roll = run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,
-                                   task=factories.make_task(cfg),
-                                   stop_when_finished=task.kind == "goals" and task.stop_at_last_goal)
+    models = [str(m).lower() for m in task.models]  # YAML may read true as a bool
+    rolls = forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in models], cfg.workers)
+    for name, roll in zip(models, rolls):
         read = {"task": factories.plain(task), "mpc": factories.plain(cfg.mpc), "model": name,
                 "system": factories.plain(cfg.system.params), "plant": cfg.system.plant,
                 "plant_args": factories.plain(cfg.system.plant_args)}
@@ -58,4 +71,4 @@ def run(cfg) -> None:
         artifacts.write_artifact(catalog.timing(name), roll.timing_frame(), artifacts.STEP_TIMING, config=read,
                                  meta={"model": name})
         summary = {k: v for k, v in meta.items() if k not in ("state_names", "input_names")}
-        print(f"evaluate: {summary} stop: {roll.stop_reason}; mean one-step error {roll.one_step_error.mean():.2e}")
+        log.info(f"evaluate: {summary} stop: {roll.stop_reason}; mean one-step error {roll.one_step_error.mean():.2e}")

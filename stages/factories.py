@@ -114,21 +114,25 @@ ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each pap
 
 
 def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str):
-    """The MPC model called ``name``: the GP or the affine least-squares model fitted on
-    ``dataset``, or the analytic model. ``key`` names the config list the name came from."""
+    """The MPC model called ``name``: the GP (prior mean model.mean), the affine-mean GP or the
+    affine least-squares model fitted on ``dataset``, or the analytic model. ``key`` names the
+    config list the name came from."""
     if name == "gp":
         return read_gp_model(cfg, catalog(cfg).gp_model(dataset)).dynamics()
+    if name == "gp_affine":
+        return read_gp_model(cfg, catalog(cfg).gp_affine_model(dataset)).dynamics()
     if name == "affine":
         return AffineModel.read(catalog(cfg).affine_model(dataset), coordinates(cfg),
                                 f"system '{cfg.system.name}'").dynamics()
     if name in ANALYTIC_NAMES:
         return analytic_dynamics(cfg, period)
-    raise ConfigError(f"{key}: unknown model '{name}' (gp | affine | {' | '.join(ANALYTIC_NAMES)})")
+    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | affine | {' | '.join(ANALYTIC_NAMES)})")
 
 
 def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
-    fitted = {"gp": catalog(cfg).gp_model, "affine": catalog(cfg).affine_model}
+    fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
+              "affine": catalog(cfg).affine_model}
     return [fitted[name](dataset)] if name in fitted else []
 
 

@@ -12,6 +12,8 @@ plausible range of ``<angle>_dot`` where ``logs.plausible`` lists it.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline import artifacts
@@ -21,6 +23,8 @@ from pipeline.logs.resample import rate_hint
 from pipeline.logs.signals import LogError
 from pipeline.logs.transitions import LogSignals
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 MIN_TRANSITIONS = 2  # a GP fit needs a spread of points
 
@@ -32,9 +36,9 @@ def run(cfg) -> None:
     system = factories.coordinates(cfg)
     read = LogSignals(logs.files, factories.plain(logs), system)
     for line in read.warnings():
-        print(f"ingest: warning: {line}")
+        log.warning(f"ingest: warning: {line}")
     sample_rates = read.rates()
-    print("ingest: median sample rates: " + ", ".join(f"{n} {r['hz']:.4g} Hz ({r['samples']} samples)"
+    log.info("ingest: median sample rates: " + ", ".join(f"{n} {r['hz']:.4g} Hz ({r['samples']} samples)"
                                                      for n, r in sample_rates.items()))
     datasets = [n for n in cfg.system.datasets if cfg.system.datasets[n].method == "logs"]
     if not datasets:
@@ -52,8 +56,8 @@ def run(cfg) -> None:
         artifacts.write_artifact(out, frame, artifacts.TRANSITIONS,
                                  config={"logs": factories.plain(logs), "dataset": factories.plain(ds)},
                                  inputs=read.content_files(), meta=meta)
-        print(f"ingest: {name}: {len(x)} transitions of {ds.period} s in {meta['segments']} segment(s) from "
-              f"{len(read.files)} log(s), {_commands_text(ds.period, meta)} -> {out}")
+        log.info(f"ingest: {name}: {len(x)} transitions of {ds.period} s in {meta['segments']} segment(s) from "
+                 f"{len(read.files)} log(s), {_commands_text(ds.period, meta)} -> {out}")
 
 
 def _commands_text(period: float, meta: dict) -> str:

@@ -20,6 +20,8 @@ every held-out segment or a missing model is one ``error:`` line, and then nothi
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline.errors import ArtifactError, ConfigError
@@ -28,6 +30,8 @@ from pipeline.logs.transitions import LogSignals
 from pipeline.prediction import horizon_errors, window_starts
 from pipeline.records import PredictionErrors
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 NORMALISATION = "rmse / population std of the held-out H-step change x[k+H] - x[k] over the same windows"
 
@@ -48,7 +52,7 @@ def run(cfg) -> None:
     horizons = [int(h) for h in off.horizons]
     read = LogSignals(off.files, factories.plain(sc.logs), coords)
     for line in read.warnings():
-        print(f"offline: warning: {line}")
+        log.warning(f"offline: warning: {line}")
     held: dict[float, tuple] = {}  # period -> held-out (x, u, x_next, segment)
     records = []
     for name in scored_datasets(cfg):
@@ -62,7 +66,9 @@ def run(cfg) -> None:
         if not np.isclose(gp.meta["period"], ds.period, rtol=0, atol=1e-12):
             raise ArtifactError(f"{gp_path}: fitted at a period of {gp.meta['period']} s, dataset '{name}' has "
                                 f"{ds.period} s: run stage=fit again")
-        models = {"gp": gp.dynamics(), "affine": factories.dynamics_for(cfg, "affine", name, ds.period, "offline")}
+        fitted = ["gp_affine", "affine"] if cfg.model.affine_mean_gp else ["affine"]
+        models = {"gp": gp.dynamics(),
+                  **{m: factories.dynamics_for(cfg, m, name, ds.period, "offline") for m in fitted}}
         if sc.model is not None:
             models["nominal"] = factories.analytic_dynamics(cfg, ds.period)
         rows, means = [], {}
@@ -81,14 +87,14 @@ def run(cfg) -> None:
         config = {"offline": factories.plain(off), "logs": factories.plain(sc.logs), "dataset": factories.plain(ds),
                   "model": sc.model, "params": factories.plain(sc.params) if sc.model is not None else None,
                   "true_model_substeps": (sc.closed_loop.true_model_substeps if sc.closed_loop is not None else None)}
-        inputs = [gp_path, catalog.affine_model(name), *read.content_files()]
+        inputs = [p for m in ("gp", *fitted) for p in factories.model_inputs(cfg, m, name)] + read.content_files()
         records.append((name, PredictionErrors(rows, meta), config, inputs, means))
     for name, record, config, inputs, means in records:  # written once every dataset is scored
         out = record.write(catalog.prediction_errors(name), config=config, inputs=inputs)
         text = "; ".join(f"{m} " + ", ".join(f"H{h} {means[m, h]:.3g}" for h in horizons)
                          for m in record.meta["models"])
-        print(f"offline: {name}: {record.meta['n_transitions']} held-out transitions in {record.meta['segments']} "
-              f"segment(s), normalised RMS (mean over states): {text} -> {out}")
+        log.info(f"offline: {name}: {record.meta['n_transitions']} held-out transitions in {record.meta['segments']} "
+                 f"segment(s), normalised RMS (mean over states): {text} -> {out}")
 
 
 def _enough(name: str, period: float, segment: np.ndarray, horizon: int, files) -> None:

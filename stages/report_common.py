@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline import artifacts
 from pipeline.records import Rollout
 from pipeline.recording import record_closed_loops
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def load_run(cfg, name: str) -> Rollout:
@@ -55,7 +59,7 @@ def write_outputs(cfg, metrics: dict, markdown: str, runs: dict) -> None:
         coords = factories.coordinates(cfg)
         rrd = record_closed_loops(catalog.recording(), f"diffgp_{cfg.system.name}", runs, coords.state_names,
                                   coords.input_names)
-        print(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
+        log.info(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_bytes_atomic(out / "report.md", markdown.encode())
 

@@ -7,6 +7,8 @@ each MPC model with every state and input plotted. Nothing in it is specific to 
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline.figures import common as common_figs
@@ -14,6 +16,9 @@ from pipeline.figures import generic as figs
 from pipeline.records import GPModel, Rollout, Transitions
 from stages import factories
 from stages.report_common import TIMING_NOTE, fmt, write_outputs
+from stages.report_models import TaskRow, comparison_section, success_cell
+
+log = logging.getLogger(__name__)
 
 
 def _dataset(cfg, catalog, name: str) -> dict | None:
@@ -38,6 +43,19 @@ def _run_metrics(run: Rollout) -> dict:
             "qp_not_solved": run.qp_not_solved}
 
 
+def _closed_loop_row(task, closed_loop: dict, n_train: int | None) -> TaskRow:
+    """The closed-loop task's success per MPC model (detail: time to target, or goals reached)."""
+    what = "reach and hold the target" if task.kind == "hold" else f"{len(task.goals)} goals"
+    x0 = ", ".join(f"{v:.3g}" for v in task.x0)
+    row = TaskRow(f"{what} from x0 = [{x0}]" + (f" (n = {n_train})" if n_train else ""), cells={}, success={})
+    for name, m in closed_loop.items():
+        ok = bool(m.get("success"))
+        detail = (f"{fmt(m.get('time_to_target_s'))} s" if task.kind == "hold" and ok
+                  else f"{m.get('goals_reached')}/{m.get('goals_total')}" if task.kind != "hold" else "")
+        row.cells[name], row.success[name] = success_cell(ok, detail), ok
+    return row
+
+
 def build(cfg) -> None:
     catalog, coords = factories.catalog(cfg), factories.coordinates(cfg)
     out = catalog.report_dir()
@@ -58,28 +76,40 @@ def build(cfg) -> None:
     if task is not None and cfg.system.plant is not None:
         models = [str(m).lower() for m in task.models]
         runs = {name: Rollout.read(catalog.rollout(name)) for name in models if catalog.rollout(name).exists()}
+    sections, rows = [], []
     if runs:
         metrics["closed_loop"] = {name: _run_metrics(run) for name, run in runs.items()}
         what = (f"hold {list(task.target)} within {list(task.tolerance)}" if task.kind == "hold"
                 else f"reach the goals {factories.plain(task.goals)}")
-        lines += ["", "## Closed loop", "",
+        closed = ["## Closed loop", "",
                   f"From x0 = {list(task.x0)}, {what}, for at most {task.duration_s} s on the plant "
                   f"{cfg.system.plant}; LTV-MPC (Algorithm 1), horizon {cfg.mpc.horizon}, "
-                  f"inputs in [{list(cfg.mpc.u_lo)}, {list(cfg.mpc.u_hi)}]; the GP of dataset '{task.dataset}'.", "",
+                  f"inputs in [{list(cfg.mpc.u_lo)}, {list(cfg.mpc.u_hi)}]; the models fitted on dataset "
+                  f"'{task.dataset}'.", "",
                   "| MPC model | success | time to target [s] | stop reason | mean one-step error | QP not solved |",
                   "|---|---|---|---|---|---|"]
         for name, m in metrics["closed_loop"].items():
-            lines.append(f"| {name} | {m.get('success')} | {fmt(m.get('time_to_target_s'))} | {m['stop_reason']} | "
-                         f"{fmt(m['mean_one_step_error'])} | {m['qp_not_solved']} |")
+            closed.append(f"| {name} | {m.get('success')} | {fmt(m.get('time_to_target_s'))} | {m['stop_reason']} | "
+                          f"{fmt(m['mean_one_step_error'])} | {m['qp_not_solved']} |")
         figs.trajectory_figure(out / "closed_loop.png", runs, coords, list(task.target),
                                f"{cfg.system.name}: closed loop from x0 = {list(task.x0)}", dpi)
         common_figs.one_step_error_figure(out / "one_step_error.png", runs, dpi)
-        lines += ["", "![closed loop](closed_loop.png) ![one-step error](one_step_error.png)", "",
-                  "## Controller step time", "", TIMING_NOTE]
+        closed += ["", "![closed loop](closed_loop.png) ![one-step error](one_step_error.png)", "",
+                   "## Controller step time", "", TIMING_NOTE]
+        sections.append(closed)
+        rows.append(_closed_loop_row(task, metrics["closed_loop"],
+                                     metrics["datasets"].get(task.dataset, {}).get("n_train")))
     if cfg.system.offline is not None:
         from stages import report_offline
 
         metrics["offline"], offline = report_offline.section(cfg, out, dpi)
-        lines += [""] + offline
+        sections.append(offline)
+        rows += report_offline.comparison_rows(metrics["offline"])
+    if rows:
+        models = list(dict.fromkeys(m for row in rows for m in row.cells))
+        metrics["where_gp_helps"], comparison = comparison_section(rows, models, cfg)
+        lines += ["", *comparison]
+    for section in sections:
+        lines += [""] + section
     write_outputs(cfg, metrics, "\n".join(lines) + "\n", runs)
-    print(f"report: {out}/")
+    log.info(f"report: {out}/")

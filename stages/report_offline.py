@@ -19,6 +19,7 @@ from pipeline.records import PredictionErrors
 from stages import factories
 from stages.offline import scored_datasets
 from stages.report_common import fmt
+from stages.report_models import TaskRow
 
 
 def _number(v: float) -> float | None:
@@ -72,9 +73,8 @@ def section(cfg, out_dir: Path, dpi: int) -> tuple[dict, list[str]]:
              "is rolled out H steps open loop from the logged state with the logged inputs, from every start "
              "whose H steps lie in one segment; per state, the RMS error at step H divided by the std of that "
              "state's logged H-step change x_{k+H} − x_k over the same starts (angles wrapped): 1 is the error of "
-             "predicting every start's change by the mean change. `gp`: the dataset's GP; `affine`: Δx ≈ W s + b "
-             f"by ridge least squares (λ = {cfg.model.affine_ridge:g}) on the GP's training points, in its layout; "
-             "`nominal`: the analytic model. Bold: the best model per horizon and column.", ""]
+             "predicting every start's change by the mean change. Models: as in *Where the GP helps*. "
+             "Bold: the best model per horizon and column.", ""]
     metrics = {}
     for name, record in records.items():
         models, horizons, states, cells = tables(record)
@@ -96,3 +96,17 @@ def section(cfg, out_dir: Path, dpi: int) -> tuple[dict, list[str]]:
                   *_table(models, horizons, states, cells, means), "",
                   f"![offline {name}]({figure})", ""]
     return metrics, lines
+
+
+def comparison_rows(metrics: dict) -> list[TaskRow]:
+    """Per scored dataset, the shortest and the longest horizon's mean normalised RMS (lower is better)."""
+    rows = []
+    for name, m in metrics.items():
+        errors = m["mean_normalised_rmse"]
+        horizons = list(next(iter(errors.values())))
+        for h in dict.fromkeys([horizons[0], horizons[-1]]):
+            score = {model: by_h[h] for model, by_h in errors.items()}
+            rows.append(TaskRow(f"held-out log, {name} model: normalised RMS at H = {h[1:]} open-loop steps",
+                                cells={model: fmt(v) for model, v in score.items()}, score=score, better="lower",
+                                runs="one held-out log"))
+    return rows

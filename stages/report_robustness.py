@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pipeline.figures import segway as figs
 from pipeline.records import PushSweep, Rollout
 from stages import factories
 from stages.report_common import fmt
+from stages.report_models import TaskRow, success_cell
 
 
 def first_failure(rows: list[dict], model: str) -> float | None:
@@ -69,3 +72,27 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
                   + ", ".join(f"{m}: {fmt(metrics['first_failing_impulse'][m])} N·s" for m in models) + ".", "",
                   "![sweep](fig7b_impulse_sweep.png)", ""]
     return metrics, lines
+
+
+def comparison_rows(cfg, metrics: dict) -> list[TaskRow]:
+    """The pushed hold (every push survived?) and the sweep's first lost impulse (higher is better;
+    a controller that lost none is scored above the sweep's largest impulse), per controller."""
+    rb = cfg.system.robustness
+    models = [str(m).lower() for m in rb.models]
+    held = TaskRow(f"{len(rb.push_times)} pushes of {rb.push_impulse:g} N·s on the robustness test plant", cells={},
+                   success={})
+    for name in models:
+        r = metrics[name]
+        ok = r["pushes_survived"] == r["pushes"]
+        held.cells[name] = success_cell(ok, f"{r['pushes_survived']}/{r['pushes']}")
+        held.success[name] = ok
+    rows = [held]
+    if metrics["sweep"]:
+        top = max(r["impulse"] for r in metrics["sweep"])
+        first = metrics["first_failing_impulse"]
+        rows.append(TaskRow(f"first impulse that loses a push (sweep up to {top:g} N·s)",
+                            cells={m: (f"{first[m]:g} N·s" if first[m] is not None else f"none ≤ {top:g}")
+                                   for m in models},
+                            score={m: (first[m] if first[m] is not None else math.inf) for m in models},
+                            better="higher", runs="one run per impulse (seed 0)"))
+    return rows

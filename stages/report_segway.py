@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,22 +13,28 @@ from pipeline.figures import segway as figs
 from pipeline.records import Rollout, Transitions
 from stages import factories
 from stages.report_common import TIMING_NOTE, fmt, load_run, write_outputs
+from stages.report_models import LEARNED, TaskRow, comparison_section, success_cell
+
+log = logging.getLogger(__name__)
 
 
 def _run_metrics(run: Rollout) -> dict:
     m = run.meta
     return {"goals_reached": m["goals_reached"], "fell": m["fell"], "success": m["success"],
             "max_abs_pitch_dev": m["max_abs_pitch_dev"], "duration_s": m["duration_s"],
+            "final_distance_m": m["final_distance_m"],
             "mean_one_step_error": float(np.mean(run.one_step_error)),
             "max_one_step_error": float(np.max(run.one_step_error)),
             "qp_not_solved": run.qp_not_solved, "stop_reason": run.stop_reason}
 
 
 def _prediction_errors(cfg, dataset: str) -> dict:
-    """One-step RMS error per state of the nominal model and of the GP on the collected data.
+    """One-step RMS error per state of the nominal model and of the learned models on the collected data.
 
-    The GP is scored on the transitions clustering did not keep (held out); "near equilibrium"
-    is |ψ − ψ_eq| < 0.1 rad, |v| < 0.5 m/s, |ψ̇| < 0.5 rad/s.
+    The learned models (``stages.report_models.LEARNED`` that this fit wrote) are scored on the
+    transitions clustering did not keep (held out); "near equilibrium" is |ψ − ψ_eq| < 0.1 rad,
+    |v| < 0.5 m/s, |ψ̇| < 0.5 rad/s. ``<model>_held_out_normalised``: the mean over states of the
+    RMS error divided by the std of that state's held-out change Δx (1: predicting the mean change).
     """
     system, catalog = factories.system_model(cfg, "the segway report"), factories.catalog(cfg)
     data = factories.read_transitions(cfg, catalog.transitions(dataset, reading=True))
@@ -36,8 +44,6 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     names = list(system.state_names)
     nominal = factories.analytic_dynamics(cfg, period).predict(x, u)
     held_out = np.setdiff1d(np.arange(len(x)), kept.source_row)
-    gp = factories.read_gp_model(cfg, catalog.gp_model(dataset)).dynamics().predict(x[held_out], u[held_out])
-    affine = factories.dynamics_for(cfg, "affine", dataset, period, "report").predict(x[held_out], u[held_out])
     psi, v, psi_dot = (names.index(n) for n in ("psi", "v", "psi_dot"))
     near = ((np.abs(x[:, psi] - system.psi_eq) < 0.1) & (np.abs(x[:, v]) < 0.5)
             & (np.abs(x[:, psi_dot]) < 0.5))
@@ -45,22 +51,38 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     def rms(err):
         return {n: float(np.sqrt(np.mean(err[:, i] ** 2))) for i, n in enumerate(names)} if len(err) else None
 
-    return {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
-            "n_near_equilibrium": int(near.sum()), "gp_held_out": rms(gp - x_next[held_out]),
-            "affine_held_out": rms(affine - x_next[held_out]),
-            "n_held_out": int(len(held_out))}
+    out = {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
+           "n_near_equilibrium": int(near.sum()), "n_held_out": int(len(held_out))}
+    spread = np.std(x_next[held_out] - x[held_out], axis=0)
+    learned = [m for m in LEARNED if factories.model_inputs(cfg, m, dataset)[0].exists()]
+    for name in [*learned, "nominal"]:
+        dyn = factories.dynamics_for(cfg, name, dataset, period, "report")
+        err = dyn.predict(x[held_out], u[held_out]) - x_next[held_out]
+        out[f"{name}_held_out"] = rms(err)
+        ratio = np.sqrt(np.mean(err ** 2, axis=0))[spread > 0] / spread[spread > 0]
+        out[f"{name}_held_out_normalised"] = float(np.mean(ratio)) if len(err) else None
+    return out
 
 
-def _points_sweep(cfg, sweep_dir: Path, main_row: dict) -> list[dict]:
-    """GP-MPC outcome per training-set size from a multirun under ``sweep_dir``/k_*, plus the main run."""
-    rows = [main_row]
+def _points_sweep(cfg, sweep_dir: Path, main_rows: list[dict]) -> list[dict]:
+    """Outcome per training-set size and learned model from a multirun under ``sweep_dir``/k_*
+    (one run each), plus the main run's rows; sorted by K, then model."""
+    rows = list(main_rows)
     for k_dir in sweep_dir.glob("k_*"):
         job = factories.catalog(cfg).at(k_dir)
-        meta = Rollout.read(job.rollout("gp")).meta
         n_train = len(Transitions.read(job.clustered(cfg.system.closed_loop.dataset)))
-        rows.append({"n_train": n_train, "goals_reached": meta["goals_reached"], "fell": meta["fell"],
-                     "success": meta["success"]})
-    return sorted(rows, key=lambda r: r["n_train"])
+        for model in LEARNED:
+            if job.rollout(model).exists():
+                meta = Rollout.read(job.rollout(model)).meta
+                rows.append({"n_train": n_train, "model": model, "goals_reached": meta["goals_reached"],
+                             "fell": meta["fell"], "success": meta["success"]})
+    return sorted(rows, key=lambda r: (r["n_train"], LEARNED.index(r["model"])))
+
+
+def min_points(rows: list[dict]) -> dict[str, int | None]:
+    """Per model, the smallest K at which it reached every goal without falling (None: never)."""
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    return {m: min((r["n_train"] for r in rows if r["model"] == m and r["success"]), default=None) for m in models}
 
 
 def figure_number(cfg) -> int:
@@ -90,30 +112,35 @@ def build(cfg) -> None:
                **{name: _run_metrics(run) for name, run in runs.items()},
                "prediction_rms": _prediction_errors(cfg, task.dataset)}
     if "gp" in runs and cfg.report.sweep:
-        main_row = {"n_train": len(train), "goals_reached": metrics["gp"]["goals_reached"],
-                    "fell": metrics["gp"]["fell"], "success": metrics["gp"]["success"]}
-        rows = _points_sweep(cfg, Path(cfg.report.sweep), main_row)
+        main_rows = [{"n_train": len(train), "model": m, "goals_reached": metrics[m]["goals_reached"],
+                      "fell": metrics[m]["fell"], "success": metrics[m]["success"]} for m in LEARNED if m in runs]
+        rows = _points_sweep(cfg, Path(cfg.report.sweep), main_rows)
         metrics["points_sweep"] = rows
-        ok = [r["n_train"] for r in rows if r["success"]]
-        metrics["min_points_all_goals"] = min(ok) if ok else None
-        if len(rows) > 1:
+        metrics["min_points_all_goals"] = min_points(rows)
+        if len({r["n_train"] for r in rows}) > 1:
             figs.points_figure(out / f"fig{fig}d_points.png", rows, len(goals), dpi)
-    markdown = render_markdown(cfg, metrics, system.psi_eq)
-    if cfg.system.logs is not None:  # the hardware report's keys: move_forward.*, robustness.*
-        metrics["move_forward"] = {"success": metrics["gp"]["success"],
-                                   **{name: metrics.pop(name) for name in models}}
+    sections, rows = [], _comparison_rows(cfg, metrics, models)
     if cfg.system.robustness is not None:
         from stages import report_robustness
 
         metrics["robustness"], lines = report_robustness.section(cfg, out, dpi)
-        markdown += "\n" + "\n".join(lines) + "\n"
+        sections.append(lines)
+        rows += report_robustness.comparison_rows(cfg, metrics["robustness"])
     if cfg.system.offline is not None:
         from stages import report_offline
 
         metrics["offline"], lines = report_offline.section(cfg, out, dpi)
-        markdown += "\n" + "\n".join(lines) + "\n"
+        sections.append(lines)
+        rows += report_offline.comparison_rows(metrics["offline"])
+    metrics["where_gp_helps"], comparison = comparison_section(
+        rows, [*models, *(cfg.system.robustness.models if cfg.system.robustness is not None else [])], cfg)
+    markdown = render_markdown(cfg, metrics, system.psi_eq, comparison)
+    markdown += "".join("\n" + "\n".join(lines) + "\n" for lines in sections)
+    if cfg.system.logs is not None:  # the hardware report's keys: move_forward.*, robustness.*
+        metrics["move_forward"] = {"success": metrics["gp"]["success"],
+                                   **{name: metrics.pop(name) for name in models}}
     write_outputs(cfg, metrics, markdown, runs)
-    print(f"report: {out}/")
+    log.info(f"report: {out}/")
 
 
 def _twin_text(cfg) -> str:
@@ -128,8 +155,35 @@ def _twin_text(cfg) -> str:
     return f" (recorded by `stage=twin_logs` from the simulated plant: {described}; see the system config)"
 
 
-def render_markdown(cfg, m: dict, psi_eq: float) -> str:
-    """The short report: numbers from ``m`` only."""
+def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
+    """The goal task, the held-out one-step error and the training-set sweep, per model."""
+    task = cfg.system.closed_loop
+    label = "move forward" if cfg.system.logs is not None else f"{m['goals_total']} goals"
+    goals = TaskRow(f"{label} (K = {m['n_train']})", cells={}, success={})
+    for name in models:
+        r = m[name]
+        detail = f"{r['goals_reached']}/{m['goals_total']}" + (", fell" if r["fell"] else "")
+        if task.final_radius is not None:
+            detail += f", final error {fmt(r['final_distance_m'])} m"
+        goals.cells[name], goals.success[name] = success_cell(r["success"], detail), bool(r["success"])
+    p = m["prediction_rms"]
+    held = TaskRow(f"one-step error on the {p['n_held_out']} transitions clustering left out (RMS / std Δx)",
+                   cells={}, score={}, better="lower", runs="one fit (seed 0)")
+    for name in (*LEARNED, "nominal"):
+        v = p.get(f"{name}_held_out_normalised")
+        if v is not None:
+            held.cells[name], held.score[name] = fmt(v), v
+    rows = [goals, held]
+    if "points_sweep" in m:
+        least = m["min_points_all_goals"]
+        rows.append(TaskRow("smallest K reaching every goal", cells={k: fmt(v) for k, v in least.items()},
+                            score={k: (math.inf if v is None else float(v)) for k, v in least.items()},
+                            better="lower", runs="one run per K (seed 0)"))
+    return rows
+
+
+def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
+    """The short report: numbers from ``m`` only; ``comparison``: the where-the-GP-helps section."""
     task = cfg.system.closed_loop
     ds = cfg.system.datasets[task.dataset]
     goals = OmegaConf.to_container(task.goals)
@@ -155,6 +209,7 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
         f"One GP per learned state ({', '.join(ds.gp_outputs)}) on {', '.join(ds.gp_inputs)}; "
         "kernel Periodic(θ) × RBF-ARD(rest); X, Y propagated by midpoint kinematics from v and θ.",
         "",
+        *comparison,
         "## Goal reaching",
         "",
         f"Goals {goals}, the next once within {task.goal_radius} m; the reference is a carrot at most "
@@ -162,7 +217,7 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
         f"(ψ_eq = {psi_eq:.4f}) or the body touching the ground. LTV-MPC (Algorithm 1) with horizon "
         f"{cfg.mpc.horizon}, |u| ≤ {cfg.mpc.u_hi[0]} (wheel command; torque K·u).",
         "",
-        "| MPC model | goals reached | fell | max |ψ − ψ_eq| [rad] | mean one-step error | time [s] | QP not solved |",
+        "| MPC model | goals reached | fell | max \\|ψ − ψ_eq\\| [rad] | mean one-step error | time [s] | QP not solved |",
         "|---|---|---|---|---|---|---|",
     ]
     for name in (str(n).lower() for n in task.models):
@@ -174,26 +229,32 @@ def render_markdown(cfg, m: dict, psi_eq: float) -> str:
     n = figure_number(cfg)
     lines += ["", f"![path](fig{n}a_path.png) ![pitch](fig{n}b_pitch.png) ![error](fig{n}c_one_step_error.png)", ""]
     if "points_sweep" in m:
+        rows, least = m["points_sweep"], m["min_points_all_goals"]
+        models = list(dict.fromkeys(r["model"] for r in rows))
         lines += ["## Training-set size", "",
-                  f"Smallest K for which the GP-MPC reaches every goal without falling: "
-                  f"**{fmt(m['min_points_all_goals'])}** (the paper's hardware used 100–130).", "",
-                  "| K | goals reached | fell |", "|---|---|---|"]
-        for r in m["points_sweep"]:
-            lines.append(f"| {r['n_train']} | {r['goals_reached']}/{m['goals_total']} | {r['fell']} |")
-        lines += ["", f"![points](fig{n}d_points.png)" if len(m["points_sweep"]) > 1 else "", ""]
+                  "Smallest K for which each MPC model reaches every goal without falling (one clustering, fit "
+                  "and closed loop per K, seed 0; the paper's hardware used 100–130): "
+                  + ", ".join(f"{mod}: **{fmt(least[mod])}**" for mod in models) + ".", "",
+                  "| K | " + " | ".join(f"{mod}: goals (fell)" for mod in models) + " |",
+                  "|---|" + "---|" * len(models)]
+        for k in sorted({r["n_train"] for r in rows}):
+            cells = [next((f"{r['goals_reached']}/{m['goals_total']}" + (" (fell)" if r["fell"] else "")
+                           for r in rows if r["n_train"] == k and r["model"] == mod), "—") for mod in models]
+            lines.append(f"| {k} | " + " | ".join(cells) + " |")
+        lines += ["", f"![points](fig{n}d_points.png)" if len({r['n_train'] for r in rows}) > 1 else "", ""]
     p = m["prediction_rms"]
     names = list(p["nominal_all"])
     lines += ["## PyBullet plant against the nominal model", "",
               "One-step RMS prediction error per state on the collected transitions: the nominal (reference) "
-              "model on all of them and near equilibrium; the GP and the affine least-squares model (both fitted "
+              "model on all of them and near equilibrium; it and the learned models (all fitted "
               "on the same points) on the transitions clustering did not keep. "
               "The PyBullet build differs from the reference model in the wheels' transverse inertia (J_w/2, the "
               "least a rigid body allows), in the yaw–pitch coupling terms and in contact.", "",
               "| state | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
-    for key, label in (("nominal_all", "nominal, all"),
-                       ("nominal_near_equilibrium", f"nominal, near eq. (n={p['n_near_equilibrium']})"),
-                       ("gp_held_out", f"GP, held out (n={p['n_held_out']})"),
-                       ("affine_held_out", f"affine least squares, held out (n={p['n_held_out']})")):
+    rows = [("nominal_all", "nominal, all"),
+            ("nominal_near_equilibrium", f"nominal, near eq. (n={p['n_near_equilibrium']})"),
+            *((f"{m}_held_out", f"{m}, held out (n={p['n_held_out']})") for m in (*LEARNED, "nominal"))]
+    for key, label in rows:
         if p.get(key) is not None:
             lines.append(f"| {label} | " + " | ".join(fmt(p[key][n]) for n in names) + " |")
     lines += ["", "## Controller step time", "", TIMING_NOTE, ""]

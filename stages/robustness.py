@@ -9,13 +9,18 @@ end) without a fall. Writes one ``closed_loop`` rollout per controller at ``push
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pipeline.closed_loop import run_closed_loop
 from pipeline.errors import ConfigError
+from pipeline.parallel import forked_map
 from pipeline.records import PushSweep
 from pipeline.tasks import GoalSequence, PushSchedule
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def push_run(cfg, name: str, impulse: float):
@@ -32,6 +37,11 @@ def push_run(cfg, name: str, impulse: float):
         roll = run_closed_loop(plant, factories.make_controller(cfg, dynamics), np.asarray(task.x0, dtype=np.float64),
                                period, int(round(rb.duration_s / period)), task=hold, events=pushes)
     return roll, pushes, pushes.survived(roll.fell, len(roll.t) * period)
+
+
+def _push_job(job):
+    """One (config, model, impulse) pushed hold, for :func:`pipeline.parallel.forked_map`."""
+    return push_run(*job)
 
 
 def input_asymmetry(roll, pushes: PushSchedule, window: float, torque_constant: float) -> float:
@@ -57,8 +67,11 @@ def run(cfg) -> None:
             "sensor_noise_std": factories.plain(cfg.system.sensor_noise_std)}
     model_path = catalog.gp_model(rb.dataset)
     models = [str(m).lower() for m in rb.models]
-    for name in models:
-        roll, pushes, survived = push_run(cfg, name, rb.push_impulse)
+    jobs = [(cfg, name, rb.push_impulse) for name in models]
+    jobs += [(cfg, name, float(impulse)) for impulse in rb.impulse_sweep for name in models]
+    results = forked_map(_push_job, jobs, cfg.workers)
+    held, swept = results[:len(models)], results[len(models):]
+    for name, (roll, pushes, survived) in zip(models, held):
         meta = {"model": name, "impulse": rb.push_impulse, "pushes": len(rb.push_times),
                 "pushes_applied": len(pushes.applied), "pushes_survived": survived,
                 "input_asymmetry_Nm": input_asymmetry(roll, pushes, rb.recovery_window_s, K),
@@ -66,13 +79,11 @@ def run(cfg) -> None:
                 "input_names": list(coords.input_names)}
         roll.write(catalog.pushed_rollout(name), config={**read, "model": name},
                    inputs=factories.model_inputs(cfg, name, rb.dataset), meta=meta)
-        print(f"robustness: {name}: survived {survived}/{len(rb.push_times)} pushes of {rb.push_impulse} N*s, "
-              f"fell={roll.fell}, |T_l - T_r| {meta['input_asymmetry_Nm']:.3f} N*m")
+        log.info(f"robustness: {name}: survived {survived}/{len(rb.push_times)} pushes of {rb.push_impulse} N*s, "
+                 f"fell={roll.fell}, |T_l - T_r| {meta['input_asymmetry_Nm']:.3f} N*m")
     rows = []
-    for impulse in rb.impulse_sweep:
-        for name in models:
-            roll, pushes, survived = push_run(cfg, name, impulse)
-            rows.append({"impulse": float(impulse), "model": name, "pushes": len(rb.push_times),
-                         "pushes_survived": survived, "fell": roll.fell, "stop_reason": roll.stop_reason})
-            print(f"robustness: sweep {impulse} N*s {name}: {survived}/{len(rb.push_times)} ({roll.stop_reason})")
+    for (_, name, impulse), (roll, _, survived) in zip(jobs[len(models):], swept):
+        rows.append({"impulse": impulse, "model": name, "pushes": len(rb.push_times),
+                     "pushes_survived": survived, "fell": roll.fell, "stop_reason": roll.stop_reason})
+        log.info(f"robustness: sweep {impulse} N*s {name}: {survived}/{len(rb.push_times)} ({roll.stop_reason})")
     PushSweep(rows, {"models": models}).write(catalog.push_sweep(), config=read, inputs=[model_path])

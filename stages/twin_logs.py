@@ -15,6 +15,7 @@ files) is refused before the simulation starts, and nothing is deleted.
 from __future__ import annotations
 
 import json
+import logging
 
 import numpy as np
 
@@ -22,6 +23,8 @@ from pipeline.errors import ConfigError, PipelineError
 from pipeline.logs.writers import may_overwrite, write_csv, write_mcap_json, write_rosbag2
 from pipeline.sampling import dataset_rng
 from stages import factories
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg) -> None:
@@ -65,5 +68,5 @@ def run(cfg) -> None:
             write_mcap_json(out, t_state, states, t_cmd, roll.u, meta)
         else:
             write_rosbag2(out, t_state, states, t_cmd, roll.u, meta)
-        print(f"twin_logs: {len(t_state)} states, {len(t_cmd)} commands -> {out}")
-    print(f"twin_logs: the nominal MPC reached {roll.goals_total_reached} goals in {len(roll.t) * period:.0f} s")
+        log.info(f"twin_logs: {len(t_state)} states, {len(t_cmd)} commands -> {out}")
+    log.info(f"twin_logs: the nominal MPC reached {roll.goals_total_reached} goals in {len(roll.t) * period:.0f} s")

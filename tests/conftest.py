@@ -161,7 +161,7 @@ def compose_config(overrides=(), config_dir: Path | str = CONF_DIR):
 # --- CLI --------------------------------------------------------------------------------------
 def run_cli(*args: str, cwd: Path | str = ROOT, check: bool = False, timeout: float = 300):
     """``python -m pipeline *args`` in a subprocess; returns the CompletedProcess (text)."""
-    env = {**os.environ, "PYTHONWARNINGS": "ignore", "HYDRA_FULL_ERROR": "0"}
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     proc = subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)

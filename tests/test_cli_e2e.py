@@ -56,7 +56,9 @@ def _expected(cfg, stage: str):
     return {
         "collect": [(catalog.transitions(d), artifacts.TRANSITIONS) for d in datasets],
         "cluster": [(catalog.clustered(d), artifacts.TRANSITIONS) for d in datasets],
-        "fit": [(catalog.gp_model(d), artifacts.GP_MODEL) for d in datasets],
+        "fit": [(catalog.gp_model(d), artifacts.GP_MODEL) for d in datasets]
+               + [(catalog.gp_affine_model(d), artifacts.GP_MODEL) for d in datasets]
+               + [(catalog.affine_model(d), artifacts.AFFINE_MODEL) for d in datasets],
         "derive": [(catalog.derived("phase"), artifacts.AFFINE_GRID)],
         "evaluate": [(catalog.rollout(m), artifacts.CLOSED_LOOP) for m in models]
                     + [(catalog.timing(m), artifacts.STEP_TIMING) for m in models],
@@ -113,6 +115,23 @@ def test_artifact_contents(chain):
     np.testing.assert_allclose(np.abs(artifacts.to_numpy(ev.frame, "u")).max(), 0.6, atol=1e-6)  # saturates
 
 
+def test_fit_writes_the_affine_mean_gp_beside_the_gp(chain):
+    """The gp_affine record: the same points as the GP, the affine mean, every lengthscale in the
+    configured band (× its input's training std), and the GP's own record unchanged in kind."""
+    from pipeline.catalog import Catalog
+    from pipeline.records import GPModel
+
+    root, cfg, procs = chain
+    _ran(procs, "fit")
+    catalog, lo = Catalog.of(cfg), float(cfg.model.lengthscale_bounds.affine[0])
+    for d in cfg.system.datasets:
+        plain, affine = GPModel.read(catalog.gp_model(d)), GPModel.read(catalog.gp_affine_model(d))
+        assert plain.meta["mean"] == "constant" and affine.meta["mean"] == "affine"
+        np.testing.assert_array_equal(plain.s, affine.s)
+        np.testing.assert_array_equal(plain.y, affine.y)
+        assert np.min(affine.meta["lengthscales_in_spread"]) >= lo * (1 - 1e-6)
+
+
 def _get(obj, dotted):
     for part in dotted.split("."):
         assert isinstance(obj, dict) and part in obj, f"metrics.json lacks '{dotted}'"
@@ -141,6 +160,14 @@ def test_report_metrics(chain):
     assert _get(metrics, "phase.rel_rms_error") == pytest.approx(
         _get(metrics, "phase.rms_error") / _get(metrics, "phase.rms_true_field"), rel=1e-12)
     assert (root / "reports" / "pendulum" / "report.md").is_file()
+    # the comparison's verdict follows the swing-up flags of the learned models
+    row = next(iter(_get(metrics, "where_gp_helps").values()))
+    flags = {m: _get(metrics, f"swingup.{m}.success") for m in ("gp", "gp_affine", "affine")}
+    assert row["success"] == {**flags, "true": _get(metrics, "swingup.true.success")}
+    expected = ("a line already does this" if flags["affine"] else "needs the GP" if flags["gp"] or flags["gp_affine"]
+                else "no learned model does this")
+    assert row["verdict"].startswith(expected)
+    assert "## Where the GP helps" in (root / "reports" / "pendulum" / "report.md").read_text()
 
 
 def test_wrong_schema_input_is_a_one_line_error(chain, tmp_path):

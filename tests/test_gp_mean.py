@@ -371,3 +371,22 @@ def test_a_misspelled_mean_fails_composition(override):
     with pytest.raises((HydraException, OmegaConfBaseException)):
         with compose_config(["stage=fit", override]) as cfg:
             schema.check(cfg)
+
+
+def test_the_affine_mean_gp_is_fitted_by_its_own_band_whatever_model_mean_is():
+    """gp_affine reads the affine mean's band even when the paper's GP (model.mean) is constant."""
+    with compose_config(["stage=fit"]) as cfg:
+        assert cfg.model.affine_mean_gp and schema.lengthscale_bounds(cfg.model, "affine") == (0.1, math.inf)
+
+
+@pytest.mark.parametrize("system, key", [("pendulum", "system.closed_loop.models"),
+                                         ("segway_hw", "system.closed_loop.models")])
+def test_gp_affine_without_its_fit_is_one_config_error(system, key):
+    with compose_config(["stage=evaluate", f"system={system}", "model.affine_mean_gp=false"]) as cfg:
+        with pytest.raises(ConfigError) as err:
+            schema.check(cfg)
+    assert str(err.value).startswith(f"{key}: gp_affine needs model.affine_mean_gp=true"), str(err.value)
+    with compose_config(["stage=evaluate", "system=segway_hw", "model.affine_mean_gp=false",
+                         "system.closed_loop.models=[gp,nominal]"]) as cfg:
+        with pytest.raises(ConfigError, match="system.robustness.models: gp_affine"):
+            schema.check(cfg)

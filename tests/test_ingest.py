@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import logging
 import math
 import os
 import shutil
@@ -770,14 +771,15 @@ def test_segments_are_numbered_consecutively(tmp_path):
     assert set(segment) == {0, 1}
 
 
-def test_ingest_stage_counts_the_segments(tmp_path, capsys):
+def test_ingest_stage_counts_the_segments(tmp_path, caplog):
+    caplog.set_level(logging.INFO)
     log = write_table(tmp_path / "log.csv", irregular_signals(np.random.default_rng(3), gap_in="body"))
     art = run_ingest_stage(log, tmp_path)
     x, u, x_next, segment, _ = ingest(log)
     np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "x"), x)
     np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "u"), u)
     np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "x_next"), x_next)
-    assert f"{len(x)} transitions of 0.05 s in 2 segment(s)" in capsys.readouterr().out
+    assert f"{len(x)} transitions of 0.05 s in 2 segment(s)" in caplog.text
     assert art.meta["segments"] == 2
 
 
@@ -946,10 +948,11 @@ def _log_with_100_hz_commands(path: Path) -> tuple[Path, Log]:
 
 
 @pytest.mark.parametrize("mode", ["average", "hold"])
-def test_ingest_stage_reports_the_rates_and_the_command_mode(tmp_path, capsys, mode):
+def test_ingest_stage_reports_the_rates_and_the_command_mode(tmp_path, caplog, mode):
+    caplog.set_level(logging.INFO)
     p, log = _log_with_100_hz_commands(tmp_path / "log.csv")
     art = run_ingest_stage(p, tmp_path, f"system.logs.commands={mode}")
-    out = capsys.readouterr().out
+    out = caplog.text
     x, u, x_next, segment, _ = ingest(p, commands=mode)
     np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "u"), u)
     np.testing.assert_array_equal(artifacts.to_numpy(art.frame, "x"), x)
@@ -977,7 +980,8 @@ def test_the_twin_logs_say_their_commands_are_held(twin_ingested):
 
 
 @pytest.mark.parametrize(("time_scale", "warned"), [("1.0", True), ("0.001", False)])
-def test_a_log_stamped_in_milliseconds_warns_to_check_the_time_scale(tmp_path, capsys, time_scale, warned):
+def test_a_log_stamped_in_milliseconds_warns_to_check_the_time_scale(tmp_path, caplog, time_scale, warned):
+    caplog.set_level(logging.INFO)
     log = simulated_log()
     p = write_log(tmp_path / "log.csv", Log(log.t_state * 1000, log.states, log.t_cmd * 1000, log.cmds))
     overrides = (f"system.logs.time_scale={time_scale}",)
@@ -986,7 +990,7 @@ def test_a_log_stamped_in_milliseconds_warns_to_check_the_time_scale(tmp_path, c
             run_ingest_stage(p, tmp_path, *overrides)
     else:
         assert run_ingest_stage(p, tmp_path, *overrides).frame.height == log.n
-    out = capsys.readouterr().out
+    out = "\n".join(r.getMessage() for r in caplog.records)
     lines = [line for line in out.splitlines() if "warning" in line]
     if not warned:
         assert lines == []

@@ -10,6 +10,11 @@ defaults:
 paths:
   data: data/pendulum_seeds/seed_${seed}
 
+# Two jobs run at once (the launcher's n_jobs): each job's fits and closed loops then stay in one process.
+workers: 1
+model:
+  workers: 1
+
 hydra:
   mode: MULTIRUN
   sweep:
@@ -23,4 +28,4 @@ hydra:
 # The true-model run does not depend on the seed (same x0, no data): run it once, in the main chain.
 system:
   closed_loop:
-    models: [gp]
+    models: [gp, gp_affine, affine]

@@ -16,7 +16,12 @@ paths:
 
 system:
   closed_loop:
-    models: [gp]
+    models: [gp, gp_affine, affine]
+
+# Two jobs run at once (the launcher's n_jobs): each job's fits and closed loops then stay in one process.
+workers: 1
+model:
+  workers: 1
 
 hydra:
   mode: MULTIRUN

@@ -6,22 +6,22 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from pipeline.figures.common import save
+from pipeline.figures.common import model_style, save, without_wraps
 from pipeline.systems.base import Coordinates, wrap_angle
 
 
 def trajectory_figure(path: Path, runs: dict, coords: Coordinates, target, title: str, dpi: int) -> None:
     """One panel per state (angles wrapped, the target dashed) and per input, each model a line."""
     rows = coords.nx + coords.nu
-    fig, axes = plt.subplots(rows, 1, figsize=(7, 1.7 * rows + 0.6), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 1.7 * rows + 0.6), sharex=True)
     angles = set(coords.angle_indices)
     for name, run in runs.items():
-        t = run.t + run.period
+        t, style = run.t + run.period, model_style(name)
         for i in range(coords.nx):
-            values = wrap_angle(run.x_next[:, i]) if i in angles else run.x_next[:, i]
-            axes[i].plot(t, values, label=name)
+            trace = without_wraps(t, wrap_angle(run.x_next[:, i])) if i in angles else (t, run.x_next[:, i])
+            axes[i].plot(*trace, label=name, **style)
         for j in range(coords.nu):
-            axes[coords.nx + j].step(run.t, run.u[:, j], where="post", label=name)
+            axes[coords.nx + j].step(run.t, run.u[:, j], where="post", label=name, **style)
     for i, state in enumerate(coords.state_names):
         axes[i].axhline(target[i], color="k", lw=0.6, ls="--")
         axes[i].set_ylabel(f"wrap({state})" if i in angles else state)

@@ -7,7 +7,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.figures.common import one_step_error_figure, save as _save  # noqa: F401 (re-export)
+from pipeline.figures.common import model_style, one_step_error_figure, without_wraps, save as _save  # noqa: F401
 from pipeline.systems.base import wrap_angle
 
 def dataset_figure(path: Path, phase_x: np.ndarray, swing_x: np.ndarray, swing_u: np.ndarray, dpi: int) -> None:
@@ -47,7 +47,7 @@ def error_figure(path: Path, grid_x: np.ndarray, error: np.ndarray, data_x: np.n
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     th, td = grid_x[:, 0].reshape(n, n), grid_x[:, 1].reshape(n, n)
     mesh = ax.pcolormesh(th, td, error.reshape(n, n), shading="auto", cmap="magma")
-    fig.colorbar(mesh, ax=ax, label="‖ẋ − ẋ̂‖₂")
+    fig.colorbar(mesh, ax=ax, label="‖ẋ − ẋ̂‖₂ (θ̇ in rad/s, θ̈ in rad/s²)")
     ax.scatter(data_x[:, 0], data_x[:, 1], s=14, c="c", edgecolors="k", label="training data")
     ax.set(xlabel="θ [rad]", ylabel="θ̇ [rad/s]", title=f"Phase-plot error (relative RMS {rel_rms:.1e})")
     ax.legend(loc="upper right", fontsize=7)
@@ -58,10 +58,10 @@ def swingup_figure(path: Path, runs: dict[str, dict], dpi: int) -> None:
     """Fig. 3a: θ (wrapped), θ̇ and u over time for each model's closed loop."""
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     for name, run in runs.items():
-        t = run.t + run.period
-        axes[0].plot(t, wrap_angle(run.x_next[:, 0]), label=name)
-        axes[1].plot(t, run.x_next[:, 1], label=name)
-        axes[2].step(run.t, run.u[:, 0], where="post", label=name)
+        t, style = run.t + run.period, model_style(name)
+        axes[0].plot(*without_wraps(t, wrap_angle(run.x_next[:, 0])), label=name, **style)
+        axes[1].plot(t, run.x_next[:, 1], label=name, **style)
+        axes[2].step(run.t, run.u[:, 0], where="post", label=name, **style)
     axes[0].axhline(0.0, color="k", lw=0.5)
     axes[0].set_ylabel("wrap(θ) [rad]")
     axes[1].set_ylabel("θ̇ [rad/s]")

@@ -7,7 +7,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.figures.common import one_step_error_figure, save as _save  # noqa: F401 (re-export)
+from pipeline.figures.common import model_style, one_step_error_figure, save as _save  # noqa: F401 (re-export)
 
 
 def path_figure(path: Path, runs: dict[str, dict], goals: np.ndarray, radius: float, dpi: int) -> None:
@@ -20,10 +20,10 @@ def path_figure(path: Path, runs: dict[str, dict], goals: np.ndarray, radius: fl
     for name, run in runs.items():
         x = np.vstack([run.x[:1], run.x_next])
         label = f"{name}: {run.meta['goals_reached']}/{len(goals)} goals" + (" (fell)" if run.meta["fell"] else "")
-        ax.plot(x[:, 0], x[:, 1], label=label)
+        ax.plot(x[:, 0], x[:, 1], label=label, **model_style(name))
         if run.meta["fell"]:
             ax.plot(x[-1, 0], x[-1, 1], "rx", ms=10)
-    ax.set(xlabel="X [m]", ylabel="Y [m]", title="Goal reaching in PyBullet", aspect="equal")
+    ax.set(xlabel="X [m]", ylabel="Y [m]", title="Goal reaching in PyBullet (circles: reach radius)", aspect="equal")
     ax.legend(fontsize=8)
     _save(fig, path, dpi)
 
@@ -32,7 +32,7 @@ def pitch_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: floa
     """ψ over time for each controller, with the equilibrium pitch."""
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for name, run in runs.items():
-        ax.plot(run.t + run.period, run.x_next[:, psi_index], label=name)
+        ax.plot(run.t + run.period, run.x_next[:, psi_index], label=name, **model_style(name))
     ax.axhline(psi_eq, color="k", lw=0.6, ls="--", label="ψ_eq")
     ax.set(xlabel="t [s]", ylabel="ψ [rad]", title="Body pitch")
     ax.legend(fontsize=8)
@@ -40,16 +40,20 @@ def pitch_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: floa
 
 
 def points_figure(path: Path, rows: list[dict], goals_total: int, dpi: int) -> None:
-    """Goals reached by the GP-MPC against the number of training points K."""
+    """Goals reached against the number of training points K, one line per MPC model (rows carry
+    ``model``; x: the run fell)."""
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    ks = [r["n_train"] for r in rows]
-    ax.plot(ks, [r["goals_reached"] for r in rows], "o-")
-    for r in rows:
-        if r["fell"]:
-            ax.plot(r["n_train"], r["goals_reached"], "rx", ms=10)
+    for model in dict.fromkeys(r["model"] for r in rows):
+        mine = [r for r in rows if r["model"] == model]
+        ax.plot([r["n_train"] for r in mine], [r["goals_reached"] for r in mine], marker="o", label=model,
+                **model_style(model))
+        fell = [r for r in mine if r["fell"]]
+        ax.plot([r["n_train"] for r in fell], [r["goals_reached"] for r in fell], "rx", ms=10)
     ax.axhline(goals_total, color="k", ls="--", lw=0.6)
+    ax.set_xscale("log")
+    ax.legend(fontsize=8)
     ax.set(xlabel="training points K (clusters of the 1000 transitions)", ylabel="goals reached",
-           title="GP-MPC against training-set size (x: fell)")
+           title="Goals reached against training-set size (x: fell)")
     _save(fig, path, dpi)
 
 
@@ -70,20 +74,22 @@ def push_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: float
         axes[1, col].axhline(psi_eq, color="k", lw=0.6, ls="--")
         axes[1, col].set(ylabel="ψ [rad]")
         axes[2, col].semilogy(t, np.maximum(run.one_step_error, 1e-12))
-        axes[2, col].set(ylabel="one-step error", xlabel="t [s]")
+        axes[2, col].set(ylabel="one-step error ‖x̂ − x‖₂", xlabel="t [s]")
         for row in axes[:, col]:
-            for tp in push_times:
-                row.axvline(tp, color="r", lw=0.6, alpha=0.5)
+            for k, tp in enumerate(push_times):
+                row.axvline(tp, color="r", lw=0.6, alpha=0.5, label="push" if k == 0 else None)
+        axes[1, col].legend(fontsize=7, loc="lower left")
     _save(fig, path, dpi)
 
 
 def sweep_figure(path: Path, rows: list[dict], dpi: int) -> None:
     """Fraction of the pushes each controller survives against the push impulse."""
     fig, ax = plt.subplots(figsize=(6, 3.4))
-    for model in sorted({r["model"] for r in rows}):
+    for model in dict.fromkeys(r["model"] for r in rows):
         mine = sorted((r for r in rows if r["model"] == model), key=lambda r: r["impulse"])
-        ax.plot([r["impulse"] for r in mine], [r["pushes_survived"] / r["pushes"] for r in mine], "o-", label=model)
+        ax.plot([r["impulse"] for r in mine], [r["pushes_survived"] / r["pushes"] for r in mine], marker="o",
+                label=model, **model_style(model))
     ax.set(xlabel="push impulse [N·s]", ylabel="fraction of pushes survived", ylim=(-0.05, 1.05),
-           title="Pushes under a swinging 4 kg weight")
+           title="Pushes on the robustness test plant (one run per impulse)")
     ax.legend()
     _save(fig, path, dpi)

@@ -20,10 +20,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
-
 from pipeline.plants.base import Plant, substeps_for
+from pipeline.plants.bullet import direct_client, pybullet
 
 # Rotational inertias that play no part in the planar motion (the cart only translates; the
 # rod turns about y only): tiny but non-zero, for the solver.
@@ -82,7 +80,7 @@ class PyBulletCartPole(Plant):
         self._tmp = tempfile.TemporaryDirectory(prefix="cartpole-urdf-")
         self.urdf_path = Path(self._tmp.name) / "cartpole.urdf"
         self.urdf_path.write_text(cartpole_urdf(cart_mass, pole_mass, pole_length))
-        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = direct_client()
         cl = self._client
         cl.setGravity(0, 0, -gravity)
         cl.setTimeStep(physics_dt)

@@ -6,10 +6,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
-
 from pipeline.plants.base import Plant, substeps_for
+from pipeline.plants.bullet import direct_client, pybullet
 
 # Point mass: a tiny (but non-zero, for the solver) inertia about the mass centre.
 _POINT_INERTIA = 1e-9
@@ -48,7 +46,7 @@ class PyBulletPendulum(Plant):
 
     def __init__(self, mass: float, length: float, gravity: float, physics_dt: float):
         self.physics_dt = physics_dt
-        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = direct_client()
         self._client.setGravity(0, 0, -gravity)
         self._client.setTimeStep(physics_dt)
         with tempfile.TemporaryDirectory() as tmp:

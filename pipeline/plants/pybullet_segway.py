@@ -31,10 +31,8 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
-
 from pipeline.plants.base import Plant, substeps_for
+from pipeline.plants.bullet import direct_client, pybullet
 
 
 _URDF = """<?xml version="1.0"?>
@@ -137,7 +135,7 @@ class PyBulletSegway(Plant):
             raise ValueError(f"actuation_delay {actuation_delay} s is not a whole number of physics steps "
                              f"of {physics_dt} s")
         self.actuation_delay = self._delay_steps * physics_dt
-        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = direct_client()
         cl = self._client
         cl.setGravity(0, 0, -gravity)
         cl.setTimeStep(physics_dt)

@@ -112,4 +112,7 @@ class ControlSystem(NamedCoordinates, ABC):
 
 
 def _as_tensor(a) -> torch.Tensor:
-    return torch.as_tensor(np.asarray(a, dtype=np.float64))
+    """A float64 tensor on ``a``'s memory; a read-only array (a Parquet column) is copied first, since
+    torch tensors are always writable."""
+    arr = np.asarray(a, dtype=np.float64)
+    return torch.as_tensor(arr if arr.flags.writeable else arr.copy())

@@ -1,0 +1,124 @@
+"""Where the GP helps: every report's side-by-side of the GP, the affine-mean GP, the affine
+least-squares line and the analytic model on the same data, with a verdict per task.
+
+A task row holds, per model, either a success (goal reached, swing-up held, all pushes survived)
+or a score (an error: lower is better; a push margin: higher is better). The verdict says which
+learned model the result needs:
+
+- ``a line already does this``: the affine least-squares model succeeds (or no GP scores more
+  than ``MARGIN`` better than it);
+- ``needs the GP``: some GP succeeds where the line does not (or scores more than ``MARGIN``
+  better: an error below (1 − MARGIN) × the line's, a margin above (1 + MARGIN) × the line's);
+- ``no learned model does this``: none of them succeeds.
+
+The analytic model (``true`` / ``nominal``) is shown for reference and never enters a verdict.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from stages.report_common import fmt
+
+LEARNED = ("gp", "gp_affine", "affine")  # the models a verdict compares (pipeline.config.MODEL_NAMES)
+LINE = "affine"
+GPS = ("gp", "gp_affine")
+
+MARGIN = 0.1  # a GP's score must beat the line's by this fraction to count as better
+
+VERDICT_LINE = "a line already does this"
+VERDICT_GP = "needs the GP"
+VERDICT_NONE = "no learned model does this"
+
+
+def model_legend(cfg, models) -> list[str]:
+    """Markdown bullets naming each model of ``models`` as fitted by this configuration."""
+    m = cfg.model
+    text = {
+        "gp": f"`gp`: the paper's GP (prior mean {m.mean}, one exact GP per learned state)",
+        "gp_affine": "`gp_affine`: the same GP with an affine prior mean (affine in the non-angle inputs, first "
+                     "harmonic in the angles, weights integrated out) and every lengthscale ≥ "
+                     f"{fmt(float(m.lengthscale_bounds['affine'][0]))} × its input's training std "
+                     "(`model.affine_mean_gp`)",
+        "affine": f"`affine`: Δx ≈ W s + b by ridge least squares (λ = {m.affine_ridge:g}) on the GP's training "
+                  "points, in its layout",
+        "true": "`true`: the analytic model the plant simulates (a reference, not learned)",
+        "nominal": "`nominal`: the analytic reference model (not learned; the plant differs from it)",
+    }
+    return [f"- {text[name]}" for name in dict.fromkeys(models) if name in text]
+
+
+@dataclass
+class TaskRow:
+    """One task's outcome per model: ``cells`` is what the table shows; ``success`` (binary
+    tasks) or ``score`` with ``better`` ("lower" | "higher") decides the verdict; ``runs``
+    says how many runs each cell rests on."""
+
+    task: str
+    cells: dict[str, str]
+    success: dict[str, bool] = field(default_factory=dict)
+    score: dict[str, float | None] = field(default_factory=dict)
+    better: str = "lower"
+    runs: str = "one run (seed 0)"
+
+    def verdict(self) -> str:
+        if self.success:
+            line = self.success.get(LINE)
+            gps = [g for g in GPS if self.success.get(g)]
+            if line:
+                return VERDICT_LINE
+            if gps:
+                return f"{VERDICT_GP} ({', '.join(gps)})" if line is not None else VERDICT_GP
+            return VERDICT_NONE
+        scores = {k: v for k, v in self.score.items() if k in LEARNED and v is not None and not math.isnan(v)}
+        if LINE not in scores or not any(g in scores for g in GPS):
+            return "—"
+        sign = 1.0 if self.better == "lower" else -1.0
+        best_gp = min((g for g in GPS if g in scores), key=lambda g: sign * scores[g])
+        bar = scores[LINE] * (1.0 - sign * MARGIN)
+        if sign * scores[best_gp] < sign * bar:
+            return f"{VERDICT_GP} ({best_gp} {fmt(scores[best_gp])} vs line {fmt(scores[LINE])})"
+        return VERDICT_LINE
+
+    def metrics(self) -> dict:
+        out = {"verdict": self.verdict(), "runs": self.runs}
+        if self.success:
+            out["success"] = dict(self.success)
+        else:
+            out.update(score={k: v for k, v in self.score.items()}, better=self.better)
+        return out
+
+
+def comparison_section(rows: list[TaskRow], models, cfg) -> tuple[dict, list[str]]:
+    """The ``## Where the GP helps`` section: a table (rows: tasks; columns: models, verdict, runs),
+    the legend and the two lists (what needs the GP, what a line already does); and its metrics
+    ``{task: {verdict, success | score, runs}}``."""
+    models = list(dict.fromkeys(models))
+    lines = ["## Where the GP helps", "",
+             "Every model below is fitted on the same training points (or is the analytic reference). "
+             "Verdict: whether the learned result needs a GP or a line fitted to the same data already gives it "
+             f"(the analytic model is not counted; on a score, a GP counts as better only when it beats the line by "
+             f"more than {MARGIN:.0%}).", "",
+             "| task | " + " | ".join(models) + " | verdict | evidence |", "|---|" + "---|" * (len(models) + 2)]
+    for row in rows:
+        cells = [row.cells.get(m, "—") for m in models]
+        lines.append(f"| {row.task} | " + " | ".join(cells) + f" | {row.verdict()} | {row.runs} |")
+    need = [r.task for r in rows if r.verdict().startswith(VERDICT_GP)]
+    line = [r.task for r in rows if r.verdict() == VERDICT_LINE]
+    none = "nothing measured here"
+    lines += ["", *model_legend(cfg, models), "",
+              f"**Needs the GP:** {'; '.join(need) if need else none}. "
+              f"**A line fitted to the same data already gives:** {'; '.join(line) if line else none}.", ""]
+    return {r.task: r.metrics() for r in rows}, lines
+
+
+def success_cell(ok: bool | None, detail: str = "") -> str:
+    """``yes`` / ``no`` with an optional detail in brackets; ``—`` when the model did not run."""
+    if ok is None:
+        return "—"
+    return ("yes" if ok else "no") + (f" ({detail})" if detail else "")
+
+
+def rate_cell(successes: int, runs: int) -> str:
+    return f"{successes}/{runs}"
