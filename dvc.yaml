@@ -114,6 +114,7 @@ stages:
       - data/pendulum/evaluate
       - data/pendulum_seeds
     params:
+      - conf/model/gp.yaml:
       - conf/config.yaml:
           - report
     outs:
@@ -131,8 +132,12 @@ stages:
           cache: false
       - reports/pendulum/report.md:
           cache: false
-    metrics:
       - reports/pendulum/metrics.json:
+          cache: false
+      - reports/pendulum/one_step_error.csv:
+          cache: false
+    metrics:
+      - reports/pendulum/headline.json:
           cache: false
 
   # --- segway simulation (issue: Fig. 4) ----------------------------------------------------
@@ -227,6 +232,7 @@ stages:
       - data/segway_sim/evaluate
       - data/segway_points
     params:
+      - conf/model/gp.yaml:
       - conf/config.yaml:
           - report
     outs:
@@ -240,8 +246,14 @@ stages:
           cache: false
       - reports/segway_sim/report.md:
           cache: false
-    metrics:
       - reports/segway_sim/metrics.json:
+          cache: false
+      - reports/segway_sim/one_step_error.csv:
+          cache: false
+      - reports/segway_sim/points.csv:
+          cache: false
+    metrics:
+      - reports/segway_sim/headline.json:
           cache: false
 
   # --- segway hardware path: robot logs (here from the simulated twin) ----------------------
@@ -384,6 +396,7 @@ stages:
       - data/segway_hw/fit
       - data/segway_hw/evaluate
     params:
+      - conf/model/gp.yaml:
       - conf/config.yaml:
           - report
       - conf/system/segway_hw.yaml:
@@ -408,8 +421,14 @@ stages:
           cache: false
       - reports/segway_hw/report.md:
           cache: false
-    metrics:
       - reports/segway_hw/metrics.json:
+          cache: false
+      - reports/segway_hw/one_step_error.csv:
+          cache: false
+      - reports/segway_hw/impulse_sweep.csv:
+          cache: false
+    metrics:
+      - reports/segway_hw/headline.json:
           cache: false
 
   # --- cart-pole: the third system, added through its own files (conf/system/cartpole.yaml) ---
@@ -440,7 +459,7 @@ stages:
 
   cartpole_report:
     cmd: python -m pipeline stage=report system=cartpole
-    deps: [pipeline, stages, conf/config.yaml, conf/system/cartpole.yaml, conf/mpc/cartpole.yaml,
+    deps: [pipeline, stages, conf/config.yaml, conf/model/gp.yaml, conf/system/cartpole.yaml, conf/mpc/cartpole.yaml,
            data/cartpole/collect, data/cartpole/cluster, data/cartpole/fit, data/cartpole/evaluate]
     outs:
       - reports/cartpole/closed_loop.png:
@@ -449,6 +468,35 @@ stages:
           cache: false
       - reports/cartpole/report.md:
           cache: false
-    metrics:
       - reports/cartpole/metrics.json:
           cache: false
+      - reports/cartpole/one_step_error.csv:
+          cache: false
+    metrics:
+      - reports/cartpole/headline.json:
+          cache: false
+
+# `dvc plots show` / `dvc plots diff`: the curves the reports draw, from the CSVs the report stages write.
+plots:
+  - reports/segway_sim/points.csv:
+      x: n_train
+      y: [gp, gp_affine, affine]
+      title: "Segway sim: goals reached against training points K (one run per K)"
+      x_label: training points K
+      y_label: goals reached
+  - reports/segway_hw/impulse_sweep.csv:
+      x: impulse_Ns
+      y: [gp, gp_affine, affine, nominal]
+      title: "Segway twin: fraction of pushes survived against push impulse (one run per impulse)"
+      x_label: push impulse [N·s]
+      y_label: fraction survived
+  - one-step prediction error:
+      template: linear
+      x: t_s
+      y:
+        reports/pendulum/one_step_error.csv: [gp, gp_affine, affine, "true"]
+        reports/segway_sim/one_step_error.csv: [gp, gp_affine, affine, nominal]
+        reports/segway_hw/one_step_error.csv: [gp, gp_affine, affine, nominal]
+        reports/cartpole/one_step_error.csv: [gp, gp_affine, affine, "true"]
+      x_label: t [s]
+      y_label: one-step error

@@ -55,9 +55,10 @@ class Catalog:
         """AffineModel (least squares) fitted on the same training set as the GP."""
         return self.stage_dir("fit") / f"{dataset}.affine.parquet"
 
-    def derived(self, name: str) -> Path:
-        """Affine-model grids (derive)."""
-        return self.stage_dir("derive") / f"{name}.parquet"
+    def derived(self, name: str, model: str = "gp") -> Path:
+        """Affine-model grid ``name`` of MPC model ``model`` (derive): ``<name>.parquet`` for the GP,
+        ``<name>.<model>.parquet`` for the other learned models."""
+        return self.stage_dir("derive") / (f"{name}.parquet" if model == "gp" else f"{name}.{model}.parquet")
 
     def rollout(self, model: str) -> Path:
         """Rollout of the closed-loop task with the MPC on ``model``."""

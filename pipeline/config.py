@@ -82,6 +82,7 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 # prior mean and bounded lengthscales (model.affine_mean_gp); affine: the least-squares baseline
 # on the GP's points; true / nominal: the analytic model.
 MODEL_NAMES = ("gp", "gp_affine", "affine", "true", "nominal")
+LEARNED_MODELS = MODEL_NAMES[:3]  # the models fitted on the data (stage=fit)
 
 
 @dataclass

@@ -1,4 +1,6 @@
-"""derive: GP Jacobians → discrete (A, B, C) and continuous (A_c, B_c, C_c) on the phase grid."""
+"""derive: the learned models' Jacobians → discrete (A, B, C) and continuous (A_c, B_c, C_c) on
+the phase grid, one grid per fitted model (the GP's for the paper's Fig. 2; the affine-mean GP's
+and the least-squares line's for the comparison)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import polars as pl
 
 from pipeline import artifacts
 from pipeline.affine import continuous_from_discrete
+from pipeline.config import LEARNED_MODELS
 from pipeline.errors import ConfigError
 from pipeline.metrics import phase_errors
 from stages import factories
@@ -28,14 +31,27 @@ def run(cfg) -> None:
     if phase is None:
         raise ConfigError(f"system '{cfg.system.name}' defines no phase-plot evaluation (system.phase)")
     catalog = factories.catalog(cfg)
-    src = catalog.gp_model(phase.dataset)
-    dynamics = factories.read_gp_model(cfg, src).dynamics()
     x = phase_grid(phase.low, phase.high, phase.grid)
     u = np.tile(np.asarray(phase.input, dtype=np.float64), (len(x), 1))
+    xdot_true = factories.system_model(cfg, "the phase plot (true ẋ)").f_numpy(x, u)
+    for model in LEARNED_MODELS:
+        inputs = factories.model_inputs(cfg, model, phase.dataset)
+        if model != "gp" and not inputs[0].exists():  # gp_affine off (model.affine_mean_gp=false)
+            continue
+        summary = _derive_grid(cfg, catalog, model, x, u, xdot_true)
+        log.info(f"derive: {model}: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")
+
+
+def _derive_grid(cfg, catalog, model: str, x: np.ndarray, u: np.ndarray, xdot_true: np.ndarray) -> dict:
+    """Model ``model``'s discrete (A, B, C) at every grid point, its continuous (A_c, B_c, C_c) and
+    the field ẋ̂ = A_c x + B_c u + C_c against the true ẋ; the grid artifact; its error summary."""
+    phase = cfg.system.phase
+    src = factories.model_inputs(cfg, model, phase.dataset)[0]
+    period = factories.dataset_config(cfg, phase.dataset).period
+    dynamics = factories.dynamics_for(cfg, model, phase.dataset, period, "derive")
     A, B, C = dynamics.affine(x, u)
     A_c, B_c, C_c = continuous_from_discrete(A, B, C, dynamics.period)
     xdot_est = np.einsum("nij,nj->ni", A_c, x) + np.einsum("nij,nj->ni", B_c, u) + C_c
-    xdot_true = factories.system_model(cfg, "the phase plot (true ẋ)").f_numpy(x, u)
     err = np.linalg.norm(xdot_true - xdot_est, axis=1)
     frame = pl.DataFrame({
         "x": artifacts.array_column(x), "u": artifacts.array_column(u), "A": artifacts.array_column(A),
@@ -44,7 +60,9 @@ def run(cfg) -> None:
         "xdot_est": artifacts.array_column(xdot_est), "xdot_true": artifacts.array_column(xdot_true),
         "error": pl.Series(err, dtype=pl.Float64)})
     summary = phase_errors(xdot_true, xdot_est)
-    artifacts.write_artifact(catalog.derived("phase"), frame, artifacts.AFFINE_GRID,
-                             config={"phase": factories.plain(phase), "params": factories.plain(cfg.system.params)},
+    config = {"phase": factories.plain(phase), "params": factories.plain(cfg.system.params)}
+    if model != "gp":
+        config["model"] = model
+    artifacts.write_artifact(catalog.derived("phase", model), frame, artifacts.AFFINE_GRID, config=config,
                              inputs=[src], meta={"grid": phase.grid, "period": dynamics.period, **summary})
-    log.info(f"derive: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")
+    return summary

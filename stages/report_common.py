@@ -49,11 +49,41 @@ def write_timing(cfg, runs: dict) -> None:
     artifacts.write_bytes_atomic(out / "timing.md", ("\n".join(lines) + "\n").encode())
 
 
-def write_outputs(cfg, metrics: dict, markdown: str, runs: dict) -> None:
-    """metrics.json and report.md under reports/<system>/, timing.md / timing.json beside them
-    (untracked), and the (untracked) rerun recording."""
+def write_plot_csv(path, x_name: str, x_values, columns: dict[str, list]) -> None:
+    """A wide CSV for ``dvc plots`` (x, then one column per series; blank where a series has no
+    value), written atomically."""
+    lines = [",".join([x_name, *columns])]
+    for i, x in enumerate(x_values):
+        cells = [_csv_cell(col[i]) if i < len(col) else "" for col in columns.values()]
+        lines.append(",".join([_csv_cell(x), *cells]))
+    artifacts.write_bytes_atomic(path, ("\n".join(lines) + "\n").encode())
+
+
+def _csv_cell(v) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return ""
+    return repr(float(v)) if isinstance(v, (float, np.floating)) else str(v)
+
+
+def one_step_error_csv(cfg, runs: dict) -> None:
+    """reports/<system>/one_step_error.csv: per control step, each MPC model's one-step error."""
+    if not runs:
+        return
+    longest = max(runs.values(), key=lambda r: len(r.t))
+    write_plot_csv(factories.catalog(cfg).report_dir() / "one_step_error.csv", "t_s",
+                   [float(t) for t in longest.t], {name: [float(e) for e in run.one_step_error]
+                                                   for name, run in runs.items()})
+
+
+def write_outputs(cfg, metrics: dict, markdown: str, runs: dict, headline: dict | None = None) -> None:
+    """metrics.json, headline.json (the concise metrics DVC shows), report.md and
+    one_step_error.csv under reports/<system>/, timing.md / timing.json beside them (untracked),
+    and the (untracked) rerun recording."""
     catalog = factories.catalog(cfg)
     out = catalog.report_dir()
+    one_step_error_csv(cfg, runs)
+    if headline is not None:
+        artifacts.write_json_atomic(out / "headline.json", headline)
     write_timing(cfg, runs)
     if cfg.report.rerun and runs:
         coords = factories.coordinates(cfg)

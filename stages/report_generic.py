@@ -16,7 +16,7 @@ from pipeline.figures import generic as figs
 from pipeline.records import GPModel, Rollout, Transitions
 from stages import factories
 from stages.report_common import TIMING_NOTE, fmt, write_outputs
-from stages.report_models import TaskRow, comparison_section, success_cell
+from stages.report_models import TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +47,7 @@ def _closed_loop_row(task, closed_loop: dict, n_train: int | None) -> TaskRow:
     """The closed-loop task's success per MPC model (detail: time to target, or goals reached)."""
     what = "reach and hold the target" if task.kind == "hold" else f"{len(task.goals)} goals"
     x0 = ", ".join(f"{v:.3g}" for v in task.x0)
-    row = TaskRow(f"{what} from x0 = [{x0}]" + (f" (n = {n_train})" if n_train else ""), cells={}, success={})
+    row = TaskRow("closed_loop", f"{what} from x0 = [{x0}]" + (f" (n = {n_train})" if n_train else ""), cells={}, success={})
     for name, m in closed_loop.items():
         ok = bool(m.get("success"))
         detail = (f"{fmt(m.get('time_to_target_s'))} s" if task.kind == "hold" and ok
@@ -111,5 +111,5 @@ def build(cfg) -> None:
         lines += ["", *comparison]
     for section in sections:
         lines += [""] + section
-    write_outputs(cfg, metrics, "\n".join(lines) + "\n", runs)
+    write_outputs(cfg, metrics, "\n".join(lines) + "\n", runs, headline=headline(rows))
     log.info(f"report: {out}/")

@@ -19,9 +19,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from pipeline.config import LEARNED_MODELS
 from stages.report_common import fmt
 
-LEARNED = ("gp", "gp_affine", "affine")  # the models a verdict compares (pipeline.config.MODEL_NAMES)
+LEARNED = LEARNED_MODELS  # the models a verdict compares
 LINE = "affine"
 GPS = ("gp", "gp_affine")
 
@@ -51,10 +52,12 @@ def model_legend(cfg, models) -> list[str]:
 
 @dataclass
 class TaskRow:
-    """One task's outcome per model: ``cells`` is what the table shows; ``success`` (binary
-    tasks) or ``score`` with ``better`` ("lower" | "higher") decides the verdict; ``runs``
-    says how many runs each cell rests on."""
+    """One task's outcome per model: ``key`` names it in the metrics (``headline.json``), ``task``
+    in the table; ``cells`` is what the table shows; ``success`` (binary tasks) or ``score`` with
+    ``better`` ("lower" | "higher") decides the verdict; ``runs`` says how many runs each cell
+    rests on."""
 
+    key: str
     task: str
     cells: dict[str, str]
     success: dict[str, bool] = field(default_factory=dict)
@@ -81,8 +84,12 @@ class TaskRow:
             return f"{VERDICT_GP} ({best_gp} {fmt(scores[best_gp])} vs line {fmt(scores[LINE])})"
         return VERDICT_LINE
 
+    def values(self) -> dict:
+        """Per model, the success flag or the score (a headline metric; inf: no failure in range)."""
+        return dict(self.success) if self.success else {k: v for k, v in self.score.items() if v is not None}
+
     def metrics(self) -> dict:
-        out = {"verdict": self.verdict(), "runs": self.runs}
+        out = {"task": self.task, "verdict": self.verdict(), "runs": self.runs}
         if self.success:
             out["success"] = dict(self.success)
         else:
@@ -110,7 +117,19 @@ def comparison_section(rows: list[TaskRow], models, cfg) -> tuple[dict, list[str
     lines += ["", *model_legend(cfg, models), "",
               f"**Needs the GP:** {'; '.join(need) if need else none}. "
               f"**A line fitted to the same data already gives:** {'; '.join(line) if line else none}.", ""]
-    return {r.task: r.metrics() for r in rows}, lines
+    return {r.key: r.metrics() for r in rows}, lines
+
+
+def headline(rows: list[TaskRow]) -> dict:
+    """``{task key: {model: success or score}}``: the few numbers ``dvc metrics show`` lists
+    (reports/<system>/headline.json; the detail stays in metrics.json). Infinite scores (no
+    failure in the swept range) are written as null; scores are rounded to 4 significant digits."""
+    def shown(v):
+        if isinstance(v, bool) or not isinstance(v, float):
+            return v
+        return None if math.isinf(v) else float(f"{v:.4g}")
+
+    return {r.key: {m: shown(v) for m, v in r.values().items()} for r in rows}
 
 
 def success_cell(ok: bool | None, detail: str = "") -> str:

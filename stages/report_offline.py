@@ -106,7 +106,7 @@ def comparison_rows(metrics: dict) -> list[TaskRow]:
         horizons = list(next(iter(errors.values())))
         for h in dict.fromkeys([horizons[0], horizons[-1]]):
             score = {model: by_h[h] for model, by_h in errors.items()}
-            rows.append(TaskRow(f"held-out log, {name} model: normalised RMS at H = {h[1:]} open-loop steps",
+            rows.append(TaskRow(f"offline_{name}_{h}", f"held-out log, {name} model: normalised RMS at H = {h[1:]} open-loop steps",
                                 cells={model: fmt(v) for model, v in score.items()}, score=score, better="lower",
                                 runs="one held-out log"))
     return rows

@@ -14,7 +14,7 @@ from pipeline.records import Rollout
 from stages import factories
 from stages.report_common import fmt as _fmt
 from stages.report_common import TIMING_NOTE, load_run, write_outputs
-from stages.report_models import LEARNED, TaskRow, comparison_section, success_cell
+from stages.report_models import LEARNED, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +68,10 @@ def build(cfg) -> None:
     data_swing = factories.read_transitions(cfg, catalog.clustered(task.dataset))
     grid = artifacts.read_artifact(catalog.derived("phase"), artifacts.AFFINE_GRID)
     gx, est, true = (artifacts.to_numpy(grid.frame, c) for c in ("x", "xdot_est", "xdot_true"))
-    phase = {**phase_errors(true, est), "grid": int(grid.meta["grid"]), "period_s": grid.meta["period"]}
+    phase = {**phase_errors(true, est), "grid": int(grid.meta["grid"]), "period_s": grid.meta["period"],
+             "rel_rms_error_by_model": {m: artifacts.read_artifact(catalog.derived("phase", m),
+                                                                   artifacts.AFFINE_GRID).meta["rel_rms_error"]
+                                        for m in LEARNED if catalog.derived("phase", m).exists()}}
     px, sx = data_phase.x, data_swing.x
     figs.dataset_figure(out / "fig2a_dataset.png", px, sx, data_swing.u, dpi)
     figs.phase_figure(out / "fig2b_phase_portrait.png", gx, est, true, px, phase["grid"], dpi)
@@ -97,25 +100,30 @@ def build(cfg) -> None:
                              [r["phase_rel_rms_error"] for r in sweep["per_seed"]],
                              {n: [r[f"{n}_time_to_upright_s"] for r in sweep["per_seed"]]
                               for n in SWEPT if f"{n}_time_to_upright_s" in sweep["per_seed"][0]}, dpi)
-    metrics["where_gp_helps"], comparison = comparison_section(_comparison_rows(metrics, models), models, cfg)
-    write_outputs(cfg, metrics, render_markdown(cfg, metrics, comparison), runs)
+    rows = _comparison_rows(metrics, models)
+    metrics["where_gp_helps"], comparison = comparison_section(rows, models, cfg)
+    write_outputs(cfg, metrics, render_markdown(cfg, metrics, comparison), runs, headline=headline(rows))
     log.info(f"report: {out}/ (phase rel RMS {phase['rel_rms_error']:.2e}; "
              + ", ".join(f"{n}: {m['time_to_upright_s']}" for n, m in swingup.items() if isinstance(m, dict)) + ")")
 
 
 def _comparison_rows(m: dict, models: list[str]) -> list[TaskRow]:
     """The swing-up of this run and, over the seed sweep, each model's success rate."""
-    sw = m["swingup"]
-    row = TaskRow(f"swing-up from (−π, 0), n = {m['n_train']['swingup']}", cells={}, success={})
+    sw, ph = m["swingup"], m["phase"]
+    accuracy = TaskRow("phase_accuracy", f"phase plot from {m['n_train']['phase']} unactuated samples: relative RMS "
+                       f"error of the derived ẋ on the {ph['grid']}×{ph['grid']} grid",
+                       cells={k: _fmt(v) for k, v in ph["rel_rms_error_by_model"].items()},
+                       score=dict(ph["rel_rms_error_by_model"]), better="lower", runs="one fit (seed 0)")
+    row = TaskRow("swingup", f"swing-up from (−π, 0), n = {m['n_train']['swingup']}", cells={}, success={})
     for name in models:
         r = sw[name]
         row.cells[name] = success_cell(r["success"], f"{_fmt(r['time_to_upright_s'])} s" if r["success"] else "")
         row.success[name] = r["success"]
-    rows = [row]
+    rows = [accuracy, row]
     if "seeds" in m:
         s = m["seeds"]
         rates = {n: s[f"swingup_{n}"]["success_rate"] for n in SWEPT if f"swingup_{n}" in s}
-        rows.append(TaskRow(f"swing-up success over seeds, n = {m['n_train']['swingup']}",
+        rows.append(TaskRow("swingup_success_over_seeds", f"swing-up success over seeds, n = {m['n_train']['swingup']}",
                             cells={n: f"{r:.0%}" for n, r in rates.items()}, score=rates, better="higher",
                             runs=f"{s['n_seeds']} seeds (data and fit)"))
     return rows

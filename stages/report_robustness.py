@@ -9,7 +9,7 @@ import numpy as np
 from pipeline.figures import segway as figs
 from pipeline.records import PushSweep, Rollout
 from stages import factories
-from stages.report_common import fmt
+from stages.report_common import fmt, write_plot_csv
 from stages.report_models import TaskRow, success_cell
 
 
@@ -40,6 +40,10 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
     rows = PushSweep.read(catalog.push_sweep()).rows
     if rows:
         figs.sweep_figure(out / "fig7b_impulse_sweep.png", rows, dpi)
+        impulses = sorted({r["impulse"] for r in rows})
+        write_plot_csv(out / "impulse_sweep.csv", "impulse_Ns", impulses,
+                       {m: [next((r["pushes_survived"] / r["pushes"] for r in rows
+                                  if r["model"] == m and r["impulse"] == j), None) for j in impulses] for m in models})
     metrics = {name: {"pushes_survived": r.meta["pushes_survived"], "pushes": r.meta["pushes"], "fell": r.fell,
                       "stop_reason": r.stop_reason, "mean_one_step_error": float(np.mean(r.one_step_error))}
                for name, r in runs.items()}
@@ -79,7 +83,7 @@ def comparison_rows(cfg, metrics: dict) -> list[TaskRow]:
     a controller that lost none is scored above the sweep's largest impulse), per controller."""
     rb = cfg.system.robustness
     models = [str(m).lower() for m in rb.models]
-    held = TaskRow(f"{len(rb.push_times)} pushes of {rb.push_impulse:g} N·s on the robustness test plant", cells={},
+    held = TaskRow("pushes", f"{len(rb.push_times)} pushes of {rb.push_impulse:g} N·s on the robustness test plant", cells={},
                    success={})
     for name in models:
         r = metrics[name]
@@ -90,7 +94,7 @@ def comparison_rows(cfg, metrics: dict) -> list[TaskRow]:
     if metrics["sweep"]:
         top = max(r["impulse"] for r in metrics["sweep"])
         first = metrics["first_failing_impulse"]
-        rows.append(TaskRow(f"first impulse that loses a push (sweep up to {top:g} N·s)",
+        rows.append(TaskRow("first_failing_impulse_Ns", f"first impulse that loses a push (sweep up to {top:g} N·s)",
                             cells={m: (f"{first[m]:g} N·s" if first[m] is not None else f"none ≤ {top:g}")
                                    for m in models},
                             score={m: (first[m] if first[m] is not None else math.inf) for m in models},

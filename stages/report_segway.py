@@ -12,8 +12,8 @@ from omegaconf import OmegaConf
 from pipeline.figures import segway as figs
 from pipeline.records import Rollout, Transitions
 from stages import factories
-from stages.report_common import TIMING_NOTE, fmt, load_run, write_outputs
-from stages.report_models import LEARNED, TaskRow, comparison_section, success_cell
+from stages.report_common import TIMING_NOTE, fmt, load_run, write_outputs, write_plot_csv
+from stages.report_models import LEARNED, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +117,10 @@ def build(cfg) -> None:
         rows = _points_sweep(cfg, Path(cfg.report.sweep), main_rows)
         metrics["points_sweep"] = rows
         metrics["min_points_all_goals"] = min_points(rows)
+        ks = sorted({r["n_train"] for r in rows})
+        write_plot_csv(out / "points.csv", "n_train", ks,
+                       {m: [next((r["goals_reached"] for r in rows if r["model"] == m and r["n_train"] == k), None)
+                            for k in ks] for m in dict.fromkeys(r["model"] for r in rows)})
         if len({r["n_train"] for r in rows}) > 1:
             figs.points_figure(out / f"fig{fig}d_points.png", rows, len(goals), dpi)
     sections, rows = [], _comparison_rows(cfg, metrics, models)
@@ -139,7 +143,7 @@ def build(cfg) -> None:
     if cfg.system.logs is not None:  # the hardware report's keys: move_forward.*, robustness.*
         metrics["move_forward"] = {"success": metrics["gp"]["success"],
                                    **{name: metrics.pop(name) for name in models}}
-    write_outputs(cfg, metrics, markdown, runs)
+    write_outputs(cfg, metrics, markdown, runs, headline=headline(rows))
     log.info(f"report: {out}/")
 
 
@@ -159,7 +163,8 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
     """The goal task, the held-out one-step error and the training-set sweep, per model."""
     task = cfg.system.closed_loop
     label = "move forward" if cfg.system.logs is not None else f"{m['goals_total']} goals"
-    goals = TaskRow(f"{label} (K = {m['n_train']})", cells={}, success={})
+    goals = TaskRow("move_forward" if cfg.system.logs is not None else "goals", f"{label} (K = {m['n_train']})",
+                    cells={}, success={})
     for name in models:
         r = m[name]
         detail = f"{r['goals_reached']}/{m['goals_total']}" + (", fell" if r["fell"] else "")
@@ -167,7 +172,8 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
             detail += f", final error {fmt(r['final_distance_m'])} m"
         goals.cells[name], goals.success[name] = success_cell(r["success"], detail), bool(r["success"])
     p = m["prediction_rms"]
-    held = TaskRow(f"one-step error on the {p['n_held_out']} transitions clustering left out (RMS / std Δx)",
+    held = TaskRow("held_out_one_step_error",
+                   f"one-step error on the {p['n_held_out']} transitions clustering left out (RMS / std Δx)",
                    cells={}, score={}, better="lower", runs="one fit (seed 0)")
     for name in (*LEARNED, "nominal"):
         v = p.get(f"{name}_held_out_normalised")
@@ -176,7 +182,7 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
     rows = [goals, held]
     if "points_sweep" in m:
         least = m["min_points_all_goals"]
-        rows.append(TaskRow("smallest K reaching every goal", cells={k: fmt(v) for k, v in least.items()},
+        rows.append(TaskRow("min_points_all_goals", "smallest K reaching every goal", cells={k: fmt(v) for k, v in least.items()},
                             score={k: (math.inf if v is None else float(v)) for k, v in least.items()},
                             better="lower", runs="one run per K (seed 0)"))
     return rows

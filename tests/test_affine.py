@@ -147,3 +147,27 @@ def test_gp_continuous_jacobian_matches_analytic_moving(pendulum_gp):
     np.testing.assert_allclose(A_c, A_c_exact, rtol=0, atol=1e-3)
     xdot = np.einsum("nij,nj->ni", A_c, x) + C_c
     np.testing.assert_allclose(xdot, system.f_numpy(x, u), rtol=0, atol=1e-2)
+
+
+def _by_logm(A, B, C, T):
+    """The one-matrix-at-a-time reference (scipy's logm and the block exponential)."""
+    from pipeline.affine import _one_by_logm
+
+    parts = [_one_by_logm(A[i], B[i], C[i], T, i) for i in range(len(A))]
+    return tuple(np.array(p) for p in zip(*parts))
+
+
+def test_the_batched_eigen_path_equals_logm_one_by_one():
+    """Random near-identity A (a step of a smooth flow), a pendulum-like band where A is nearly
+    defective (the eigen path hands those to logm), complex pairs: every row within 1e-9 of logm."""
+    rng = np.random.default_rng(7)
+    T = 0.01
+    jac = rng.standard_normal((400, 3, 3)) * 3.0
+    jac[:50, :2, :2] = [[0.0, 1.0], [1e-9, 0.0]]  # nearly a double integrator: defective
+    A = np.array([scipy.linalg.expm(j * T) for j in jac])
+    B, C = rng.standard_normal((400, 3, 2)), rng.standard_normal((400, 3))
+    got, ref = continuous_from_discrete(A, B, C, T), _by_logm(A, B, C, T)
+    for g, r in zip(got, ref):
+        scale = np.maximum(1.0, np.abs(r).max(axis=tuple(range(1, r.ndim)), keepdims=True))
+        assert np.abs((g - r) / scale).max() < 1e-9
+    assert np.iscomplexobj(np.linalg.eigvals(A[60:])) and not np.isreal(np.linalg.eigvals(A[60:])).all()

@@ -8,11 +8,11 @@ import pytest
 
 from conftest import compose_config
 
-from stages.report_models import VERDICT_GP, VERDICT_LINE, VERDICT_NONE, TaskRow, comparison_section
+from stages.report_models import VERDICT_GP, VERDICT_LINE, VERDICT_NONE, TaskRow, comparison_section, headline
 
 
 def _binary(**success) -> TaskRow:
-    return TaskRow("task", cells={m: str(v) for m, v in success.items()}, success=success)
+    return TaskRow("task", "task", cells={m: str(v) for m, v in success.items()}, success=success)
 
 
 @pytest.mark.parametrize("success, verdict", [
@@ -29,7 +29,7 @@ def test_binary_verdicts(success, verdict):
 
 
 def test_scored_verdicts_follow_the_direction():
-    lower = TaskRow("error", cells={}, score={"gp": 0.2, "gp_affine": 0.3, "affine": 0.25, "nominal": 0.01})
+    lower = TaskRow("error", "error", cells={}, score={"gp": 0.2, "gp_affine": 0.3, "affine": 0.25, "nominal": 0.01})
     assert lower.verdict() == f"{VERDICT_GP} (gp 0.2 vs line 0.25)"  # nominal's 0.01 is not a learned model
     lower.score["affine"] = 0.2
     assert lower.verdict() == VERDICT_LINE  # a tie goes to the line: the GP must be better to earn its place
@@ -37,22 +37,22 @@ def test_scored_verdicts_follow_the_direction():
     assert lower.verdict() == VERDICT_LINE  # 8 % better is within the margin
     lower.score.update(gp=0.2249)
     assert lower.verdict() == f"{VERDICT_GP} (gp 0.225 vs line 0.25)"  # just past 10 %
-    assert TaskRow("m", cells={}, score={"gp": 38.0, "affine": 35.0}, better="higher").verdict() == VERDICT_LINE
-    assert TaskRow("m", cells={}, score={"gp": 38.6, "affine": 35.0}, better="higher").verdict().startswith(VERDICT_GP)
-    higher = TaskRow("margin", cells={}, score={"gp": 45.0, "gp_affine": math.inf, "affine": 35.0}, better="higher")
+    assert TaskRow("m", "m", cells={}, score={"gp": 38.0, "affine": 35.0}, better="higher").verdict() == VERDICT_LINE
+    assert TaskRow("m", "m", cells={}, score={"gp": 38.6, "affine": 35.0}, better="higher").verdict().startswith(VERDICT_GP)
+    higher = TaskRow("margin", "margin", cells={}, score={"gp": 45.0, "gp_affine": math.inf, "affine": 35.0}, better="higher")
     assert higher.verdict().startswith(f"{VERDICT_GP} (gp_affine inf")  # inf: lost no push in the sweep
     higher.score["affine"] = math.inf
     assert higher.verdict() == VERDICT_LINE
-    assert TaskRow("x", cells={}, score={"gp": 1.0, "affine": None}).verdict() == "—"  # the line did not run
-    assert TaskRow("x", cells={}, score={"affine": 1.0, "gp": math.nan}).verdict() == "—"
+    assert TaskRow("x", "x", cells={}, score={"gp": 1.0, "affine": None}).verdict() == "—"  # the line did not run
+    assert TaskRow("x", "x", cells={}, score={"affine": 1.0, "gp": math.nan}).verdict() == "—"
 
 
 def test_the_section_tables_every_model_and_lists_each_task_once():
     rows = [_binary(gp=True, gp_affine=True, affine=False, true=True),
             _binary(gp=True, gp_affine=True, affine=True, true=True),
-            TaskRow("held-out error", cells={"gp": "0.1", "affine": "0.3"}, score={"gp": 0.1, "affine": 0.3},
+            TaskRow("held_out", "held-out error", cells={"gp": "0.1", "affine": "0.3"}, score={"gp": 0.1, "affine": 0.3},
                     runs="one log")]
-    rows[0].task, rows[1].task = "swing-up", "balance"
+    (rows[0].key, rows[0].task), (rows[1].key, rows[1].task) = ("swingup", "swing-up"), ("balance", "balance")
     with compose_config(["system=pendulum"]) as cfg:
         metrics, lines = comparison_section(rows, ["gp", "gp_affine", "affine", "true"], cfg)
     header = next(line for line in lines if line.startswith("| task |"))
@@ -63,6 +63,11 @@ def test_the_section_tables_every_model_and_lists_each_task_once():
     assert summary == ("**Needs the GP:** swing-up; held-out error. "
                        "**A line fitted to the same data already gives:** balance.")
     assert [line for line in lines if line.startswith("- `")][0].startswith("- `gp`: the paper's GP (prior mean constant")
-    assert metrics["swing-up"] == {"verdict": "needs the GP (gp, gp_affine)", "runs": "one run (seed 0)",
+    assert metrics["swingup"] == {"task": "swing-up", "verdict": "needs the GP (gp, gp_affine)", "runs": "one run (seed 0)",
                                    "success": {"gp": True, "gp_affine": True, "affine": False, "true": True}}
-    assert metrics["held-out error"]["score"] == {"gp": 0.1, "affine": 0.3}
+    assert metrics["held_out"]["score"] == {"gp": 0.1, "affine": 0.3}
+    assert headline(rows) == {"swingup": {"gp": True, "gp_affine": True, "affine": False, "true": True},
+                              "balance": {"gp": True, "gp_affine": True, "affine": True, "true": True},
+                              "held_out": {"gp": 0.1, "affine": 0.3}}
+    rows[2].score["gp_affine"] = math.inf
+    assert headline(rows)["held_out"]["gp_affine"] is None  # JSON has no inf
