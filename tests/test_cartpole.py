@@ -228,3 +228,17 @@ def test_the_fast_path_solves_the_swingup_qps_exactly_at_n20():
     theta = (roll.x_next[-20:, 2] + np.pi) % (2 * np.pi) - np.pi
     assert np.abs(theta).max() < 0.05  # upright at the end: the replay covers the swing and the balance
 
+
+def test_the_fast_path_solves_the_swingup_qps_exactly_at_n40():
+    """Twice the horizon: cond(P) of the condensed Hessian reaches ~9e11 near the upright, where
+    DAQP handed P itself returned "solved" with first inputs off by up to 5.0 N (on 61 of 109
+    solves, from the approach to the upright on). On the QR-factored least-distance form every first
+    input is within 1e-5 of the reference (measured: 8.1e-7), with no reference fallback taken."""
+    from pipeline.mpc.condensed import FALLBACK
+
+    diff, roll = _swingup_replay(40, 100)
+    assert len(diff) >= 100 and diff.max() <= 1e-5, (diff.max(), int(np.argmax(diff)))
+    assert FALLBACK not in roll.status  # every DAQP answer passed its KKT check
+    theta = (roll.x_next[-20:, 2] + np.pi) % (2 * np.pi) - np.pi
+    assert np.abs(theta).max() < 0.05  # swung up and balanced: the near-upright QPs are covered
+

@@ -105,3 +105,30 @@ def test_fast_qps_match_cvxpy_on_a_segway_instance(qp_class):
     assert np.abs(u_ref).max() > 1.0  # a non-trivial instance
     np.testing.assert_allclose(sol.u, u_ref, atol=1e-6)
     assert sol.objective == pytest.approx(obj, rel=1e-6)
+
+
+@pytest.mark.parametrize("bounds", [False, True])
+def test_condensed_answer_failing_its_kkt_check_falls_back_to_the_reference(monkeypatch, bounds):
+    """DAQP's own answer passes the LDP's KKT check; a wrong one (here: perturbed by 1e-3) is
+    caught, replaced by the Clarabel reference's solve and marked FALLBACK, a usable status."""
+    from pipeline.mpc import condensed
+    from pipeline.mpc.controller import SOLVED
+
+    rng = np.random.default_rng(2)
+    nx, nu, N = 4, 1, 10
+    data, Q, R, Q_f = _instance(rng, nx, nu, N, bounds)
+    qp = CondensedLTVQP(nx, nu, N, Q, R, Q_f)
+    G, lo, hi, *_, finite = qp.condense(**data)
+    w, lam, status, _ = qp._solve_ldp(G, lo, hi, finite)
+    assert status == "solved" and np.any(lam != 0)  # some bound is active
+    assert CondensedLTVQP.kkt_residual(G, lo, hi, w, lam) < 1e-12
+    assert CondensedLTVQP.kkt_residual(G, lo, hi, w + 1e-3, lam) > condensed.KKT_TOL
+
+    exact = qp.solve(**data)
+    real = CondensedLTVQP._solve_ldp
+    monkeypatch.setattr(CondensedLTVQP, "_solve_ldp",
+                        lambda self, *a: (lambda w, lam, s, i: (w + 1e-3, lam, s, i))(*real(self, *a)))
+    sol = qp.solve(**data)
+    assert sol.status == condensed.FALLBACK and sol.status in SOLVED
+    np.testing.assert_allclose(sol.u, exact.u, atol=1e-6)
+    assert sol.objective == pytest.approx(exact.objective, rel=1e-8)

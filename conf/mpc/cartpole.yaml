@@ -1,6 +1,6 @@
 # Cart-pole swing-up LTV-MPC (shared/reference/cartpole.md) at 0.05 s: weights on [p, p_dot, theta, theta_dot],
 # theta's error taken wrapped (the nearest upright).
-horizon: 20                  # 1 s of look-ahead: N = 25, 30 did worse with the GP; DAQP on this condensed QP is off from N = 40 (cond(P) ~ 1e12)
+horizon: 20                  # 1 s of look-ahead: N = 25, 30 did worse with the GP; N = 40 solves exactly too (cond(P) ~ 1e12: the QR-factored form, pipeline/mpc/condensed.py)
 Q: [5.0, 0.1, 10.0, 0.1]     # p weight 5 keeps |p| < 2 m without state bounds (hard bounds with the trust region made QPs infeasible)
 R: [0.01]
 Q_f: [5.0, 0.1, 10.0, 0.1]

@@ -27,14 +27,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.dynamics import DynamicsModel
-from pipeline.mpc.condensed import CondensedLTVQP
+from pipeline.mpc.condensed import FALLBACK, CondensedLTVQP
 from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution, nan_solution
 
 # condensed: the inputs alone, by DAQP's dual active set (exact; the fast path, used everywhere);
 # sparse: states and inputs, by OSQP (ADMM; the reference form, can stop at its iteration limit).
 QP_FORMS = {"condensed": CondensedLTVQP, "sparse": LTVQP}
 
-SOLVED = ("solved", "solved inaccurate")  # OSQP status strings with a usable solution
+# status strings with a usable solution: OSQP's two, and the condensed form's reference fallback
+SOLVED = ("solved", "solved inaccurate", FALLBACK)
 NONFINITE_MODEL = "non-finite model"  # the model's candidate or (A, B, C) held a NaN or inf: no QP
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.mpc.clarabel_reference import SOLVED as REFERENCE_SOLVED, solve_ltv_qp_clarabel
+from pipeline.mpc.condensed import FALLBACK
 
 
 class ReferenceCheckedQP:
@@ -32,7 +33,7 @@ class ReferenceCheckedQP:
         sol = self.inner.solve(x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=warm)
         _, u_ref, _, status = solve_ltv_qp_clarabel(x0, A, B, C, x_ref, self.inner.Q, self.inner.R, self.inner.Q_f,
                                                     x_lo, x_hi, u_lo, u_hi)
-        solved = sol.status in ("solved", "solved inaccurate")
+        solved = sol.status in ("solved", "solved inaccurate", FALLBACK)
         ref_solved = status in REFERENCE_SOLVED
         if solved and ref_solved:
             diff = float(np.max(np.abs(sol.u[0] - u_ref[0])))
