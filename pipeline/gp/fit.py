@@ -26,21 +26,14 @@ restart whose line search steps into NaN keeps its best finite iterate.
 
 The (output, restart) fits are independent: their initial values are drawn first, in a fixed
 order, and the fits then run in ``workers`` forked processes (one torch thread each), so the
-result is the same, bit for bit, for any worker count. A worker dies with the process that
-started it (Linux: ``PR_SET_PDEATHSIG``; elsewhere a thread that watches the parent's pid).
+result is the same, bit for bit, for any worker count (:func:`pipeline.parallel.forked_map`; a
+worker dies with the process that started it). ``batched`` instead runs every (output, restart)
+fit as one vectorised problem in this process (:mod:`pipeline.gp.fit_batched`; off by default).
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
-import multiprocessing
-import os
-import signal
-import sys
-import threading
-import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import gpytorch
@@ -51,6 +44,7 @@ from pipeline.errors import PipelineError
 from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
 from pipeline.gp.gpytorch_mean import AffineFeatures, AffineMeanKernel
 from pipeline.gp.kernel import KernelHypers, input_spread
+from pipeline.parallel import forked_map
 
 MEANS = ("constant", "affine")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
 
@@ -71,6 +65,9 @@ class FitSettings:
     # the pendulum (n = 4..12): b = 10 and 100 alike, b = 1 worse (the slope is shrunk); b² scales
     # the Φ Φᵀ term of the fit's covariance, so 10 keeps it 100x better conditioned than 100.
     mean_prior_std: float = 10.0
+    # all (output, restart) fits as one batch in this process (pipeline.gp.fit_batched): the same
+    # objective, starts and selection, a vectorised per-member BFGS; off: the per-task fits above
+    batched: bool = False
 
     def __post_init__(self):
         if self.mean not in MEANS:
@@ -241,36 +238,6 @@ def _run_task(task):
     return _fit_restart(x, y, periodic_dims, rbf_dims, settings, start, band)
 
 
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-
-
-def _die_with_parent(parent: int) -> None:
-    """Worker initialiser: SIGKILL this process when ``parent`` exits (a killed stage leaves no
-    worker computing on)."""
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    else:
-        def watch():
-            while os.getppid() == parent:
-                time.sleep(0.5)
-            os._exit(1)
-
-        threading.Thread(target=watch, daemon=True).start()
-    if os.getppid() != parent:  # the parent died before the signal was armed
-        os._exit(1)
-
-
-def _map(tasks: list, workers: int) -> list:
-    """``_run_task`` over ``tasks`` in order, in up to ``workers`` forked processes."""
-    workers = min(workers, len(tasks), os.cpu_count() or 1)
-    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        return [_run_task(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
-                             initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
-        return list(pool.map(_run_task, tasks))
-
-
 def _read_hypers(model: _TrainingGP, likelihood) -> dict:
     kernel = model.covar_module
     with torch.no_grad():
@@ -306,7 +273,15 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
         y = torch.as_tensor((y_all[:, o] - y_mean[o]) / y_std[o])
         starts = _initial_lengthscales(spread, periodic_dims, rbf_dims, settings, np.random.default_rng([settings.seed, o]))
         tasks += [(o, x, y, list(periodic_dims), list(rbf_dims), settings, start, band) for start in starts]
-    results = _map(tasks, settings.workers)
+    if settings.batched:
+        from pipeline.gp.fit_batched import fit_batched
+
+        per_output = [[t for t in tasks if t[0] == o] for o in range(y_all.shape[1])]
+        results = fit_batched(x, [ts[0][2] for ts in per_output], list(periodic_dims), list(rbf_dims), settings,
+                              [[t[6] for t in ts] for ts in per_output], band,
+                              _affine_kernel(x, periodic_dims, rbf_dims, settings))
+    else:
+        results = forked_map(_run_task, tasks, settings.workers)
     fitted, losses = [], []
     for o in range(y_all.shape[1]):
         runs = [r for t, r in zip(tasks, results) if t[0] == o and r is not None]
