@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -118,3 +122,14 @@ def test_plant_step_rejects_non_multiple_period(plant):
         plant.step(np.array([0.0]), 0.01005)
     with pytest.raises(ValueError, match="not a multiple"):
         AnalyticPlant(pendulum(), 1e-3).step(np.array([0.0]), 0.0105)
+
+
+def test_a_plant_prints_nothing_of_pybullet_s_own():
+    """PyBullet's build banner (on import, to stderr) and its ``argv[0]=`` (on connect, to stdout)
+    are silenced: a fresh interpreter that builds and closes a plant prints only its own line."""
+    code = ("from pipeline.plants.pybullet_pendulum import PyBulletPendulum\n"
+            "p = PyBulletPendulum(0.25, 0.5, 9.81, 1e-3)\np.close()\nprint('own line')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == "own line\n" and proc.stderr == "", (proc.stdout, proc.stderr)
