@@ -65,31 +65,44 @@ class TaskRow:
     better: str = "lower"
     runs: str = "one run (seed 0)"
 
-    def verdict(self) -> str:
+    def decide(self) -> tuple[str, list[str], str]:
+        """(verdict, the GPs that earn it, the numbers behind a scored one): the rules of the
+        module docstring. The verdict and the GP names are what metrics.json keeps (no printed
+        numbers: they would flip with the last digit on another machine)."""
         if self.success:
             line = self.success.get(LINE)
             gps = [g for g in GPS if self.success.get(g)]
             if line:
-                return VERDICT_LINE
+                return VERDICT_LINE, [], ""
             if gps:
-                return f"{VERDICT_GP} ({', '.join(gps)})" if line is not None else VERDICT_GP
-            return VERDICT_NONE
+                return VERDICT_GP, gps, ""
+            return VERDICT_NONE, [], ""
         scores = {k: v for k, v in self.score.items() if k in LEARNED and v is not None and not math.isnan(v)}
         if LINE not in scores or not any(g in scores for g in GPS):
-            return "—"
+            return "—", [], ""
         sign = 1.0 if self.better == "lower" else -1.0
         best_gp = min((g for g in GPS if g in scores), key=lambda g: sign * scores[g])
         bar = scores[LINE] * (1.0 - sign * MARGIN)
         if sign * scores[best_gp] < sign * bar:
-            return f"{VERDICT_GP} ({best_gp} {fmt(scores[best_gp])} vs line {fmt(scores[LINE])})"
-        return VERDICT_LINE
+            return VERDICT_GP, [best_gp], f"{best_gp} {fmt(scores[best_gp])} vs line {fmt(scores[LINE])}"
+        return VERDICT_LINE, [], ""
+
+    def verdict(self) -> str:
+        """The table's verdict: the rule's name, with the GPs (or the numbers) that earn it."""
+        verdict, gps, numbers = self.decide()
+        if numbers:
+            return f"{verdict} ({numbers})"
+        if gps and self.success.get(LINE) is not None:
+            return f"{verdict} ({', '.join(gps)})"
+        return verdict
 
     def values(self) -> dict:
         """Per model, the success flag or the score (a headline metric; inf: no failure in range)."""
         return dict(self.success) if self.success else {k: v for k, v in self.score.items() if v is not None}
 
     def metrics(self) -> dict:
-        out = {"task": self.task, "verdict": self.verdict(), "runs": self.runs}
+        verdict, gps, _ = self.decide()
+        out = {"task": self.task, "verdict": verdict, "earned_by": gps, "runs": self.runs}
         if self.success:
             out["success"] = dict(self.success)
         else:
@@ -100,7 +113,7 @@ class TaskRow:
 def comparison_section(rows: list[TaskRow], models, cfg) -> tuple[dict, list[str]]:
     """The ``## Where the GP helps`` section: a table (rows: tasks; columns: models, verdict, runs),
     the legend and the two lists (what needs the GP, what a line already does); and its metrics
-    ``{task: {verdict, success | score, runs}}``."""
+    ``{task key: {task, verdict, earned_by, success | score, runs}}``."""
     models = list(dict.fromkeys(models))
     lines = ["## Where the GP helps", "",
              "Every model below is fitted on the same training points (or is the analytic reference). "

@@ -180,8 +180,8 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
         for name in SWEPT:
             if f"swingup_{name}" in s:
                 r = s[f"swingup_{name}"]
-                lines.append(f"- swing-up with the {name} model: success {r['success_rate']:.0%}, "
-                             f"median time {_fmt(r['median_time_s'])} s")
+                median = "" if r["median_time_s"] is None else f", median time {_fmt(r['median_time_s'])} s"
+                lines.append(f"- swing-up with the {name} model: success {r['success_rate']:.0%}{median}")
         swept = [n for n in SWEPT if f"{n}_time_to_upright_s" in s["per_seed"][0]]
         lines += ["", "| seed | phase rel. error | " + " | ".join(f"{n} time [s]" for n in swept) + " |",
                   "|---|---|" + "---|" * len(swept)]

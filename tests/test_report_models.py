@@ -63,9 +63,12 @@ def test_the_section_tables_every_model_and_lists_each_task_once():
     assert summary == ("**Needs the GP:** swing-up; held-out error. "
                        "**A line fitted to the same data already gives:** balance.")
     assert [line for line in lines if line.startswith("- `")][0].startswith("- `gp`: the paper's GP (prior mean constant")
-    assert metrics["swingup"] == {"task": "swing-up", "verdict": "needs the GP (gp, gp_affine)", "runs": "one run (seed 0)",
+    assert metrics["swingup"] == {"task": "swing-up", "verdict": "needs the GP", "earned_by": ["gp", "gp_affine"],
+                                  "runs": "one run (seed 0)",
                                    "success": {"gp": True, "gp_affine": True, "affine": False, "true": True}}
     assert metrics["held_out"]["score"] == {"gp": 0.1, "affine": 0.3}
+    assert (metrics["held_out"]["verdict"], metrics["held_out"]["earned_by"]) == ("needs the GP", ["gp"])  # no numbers
+    assert metrics["balance"]["verdict"] == "a line already does this" and metrics["balance"]["earned_by"] == []
     assert headline(rows) == {"swingup": {"gp": True, "gp_affine": True, "affine": False, "true": True},
                               "balance": {"gp": True, "gp_affine": True, "affine": True, "true": True},
                               "held_out": {"gp": 0.1, "affine": 0.3}}
