@@ -63,6 +63,16 @@ def fit_settings(**overrides):
     return FitSettings(**kw)
 
 
+def periodic_targets(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """s = [θ, v, w] uniform on [−π, π] × [−2, 2] × [−1, 1]; two targets 2π-periodic in θ, with a
+    slope and curvature in v, w (the GP-mean and batched-fit tests' pendulum-like data)."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform([-np.pi, -2.0, -1.0], [np.pi, 2.0, 1.0], (n, 3))
+    y = np.column_stack([np.sin(s[:, 0]) + 0.8 * s[:, 1] + 0.3 * s[:, 1] * np.cos(2 * s[:, 0]),
+                         3.0 + np.cos(s[:, 0]) * s[:, 2] - 0.2 * s[:, 1] ** 2 - 1.5 * s[:, 2]])
+    return s, y
+
+
 def central_jacobian(fn, s: np.ndarray, eps: float) -> np.ndarray:
     """Central differences of ``fn`` (Q, d) -> (Q, o), row by row: (Q, o, d)."""
     s = np.asarray(s, dtype=np.float64)

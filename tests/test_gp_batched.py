@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import fit_settings
+from conftest import fit_settings, periodic_targets
 
 from pipeline.gp.fit import _affine_kernel, _band, _interval, _TrainingGP, fit_gps
 from pipeline.gp.fit_batched import BatchedNegMLL
@@ -32,15 +32,6 @@ LOSS_TOL = 1e-5
 MEAN_TOL = 1e-4
 
 
-def _pendulum(n: int, seed: int):
-    """s = [θ, v, w] (θ periodic), two outputs: tests/test_gp_mean.py's pendulum-like targets."""
-    rng = np.random.default_rng(seed)
-    s = rng.uniform([-np.pi, -2.0, -1.0], [np.pi, 2.0, 1.0], (n, 3))
-    y = np.column_stack([np.sin(s[:, 0]) + 0.8 * s[:, 1] + 0.3 * s[:, 1] * np.cos(2 * s[:, 0]),
-                         3.0 + np.cos(s[:, 0]) * s[:, 2] - 0.2 * s[:, 1] ** 2 - 1.5 * s[:, 2]])
-    return s, y
-
-
 def _segway(n: int, seed: int):
     """Segway-sized: 7 inputs (input 0 an angle), 5 outputs, one fixed random smooth map plus noise
     of std 0.01; ``seed`` draws the points only."""
@@ -53,7 +44,7 @@ def _segway(n: int, seed: int):
     return s, y
 
 
-PROBLEMS = {"pendulum": (_pendulum, 34, [0], [1, 2]), "segway": (_segway, 100, [0], [1, 2, 3, 4, 5, 6])}
+PROBLEMS = {"pendulum": (periodic_targets, 34, [0], [1, 2]), "segway": (_segway, 100, [0], [1, 2, 3, 4, 5, 6])}
 
 
 @pytest.mark.parametrize(("mean", "bounds"), [("constant", None), ("affine", AFFINE_BAND), ("constant", (0.5, 2.0))])
@@ -61,7 +52,7 @@ def test_objective_and_gradient_equal_gpytorch(mean, bounds):
     """The batched −MLL per point and its gradient in the raw parameters equal GPyTorch's
     ExactMarginalLogLikelihood on the per-output model (fused kernel, affine kernel, constraints),
     member by member, at random raw parameters. Measured: loss 1e-15, gradient 1e-13 relative."""
-    s, y = _pendulum(30, 3)
+    s, y = periodic_targets(30, 3)
     P, R = [0], [1, 2]
     settings = fit_settings(mean=mean, lengthscale_bounds=bounds, noise_floor=1e-6)
     x = torch.as_tensor(s)
@@ -134,7 +125,7 @@ def test_batched_fit_reaches_the_per_output_optimum(problem, mean, bounds, resta
 def test_the_loss_bound_can_fail():
     """Stopped after 3 iterations the batched fit misses the optimum by far more than LOSS_TOL: the
     comparison above does detect an unconverged fit (measured gap 0.95, 1.04 per point)."""
-    s, y = _pendulum(34, 0)
+    s, y = periodic_targets(34, 0)
     kw = dict(restarts=2, mean="constant", noise_floor=1e-4, noise_init=1e-4)
     _, _, _, good = fit_gps(s, y, [0], [1, 2], fit_settings(max_iter=200, **kw))
     _, _, _, early = fit_gps(s, y, [0], [1, 2], fit_settings(max_iter=3, batched=True, **kw))
@@ -143,7 +134,7 @@ def test_the_loss_bound_can_fail():
 
 def test_batched_result_is_independent_of_the_worker_count():
     """The batch runs in the calling process: workers = 1 and 2 give the same bits."""
-    s, y = _pendulum(20, 2)
+    s, y = periodic_targets(20, 2)
     fits = [fit_gps(s, y, [0], [1, 2], fit_settings(restarts=2, max_iter=30, mean="affine",
                                                     lengthscale_bounds=AFFINE_BAND, batched=True, workers=w))
             for w in (1, 2)]

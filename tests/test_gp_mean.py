@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import central_jacobian, compose_config, fit_settings, gpytorch_kernel, random_hypers
+from conftest import central_jacobian, compose_config, fit_settings, gpytorch_kernel, periodic_targets, random_hypers
 
 from pipeline import config as schema
 from pipeline.errors import ConfigError
@@ -27,15 +27,6 @@ from pipeline.gp.posterior import GPPosterior
 
 PERIODIC, RBF = [0], [1, 2]
 BAND = tuple(schema.ModelConfig().lengthscale_bounds[schema.GPMean.affine])  # the affine mean's default band
-
-
-def _data(n: int, seed: int):
-    """s = [θ, v, w]: targets 2π-periodic in θ, with a slope and curvature in v, w (two outputs)."""
-    rng = np.random.default_rng(seed)
-    s = rng.uniform([-np.pi, -2.0, -1.0], [np.pi, 2.0, 1.0], (n, 3))
-    y = np.column_stack([np.sin(s[:, 0]) + 0.8 * s[:, 1] + 0.3 * s[:, 1] * np.cos(2 * s[:, 0]),
-                         3.0 + np.cos(s[:, 0]) * s[:, 2] - 0.2 * s[:, 1] ** 2 - 1.5 * s[:, 2]])
-    return s, y
 
 
 def _with_affine_mean(h: KernelHypers, rng, d: int) -> KernelHypers:
@@ -106,7 +97,7 @@ def _gpytorch_linear_mean(s, y, post: GPPosterior, query):
 @pytest.fixture(scope="module")
 def moderate_affine():
     """The data under fixed, well-scaled hypers and a random affine mean."""
-    s, y = _data(40, 0)
+    s, y = periodic_targets(40, 0)
     rng = np.random.default_rng(30)
     h = _with_affine_mean(random_hypers(rng, 2, PERIODIC, RBF), rng, 3)
     return s, y, GPPosterior(s, y, h, y.mean(0), y.std(0))
@@ -114,7 +105,7 @@ def moderate_affine():
 
 @pytest.fixture(scope="module")
 def fitted_affine():
-    s, y = _data(40, 0)
+    s, y = periodic_targets(40, 0)
     # noise floor 1e-4 (standardised): K well conditioned, so GPyTorch and the closed form agree tightly
     hypers, y_mean, y_std, losses = fit_gps(s, y, PERIODIC, RBF, fit_settings(
         restarts=2, max_iter=100, noise_floor=1e-4, noise_init=1e-3, mean="affine", lengthscale_bounds=BAND))
@@ -129,7 +120,7 @@ def fitted_affine():
 def test_affine_posterior_and_jacobian_equal_gpytorch_linear_mean(which, request):
     s, y, post, *_ = request.getfixturevalue(which)
     assert post.hypers.mean is not None
-    query = np.vstack([_data(25, 1)[0], s[:5]])
+    query = np.vstack([periodic_targets(25, 1)[0], s[:5]])
     ref_m, ref_j, ref_v = _gpytorch_linear_mean(s, y, post, query)
     m, j = post.mean_and_jacobian(query)
     m_fast, j_fast = FastMeanJacobian(post)(query)
@@ -146,7 +137,7 @@ def test_affine_posterior_and_jacobian_equal_gpytorch_linear_mean(which, request
 
 def test_affine_jacobian_against_finite_differences(moderate_affine):
     _, _, post = moderate_affine
-    query = _data(15, 3)[0]
+    query = periodic_targets(15, 3)[0]
     _, jac = post.mean_and_jacobian(query)
     np.testing.assert_allclose(jac, central_jacobian(post.mean, query, 1e-5), rtol=1e-5, atol=1e-7 * np.abs(jac).max())
     # the mean's slope is in the Jacobian: the kernel part alone differs from it
@@ -182,7 +173,7 @@ def test_fit_integrates_the_affine_mean_out(fitted_affine):
     # −1.5 w with the kernel, which also has cos θ · w to explain (measured −0.65)
     assert m.weight[0, 1] == pytest.approx(0.8, abs=0.2) and m.sin[0, 0] == pytest.approx(1.0, abs=0.3)
     assert m.weight[1, 2] < -0.3
-    x, query = torch.as_tensor(s), torch.as_tensor(_data(20, 9)[0])
+    x, query = torch.as_tensor(s), torch.as_tensor(periodic_targets(20, 9)[0])
     centre, scale = x[:, RBF].mean(0), x[:, RBF].std(0, correction=0)
 
     def features(q):
@@ -207,7 +198,7 @@ def test_fit_integrates_the_affine_mean_out(fitted_affine):
             ref = mu[o] + sd[o] * model(query).mean.numpy()
         # measured 2e-12, 5e-10 of max |m|
         np.testing.assert_allclose(post.mean(query.numpy())[:, o], ref, rtol=0, atol=1e-8 * np.abs(ref).max())
-    q = _data(6, 8)[0]
+    q = periodic_targets(6, 8)[0]
     np.testing.assert_allclose(post.mean(q + np.array([2 * np.pi, 0.0, 0.0])), post.mean(q), rtol=0, atol=1e-9)
 
 
@@ -247,8 +238,8 @@ def test_few_points_revert_to_the_affine_fit_far_from_the_data(seed):
 
 
 def _held_out_error(mean, bounds, n, seed):
-    s, y = _data(n, seed)
-    q, truth = _data(400, 100 + seed)
+    s, y = periodic_targets(n, seed)
+    q, truth = periodic_targets(400, 100 + seed)
     hypers, y_mean, y_std, _ = fit_gps(s, y, PERIODIC, RBF, fit_settings(
         restarts=2, max_iter=150, seed=seed, mean=mean, lengthscale_bounds=bounds))
     pred = GPPosterior(s, y, hypers, y_mean, y_std).mean(q)
@@ -291,7 +282,7 @@ def test_fitted_lengthscales_stay_in_the_band(mean):
 
 
 def test_affine_fit_is_the_same_for_any_worker_count():
-    s, y = _data(25, 4)
+    s, y = periodic_targets(25, 4)
     one = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=30, seed=3, workers=1, mean="affine",
                                                       lengthscale_bounds=BAND))
     two = fit_gps(s, y, PERIODIC, RBF, fit_settings(restarts=2, max_iter=30, seed=3, workers=2, mean="affine",
@@ -307,7 +298,7 @@ def test_old_meta_without_mean_keys_loads_as_the_constant_mean(moderate_affine):
     assert h.mean is None
     assert h.to_dict() == old  # a constant-mean dict gains no key (artifacts stay byte-identical)
     post = GPPosterior(s, y, h, y.mean(0), y.std(0))
-    q = _data(10, 7)[0]
+    q = periodic_targets(10, 7)[0]
     np.testing.assert_array_equal(post.prior_mean(torch.as_tensor(q)).numpy(), y.mean(0))
     far = np.array([[0.0, 1e3, -1e3]])  # k → 0 in the RBF inputs: the mean reverts to μ
     np.testing.assert_allclose(post.mean(far), y.mean(0)[None], rtol=1e-12)
