@@ -132,6 +132,8 @@ stages:
           cache: false
       - reports/pendulum/report.md:
           cache: false
+      - reports/pendulum/config.yaml:
+          cache: false
       - reports/pendulum/metrics.json:
           cache: false
       - reports/pendulum/one_step_error.csv:
@@ -245,6 +247,8 @@ stages:
       - reports/segway_sim/fig4d_points.png:
           cache: false
       - reports/segway_sim/report.md:
+          cache: false
+      - reports/segway_sim/config.yaml:
           cache: false
       - reports/segway_sim/metrics.json:
           cache: false
@@ -421,6 +425,8 @@ stages:
           cache: false
       - reports/segway_hw/report.md:
           cache: false
+      - reports/segway_hw/config.yaml:
+          cache: false
       - reports/segway_hw/metrics.json:
           cache: false
       - reports/segway_hw/one_step_error.csv:
@@ -468,12 +474,39 @@ stages:
           cache: false
       - reports/cartpole/report.md:
           cache: false
+      - reports/cartpole/config.yaml:
+          cache: false
       - reports/cartpole/metrics.json:
           cache: false
       - reports/cartpole/one_step_error.csv:
           cache: false
     metrics:
       - reports/cartpole/headline.json:
+          cache: false
+
+  # --- the browsable report: every system's report in one self-contained page ------------------
+  site:
+    cmd: python -m pipeline stage=site
+    deps:
+      - pipeline
+      - stages
+      - reports/bench/bench.json
+      - reports/pendulum/report.md
+      - reports/pendulum/metrics.json
+      - reports/pendulum/config.yaml
+      - reports/segway_sim/report.md
+      - reports/segway_sim/metrics.json
+      - reports/segway_sim/config.yaml
+      - reports/segway_hw/report.md
+      - reports/segway_hw/metrics.json
+      - reports/segway_hw/config.yaml
+      - reports/cartpole/report.md
+      - reports/cartpole/metrics.json
+      - reports/cartpole/config.yaml
+    outs:
+      - reports/index.html:
+          cache: false
+      - reports/index.md:
           cache: false
 
 # `dvc plots show` / `dvc plots diff`: the curves the reports draw, from the CSVs the report stages write.

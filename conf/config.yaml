@@ -40,6 +40,7 @@ hydra:
         robustness pushes under an unmodelled swinging weight: GP-MPC against the nominal MPC
         offline   open-loop prediction errors on held-out logs (system.offline): GP vs affine vs nominal
         report    figures, report.md and metrics.json under reports/<system>/
+        site      every system's report in one page: reports/index.html and index.md
         all       the stages of stage.chain, in one process (for multirun ablations)
         bench     time the controller step: fast path against the paper's formulation (make bench)
     footer: |
@@ -49,6 +50,7 @@ report:
   dpi: 120
   rerun: true
   sweep: null
+  site_order: [pendulum, segway_sim, segway_hw]   # stage=site: the paper's systems first, then any other alphabetically
 
 bench:
   M: [100, 180, 300, 1000]

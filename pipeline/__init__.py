@@ -9,7 +9,24 @@ the Python API for notebooks and robot loops (``fit``, ``load_model``, ``Learned
 ``Controller``; re-exported here, imported on first use).
 """
 
+import os as _os
+
 __version__ = "0.1.0"
+
+# The same floating-point code paths on every x86-64 CPU with AVX2, Intel or AMD, with or without
+# AVX-512: the BLAS and vector kernels each library picks by CPU round differently in the last
+# digit, and a closed loop near a margin (a push the controller barely survives) can turn on that
+# digit. Read when the libraries load, so set here, before `python -m pipeline` imports any of
+# them; a value the user already set wins. (numpy's OpenBLAS and scipy's, torch's MKL and its
+# own kernels, numpy's dispatched loops.)
+CPU_NEUTRAL_NUMERICS = {
+    "OPENBLAS_CORETYPE": "Haswell",
+    "MKL_CBWR": "AVX2,STRICT",
+    "ATEN_CPU_CAPABILITY": "avx2",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+}
+for _key, _value in CPU_NEUTRAL_NUMERICS.items():
+    _os.environ.setdefault(_key, _value)
 
 _API = ("fit", "load_model", "LearnedModel", "Controller")
 

@@ -15,12 +15,14 @@ Files get the usual permissions (0666 less the umask).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
 import secrets
 import shutil
+import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -196,9 +198,67 @@ def _prepare(path: Path) -> Path:
     return _temp_path(path)
 
 
+class _Staged:
+    """The writes of one :func:`all_or_nothing` block: files written under a private folder of
+    the system's temporary directory, each to be moved onto its destination at the end."""
+
+    def __init__(self):
+        self.root = Path(tempfile.mkdtemp(prefix="diffgp-stage-"))
+        self.files: dict[Path, Path] = {}  # destination -> staged file (a later write replaces)
+
+    def write(self, path: Path, write: Any) -> None:
+        staged = self.root / str(len(self.files)) / path.name
+        staged.parent.mkdir()
+        write(staged)
+        self.files[path.absolute()] = staged
+
+    def commit(self) -> None:
+        for path, staged in self.files.items():
+            tmp = _prepare(path)
+            try:
+                shutil.copyfile(staged, tmp)
+                with open(tmp, "rb") as stream:
+                    os.fsync(stream.fileno())
+                os.replace(tmp, path)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
+
+
+_STAGED: list[_Staged] = []  # the active all_or_nothing block, if any
+
+
+@contextlib.contextmanager
+def all_or_nothing():
+    """Within the block, :func:`write_atomic` (and the writers built on it) stage each file; when
+    the block ends without an exception every staged file is moved onto its path, one atomic
+    rename each; on an exception none is, and no file or folder was created at a destination.
+
+    A stage runs in one such block (stages.run_stage): a stage that fails on its third dataset
+    leaves the first two's outputs as they were. Reading a file written earlier in the same
+    block sees the old contents (no stage does). A block inside another joins it."""
+    if _STAGED:
+        yield
+        return
+    staged = _Staged()
+    _STAGED.append(staged)
+    try:
+        yield
+        _STAGED.pop()
+        staged.commit()
+    finally:
+        if _STAGED and _STAGED[-1] is staged:
+            _STAGED.pop()
+        shutil.rmtree(staged.root, ignore_errors=True)
+
+
 def write_atomic(path: str | os.PathLike, write: Any) -> None:
-    """Call ``write(tmp_path)`` then rename onto ``path``; never leaves a partial file."""
+    """Call ``write(tmp_path)`` then rename onto ``path``; never leaves a partial file. Inside
+    :func:`all_or_nothing`, the rename waits for the block's end."""
     path = Path(path)
+    if _STAGED:
+        _STAGED[-1].write(path, write)
+        return
     tmp = _prepare(path)
     os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))  # the umask applies
     try:
@@ -303,7 +363,13 @@ def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:
     raw = (table.schema.metadata or {}).get(METADATA_KEY)
     if raw is None:
         raise ArtifactError(f"{path}: no diffgp provenance metadata; not a pipeline artifact")
-    provenance = json.loads(raw)
+    try:
+        provenance = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ArtifactError(f"{path}: malformed diffgp provenance metadata (not JSON: {exc})") from None
+    if not isinstance(provenance, dict) or not isinstance(provenance.get("meta", {}), dict):
+        raise ArtifactError(f"{path}: malformed diffgp provenance metadata (expected a JSON object with a "
+                            "'meta' object)")
     found = (provenance.get("schema"), provenance.get("version"))
     if found != (schema.name, schema.version):
         raise ArtifactError(

@@ -55,10 +55,25 @@ def describe(exc: BaseException) -> str:
         cause = cause.__cause__ or cause.__context__
     if keyed is not None:
         source = re.match(r"In '([^']+)':", str(exc))  # a config file of the composition
-        return f"{keyed.full_key}: {_first_line(keyed)}" + (f" (in {source.group(1)})" if source else "")
+        where = keyed.full_key
+        override = re.match(r"Error merging override \+*~?([^=\s]+)", str(exc))
+        if override:  # OmegaConf keys a dict's entry from the dict: give the override's full path to it
+            where = _full_key(override.group(1), where)
+        return f"{where}: {_first_line(keyed)}" + (f" (in {source.group(1)})" if source else "")
     if isinstance(exc, PipelineError):
         return _first_line(exc)
     return f"config: {_first_line(exc)}"
+
+
+def _full_key(override_key: str, key: str) -> str:
+    """``key`` (a dotted path, maybe relative to a dict) as the prefix of ``override_key`` that
+    ends with it: ``_full_key("system.logs.signals.nosuch.column", "nosuch")`` is
+    ``system.logs.signals.nosuch``; ``key`` itself when it is not part of the override's path."""
+    parts, tail = override_key.split("."), key.split(".")
+    for i in range(len(parts) - len(tail), -1, -1):
+        if parts[i:i + len(tail)] == tail:
+            return ".".join(parts[:i + len(tail)])
+    return key
 
 
 def _first_line(exc: BaseException) -> str:

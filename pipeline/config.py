@@ -33,6 +33,7 @@ class StageName(StrEnum):
     robustness = "robustness"
     offline = "offline"
     report = "report"
+    site = "site"
     bench = "bench"
     all = "all"  # the stages of stage.chain, in one process
 
@@ -335,6 +336,8 @@ class ReportConfig:
     dpi: int = 120
     rerun: bool = True  # also write an .rrd recording of the closed loops (not a DVC output)
     sweep: Optional[str] = None  # directory of a multirun to summarise (seeds, training-set sizes)
+    # stage=site: the order of the systems in reports/index.html (the paper's first; any other follows, alphabetically)
+    site_order: list[str] = field(default_factory=lambda: ["pendulum", "segway_sim", "segway_hw"])
 
 
 @dataclass
@@ -452,12 +455,17 @@ def _above(key: str, value, bound: float, strict: bool) -> None:
         _fail(key, f"{value} must be {'>' if strict else '>='} {bound}")
 
 
-def _positive(key: str, value) -> None:
+def _positive(key: str, value, finite: bool = True) -> None:
+    """value > 0 and, unless ``finite`` is False (where inf means "no limit"), finite."""
     _above(key, value, 0, True)
+    if finite and not math.isfinite(value):
+        _fail(key, f"{value} must be finite")
 
 
 def _nonneg(key: str, value) -> None:
     _above(key, value, 0, False)
+    if not math.isfinite(value):
+        _fail(key, f"{value} must be finite")
 
 
 def _count(key: str, value, least: int = 1) -> None:
@@ -736,11 +744,11 @@ def _mpc(m: dict, shape: _Shape) -> None:
     if m["x_lo"] is not None and m["x_hi"] is not None:
         _ordered("mpc.x_lo", m["x_lo"], "mpc.x_hi", m["x_hi"])
     _ordered("mpc.u_lo", m["u_lo"], "mpc.u_hi", m["u_hi"])
-    _optional(_positive, "mpc.trust_u", m["trust_u"])
+    _optional(_positive, "mpc.trust_u", m["trust_u"], False)
     if m["trust_x"] is not None:
         shape.x("mpc.trust_x", m["trust_x"])
         for i, v in enumerate(m["trust_x"]):
-            _positive(f"mpc.trust_x[{i}]", v)
+            _positive(f"mpc.trust_x[{i}]", v, False)
     _count("mpc.first_step_iterations", m["first_step_iterations"])
     qp = m["qp"]
     for key in ("eps_abs", "eps_rel", "polish_refine_iter", "check_termination", "adaptive_rho_interval"):

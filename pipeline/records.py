@@ -69,6 +69,12 @@ class Transitions:
             artifacts.check_widths(art, {"x": coords.nx, "u": coords.nu, "x_next": coords.nx},
                                    _describe(coords, owner))
         x, u, x_next = (artifacts.to_numpy(art.frame, c) for c in ("x", "u", "x_next"))
+        if len(x) == 0:
+            raise ArtifactError(f"{path}: no transitions (an empty table)")
+        for column, values in (("x", x), ("u", u), ("x_next", x_next)):
+            bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+            if bad.size:
+                raise ArtifactError(f"{path}: {column} is not finite in {bad.size} row(s), the first row {bad[0]}")
         return cls(x, u, x_next, art.frame["source_row"].to_numpy(), dict(art.meta))
 
 

@@ -6,6 +6,7 @@ import importlib
 import logging
 import time
 
+from pipeline import artifacts
 from pipeline.config import StageName
 
 STAGES = tuple(s.value for s in StageName if s is not StageName.all)  # each a module stages/<name>.py
@@ -22,6 +23,7 @@ def run_stage(name: str, cfg) -> None:
     if name not in STAGES:
         raise ConfigError(f"unknown stage '{name}' (known: {', '.join(STAGES)}, all)")
     start = time.perf_counter()
-    importlib.import_module(f"stages.{name}").run(cfg)
+    with artifacts.all_or_nothing():  # a stage that fails writes nothing
+        importlib.import_module(f"stages.{name}").run(cfg)
     logging.getLogger(__name__).info(f"{name}: done in {time.perf_counter() - start:.1f} s "
                                      f"(system {cfg.system.name}, seed {cfg.seed})")

@@ -5,10 +5,12 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from pipeline import artifacts
 from pipeline.records import Rollout
-from pipeline.recording import record_closed_loops
+from pipeline.recording import record_closed_loops, with_step_times
+from pipeline.recording_scene import scene_for
 from stages import factories
 
 log = logging.getLogger(__name__)
@@ -86,12 +88,41 @@ def write_outputs(cfg, metrics: dict, markdown: str, runs: dict, headline: dict 
         artifacts.write_json_atomic(out / "headline.json", headline)
     write_timing(cfg, runs)
     if cfg.report.rerun and runs:
-        coords = factories.coordinates(cfg)
-        rrd = record_closed_loops(catalog.recording(), f"diffgp_{cfg.system.name}", runs, coords.state_names,
-                                  coords.input_names)
+        coords, rb = factories.coordinates(cfg), cfg.system.robustness
+        pushed = {m: Rollout.read(catalog.pushed_rollout(m))  # the robustness experiment's pushed holds, where run
+                  for m in (str(m).lower() for m in (rb.models if rb else [])) if catalog.pushed_rollout(m).exists()}
+        timed = {m: with_step_times(run, catalog.timing(m)) for m, run in runs.items()}
+        rrd = record_closed_loops(catalog.recording(), f"diffgp_{cfg.system.name}", timed, coords.state_names,
+                                  coords.input_names, scene=scene_for(factories.plain(cfg.system), coords.state_names),
+                                  pushed=pushed)
         log.info(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
+    artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg).encode())
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_bytes_atomic(out / "report.md", markdown.encode())
+
+
+def settings_yaml(cfg) -> str:
+    """The composed, resolved configuration the report was generated from (``config.yaml`` beside
+    it: the settings behind every number; the bench's settings are left out, they time nothing here)."""
+    settings = {k: v for k, v in factories.plain(cfg).items() if k != "bench"}
+    return (f"# The settings behind reports/{cfg.system.name}: the composed config of "
+            f"`python -m pipeline stage=report system={cfg.system.name}` (written by it; do not edit).\n"
+            + OmegaConf.to_yaml(settings))
+
+
+NOT_IN_PAPER = "no such figure (beyond the paper)."
+
+
+def figure_lines(images: list[tuple[str, str]], paper: str, this_run: str) -> list[str]:
+    """A figure block: the images on one line, then one caption paragraph saying what the paper
+    showed (``paper``; :data:`NOT_IN_PAPER` for figures of our own) and what this run shows."""
+    return ["", " ".join(f"![{alt}]({path})" for path, alt in images), "",
+            f"*The paper:* {paper} *This run:* {this_run}", ""]
+
+
+def outcome_list(outcomes: dict[str, str]) -> str:
+    """``{model: outcome}`` as one sentence fragment: 'gp: …; affine: …'."""
+    return "; ".join(f"{name}: {what}" for name, what in outcomes.items()) + "."
 
 
 def fmt(v, spec=".3g") -> str:

@@ -15,7 +15,7 @@ from pipeline.figures import common as common_figs
 from pipeline.figures import generic as figs
 from pipeline.records import GPModel, Rollout, Transitions
 from stages import factories
-from stages.report_common import TIMING_NOTE, fmt, write_outputs
+from stages.report_common import NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, outcome_list, write_outputs
 from stages.report_models import TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
@@ -59,7 +59,6 @@ def _closed_loop_row(task, closed_loop: dict, n_train: int | None) -> TaskRow:
 def build(cfg) -> None:
     catalog, coords = factories.catalog(cfg), factories.coordinates(cfg)
     out = catalog.report_dir()
-    out.mkdir(parents=True, exist_ok=True)
     dpi, task = cfg.report.dpi, cfg.system.closed_loop
     datasets = {name: _dataset(cfg, catalog, name) for name in cfg.system.datasets}
     metrics = {"datasets": {k: v for k, v in datasets.items() if v is not None}}
@@ -94,7 +93,14 @@ def build(cfg) -> None:
         figs.trajectory_figure(out / "closed_loop.png", runs, coords, list(task.target),
                                f"{cfg.system.name}: closed loop from x0 = {list(task.x0)}", dpi)
         common_figs.one_step_error_figure(out / "one_step_error.png", runs, dpi)
-        closed += ["", "![closed loop](closed_loop.png) ![one-step error](one_step_error.png)", "",
+        closed += [*figure_lines(
+            [("closed_loop.png", "closed loop"), ("one_step_error.png", "one-step error")], NOT_IN_PAPER,
+            "reached the target — " + outcome_list({name: (f"at {fmt(m.get('time_to_target_s'))} s" if m.get("success")
+                                                           else f"no ({m['stop_reason']})")
+                                                    for name, m in metrics["closed_loop"].items()})
+            + " (left: each state, angles wrapped, with the target dashed, and each input of every MPC "
+            "model's run against time; right: its one-step "
+            "prediction error ‖x̂ₜ₊₁|ₜ − xₜ₊₁‖₂ in state units)."),
                    "## Controller step time", "", TIMING_NOTE]
         sections.append(closed)
         rows.append(_closed_loop_row(task, metrics["closed_loop"],

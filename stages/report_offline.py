@@ -18,7 +18,7 @@ from pipeline.figures.offline import error_vs_horizon_figure
 from pipeline.records import PredictionErrors
 from stages import factories
 from stages.offline import scored_datasets
-from stages.report_common import fmt
+from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list
 from stages.report_models import TaskRow
 
 
@@ -94,7 +94,11 @@ def section(cfg, out_dir: Path, dpi: int) -> tuple[dict, list[str]]:
                   f"{meta['n_transitions']} held-out transitions of {meta['period']} s in {meta['segments']} "
                   "segment(s); starts per horizon: " + ", ".join(f"H = {h}: {n[h]}" for h in horizons) + ".", "",
                   *_table(models, horizons, states, cells, means), "",
-                  f"![offline {name}]({figure})", ""]
+                  *figure_lines([(figure, f"offline {name}")], NOT_IN_PAPER,
+                                "the mean normalised open-loop RMS error of each model against the prediction "
+                                "horizon H on the held-out logs, " + outcome_list(
+                                    {m: f"{fmt(_number(means[m, max(horizons)]))} at H = {max(horizons)}"
+                                     for m in models}))]
     return metrics, lines
 
 

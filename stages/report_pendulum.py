@@ -13,7 +13,7 @@ from pipeline.metrics import phase_errors
 from pipeline.records import Rollout
 from stages import factories
 from stages.report_common import fmt as _fmt
-from stages.report_common import TIMING_NOTE, load_run, write_outputs
+from stages.report_common import NOT_IN_PAPER, TIMING_NOTE, figure_lines, load_run, outcome_list, write_outputs
 from stages.report_models import LEARNED, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
@@ -61,7 +61,6 @@ def _seed_sweep(cfg, sweep_dir: Path) -> dict | None:
 def build(cfg) -> None:
     catalog = factories.catalog(cfg)
     out = catalog.report_dir()
-    out.mkdir(parents=True, exist_ok=True)
     dpi = cfg.report.dpi
     phase_cfg, task = cfg.system.phase, cfg.system.closed_loop
     data_phase = factories.read_transitions(cfg, catalog.clustered(phase_cfg.dataset))
@@ -151,8 +150,15 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
         f"| relative RMS error | {_fmt(ph['rel_rms_error'])} | ≤ 0.01 |",
         f"| max point error | {_fmt(ph['max_error'])} | |",
         "",
-        "![data](fig2a_dataset.png) ![phase](fig2b_phase_portrait.png) ![error](fig2c_error_map.png)",
-        "",
+        *figure_lines([("fig2a_dataset.png", "data"), ("fig2b_phase_portrait.png", "phase"),
+                       ("fig2c_error_map.png", "error")],
+                      "Fig. 2: the random unactuated samples (37), the phase portrait of the continuous model "
+                      "derived from the GP beside the true pendulum's, and the error over the state space.",
+                      f"from {m['n_train']['phase']} samples the derived field's relative RMS error is "
+                      f"{_fmt(ph['rel_rms_error'])} on the {ph['grid']}×{ph['grid']} grid, at most "
+                      f"{_fmt(ph['max_error'])} at one point (left: the unactuated samples, circles, and the swing-up's "
+                      "actuated ones, triangles coloured by u; middle: streamlines of the derived field beside the "
+                      "true one; right: the error ‖ẋ − ẋ̂‖₂ over the grid with the samples)."),
         "## Swing-up (Fig. 3)",
         "",
         f"{m['n_train']['swingup']} actuated transitions, u ~ U(−0.6, 0.6), at the control period "
@@ -167,8 +173,14 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
             lines.append(f"| {name} | {r['success']} | {_fmt(r['time_to_upright_s'])} | "
                          f"{_fmt(r['mean_one_step_error'])} | {r['qp_not_solved']} |")
     ratio = sw.get("time_ratio_gp_over_true")
-    lines += ["", f"Time ratio GP / true model: {_fmt(ratio)} (target ≤ 1.2).", "",
-              "![swing-up](fig3a_swingup.png) ![one-step error](fig3b_one_step_error.png)", ""]
+    lines += ["", f"Time ratio GP / true model: {_fmt(ratio)} (target ≤ 1.2).",
+              *figure_lines([("fig3a_swingup.png", "swing-up"), ("fig3b_one_step_error.png", "one-step error")],
+                            "Fig. 3: the GP-MPC, from 34 random actuated samples, swings the pendulum up from "
+                            "(−π, 0) under |u| ≤ 0.6 about as fast as the MPC with the true model; the one-step "
+                            "prediction error along the run.",
+                            "upright — " + outcome_list({
+                                name: (f"at {_fmt(r['time_to_upright_s'])} s" if r["success"] else "never")
+                                for name, r in sw.items() if isinstance(r, dict)}))]
     if "seeds" in m:
         s = m["seeds"]
         pr = s["phase_rel_rms_error"]
@@ -188,6 +200,8 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
         for r in s["per_seed"]:
             lines.append(f"| {r['seed']} | {_fmt(r['phase_rel_rms_error'])} | "
                          + " | ".join(_fmt(r[f"{n}_time_to_upright_s"]) for n in swept) + " |")
-        lines += ["", "![seeds](seeds.png)", ""]
+        lines += figure_lines([("seeds.png", "seeds")], NOT_IN_PAPER,
+                              f"{s['n_seeds']} seeds (new data and restarts each): the phase error per seed, and "
+                              "the swing-up time of each model per seed (a red × at 0: no swing-up).")
     lines += ["## Controller step time", "", TIMING_NOTE, ""]
     return "\n".join(lines) + "\n"

@@ -9,7 +9,7 @@ import numpy as np
 from pipeline.figures import segway as figs
 from pipeline.records import PushSweep, Rollout
 from stages import factories
-from stages.report_common import fmt, write_plot_csv
+from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, write_plot_csv
 from stages.report_models import TaskRow, success_cell
 
 
@@ -63,7 +63,14 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
         r = metrics[name]
         lines.append(f"| {name} | {r['pushes_survived']}/{r['pushes']} | {r['fell']} | "
                      f"{fmt(metrics['input_asymmetry'][name])} | {fmt(r['mean_one_step_error'])} |")
-    lines += ["", "![pushes](fig6_7_pushes.png)", ""]
+    lines += figure_lines(
+        [("fig6_7_pushes.png", "pushes")],
+        "Figs. 6–7: on the hardware, with data taken carrying a 2 kg weight and the test run with 4 kg "
+        "swinging, the nominal-model MPC falls under pushes while the GP-MPC holds.",
+        "pushes survived — " + outcome_list({name: f"{metrics[name]['pushes_survived']}/{metrics[name]['pushes']}"
+                                             + (", fell" if metrics[name]["fell"] else "") for name in models})
+        + " (one column per controller; rows: wheel torques, body pitch ψ, one-step prediction error in state "
+        "units; red lines: the pushes).")
     if rows:
         lines += ["Impulse sweep: pushes survived, and why a run that lost a push stopped (one run per "
                   "impulse and controller).", "",
@@ -73,8 +80,10 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
                      for m in models]
             lines.append(f"| {impulse:g} | " + " | ".join(cells) + " |")
         lines += ["", "First impulse at which a controller loses a push: "
-                  + ", ".join(f"{m}: {fmt(metrics['first_failing_impulse'][m])} N·s" for m in models) + ".", "",
-                  "![sweep](fig7b_impulse_sweep.png)", ""]
+                  + ", ".join(f"{m}: {fmt(metrics['first_failing_impulse'][m])} N·s" for m in models) + ".",
+                  *figure_lines([("fig7b_impulse_sweep.png", "sweep")], NOT_IN_PAPER,
+                                "the fraction of pushes each controller survives against the push impulse, one "
+                                "run per impulse and controller (seed 0: a single run each, not a rate).")]
     return metrics, lines
 
 

@@ -12,7 +12,8 @@ from omegaconf import OmegaConf
 from pipeline.figures import segway as figs
 from pipeline.records import Rollout, Transitions
 from stages import factories
-from stages.report_common import TIMING_NOTE, fmt, load_run, write_outputs, write_plot_csv
+from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, load_run, outcome_list, write_outputs,
+                                  write_plot_csv)
 from stages.report_models import LEARNED, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
@@ -85,6 +86,13 @@ def min_points(rows: list[dict]) -> dict[str, int | None]:
     return {m: min((r["n_train"] for r in rows if r["model"] == m and r["success"]), default=None) for m in models}
 
 
+PAPER_GOAL_FIGURE = {
+    4: "Fig. 4: in simulation, the GP-MPC learned from 180 of 1000 transitions drives the segway through the "
+       "goal sequence (the next goal once within 1 m) while keeping its balance.",
+    5: "Fig. 5: on the hardware, the GP-MPC learned from 130 points moves the segway forward to the goal.",
+}
+
+
 def figure_number(cfg) -> int:
     """The paper's figure this report regenerates: 5 (hardware, move forward) or 4 (simulation)."""
     return 5 if cfg.system.logs is not None else 4
@@ -93,7 +101,6 @@ def figure_number(cfg) -> int:
 def build(cfg) -> None:
     catalog = factories.catalog(cfg)
     out = catalog.report_dir()
-    out.mkdir(parents=True, exist_ok=True)
     dpi, task = cfg.report.dpi, cfg.system.closed_loop
     system = factories.system_model(cfg, "the segway report")
     collected = factories.read_transitions(cfg, catalog.transitions(task.dataset, reading=True))
@@ -233,7 +240,15 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
                          f"{fmt(r['max_abs_pitch_dev'])} | {fmt(r['mean_one_step_error'])} | "
                          f"{fmt(r['duration_s'])} | {r['qp_not_solved']} |")
     n = figure_number(cfg)
-    lines += ["", f"![path](fig{n}a_path.png) ![pitch](fig{n}b_pitch.png) ![error](fig{n}c_one_step_error.png)", ""]
+    lines += figure_lines(
+        [(f"fig{n}a_path.png", "path"), (f"fig{n}b_pitch.png", "pitch"), (f"fig{n}c_one_step_error.png", "error")],
+        PAPER_GOAL_FIGURE[n],
+        "goals reached — " + outcome_list({name: f"{m[name]['goals_reached']}/{m['goals_total']}"
+                                           + (", fell" if m[name]["fell"] else "")
+                                           for name in (str(k).lower() for k in task.models) if name in m})
+        + " (left: the XY path of each MPC model with the goals and their 1 m circles; middle: the body pitch ψ "
+        "over time against ψ_eq (dashed); right: each MPC's one-step prediction error along its own run, "
+        "‖x̂ₜ₊₁|ₜ − xₜ₊₁‖₂ in state units: its plan's first predicted state against the plant's).")
     if "points_sweep" in m:
         rows, least = m["points_sweep"], m["min_points_all_goals"]
         models = list(dict.fromkeys(r["model"] for r in rows))
@@ -247,7 +262,10 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
             cells = [next((f"{r['goals_reached']}/{m['goals_total']}" + (" (fell)" if r["fell"] else "")
                            for r in rows if r["n_train"] == k and r["model"] == mod), "—") for mod in models]
             lines.append(f"| {k} | " + " | ".join(cells) + " |")
-        lines += ["", f"![points](fig{n}d_points.png)" if len({r['n_train'] for r in rows}) > 1 else "", ""]
+        if len({r["n_train"] for r in rows}) > 1:
+            lines += figure_lines([(f"fig{n}d_points.png", "points")], NOT_IN_PAPER,
+                                  "goals reached against the training-set size K, one run per K and model "
+                                  "(a red ×: it fell).")
     p = m["prediction_rms"]
     names = list(p["nominal_all"])
     lines += ["## PyBullet plant against the nominal model", "",

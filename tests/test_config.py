@@ -282,7 +282,8 @@ FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConf
              "PhaseConfig.dataset", "ClosedLoopConfig.dataset", "ClosedLoopConfig.models", "TwinConfig.outputs",
              "RobustnessConfig.dataset", "RobustnessConfig.models", "OfflineConfig.files", "OfflineConfig.datasets",
              "SystemConfig.name", "PathsConfig.data",
-             "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "BenchConfig.output",
+             "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "ReportConfig.site_order",
+             "BenchConfig.output",
              # import paths of plug-ins (checked when located), coordinate and state names
              "SystemConfig.model", "SystemConfig.plant", "SystemConfig.report", "SystemConfig.states",
              "SystemConfig.inputs", "SystemConfig.angle_states", "ClosedLoopConfig.position", "ClosedLoopConfig.pitch"}

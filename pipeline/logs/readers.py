@@ -37,6 +37,8 @@ def detect_format(path: Path) -> str:
         return "rosbag2"
     suffix = path.suffix.lower()
     if suffix in (".csv", ".parquet", ".mcap"):
+        if not path.is_file():
+            raise LogError(f"{path}: a {suffix} log must be a file, this is a folder")
         return suffix[1:]
     raise LogError(f"{path}: unknown log format (expected .csv, .parquet, .mcap or a ROS 2 bag directory)")
 
@@ -82,7 +84,7 @@ def _check_csv_rows(path: Path) -> None:
     width = lines[0].count(",")
     for k, line in enumerate(lines[1:]):
         if line.strip() and line.count(",") != width:
-            raise LogError(f"{path}: row {k}: {line.count(',') + 1} fields, the header has {width + 1} "
+            raise LogError(f"{path}: row {k} (line {k + 2}): {line.count(',') + 1} fields, the header has {width + 1} "
                            "(truncated or malformed line)")
 
 
@@ -221,6 +223,8 @@ def _check_bag_metadata(path: Path) -> None:
         doc = yaml.safe_load(meta.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise LogError(f"{meta}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise LogError(f"{meta}: cannot be read ({exc.strerror or type(exc).__name__})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
