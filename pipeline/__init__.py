@@ -14,12 +14,16 @@ import os as _os
 __version__ = "0.1.0"
 
 # The same floating-point code paths on every x86-64 CPU with AVX2, Intel or AMD, with or without
-# AVX-512: the BLAS and vector kernels each library picks by CPU round differently in the last
-# digit, and a closed loop near a margin (a push the controller barely survives) can turn on that
-# digit. Read when the libraries load, so set here, before `python -m pipeline` imports any of
-# them; a value the user already set wins. (numpy's OpenBLAS and scipy's, torch's MKL and its
-# own kernels, numpy's dispatched loops.)
+# AVX-512, whatever its core count: the BLAS and vector kernels each library picks by CPU round
+# differently in the last digit, and a closed loop near a margin (a push the controller barely
+# survives) can turn on that digit. Read when the libraries load, so set here, before
+# `python -m pipeline` imports any of them; a value the user already set wins. (numpy's OpenBLAS
+# and scipy's, torch's MKL and its own kernels, numpy's dispatched loops.) One OpenBLAS thread also
+# makes the small factorisations of the controller step fast: with OpenBLAS's default of one
+# thread per core, a pushed segway run spent 15 ms per condensing step at N = 40 while both cores
+# were busy, 1.1 ms on one thread (torch's threads are set by model.threads).
 CPU_NEUTRAL_NUMERICS = {
+    "OPENBLAS_NUM_THREADS": "1",
     "OPENBLAS_CORETYPE": "Haswell",
     "MKL_CBWR": "AVX2,STRICT",
     "ATEN_CPU_CAPABILITY": "avx2",

@@ -15,8 +15,10 @@ import signal
 import sys
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Callable, Iterable, TypeVar
+
+from pipeline.progress import progress_bar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -40,16 +42,25 @@ def die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def forked_map(fn: Callable[[T], R], jobs: Iterable[T], workers: int) -> list[R]:
+def forked_map(fn: Callable[[T], R], jobs: Iterable[T], workers: int, progress: str | None = None) -> list[R]:
     """``[fn(job) for job in jobs]``, in up to ``workers`` forked processes (in this process when
     ``workers`` ≤ 1, for one job, or where fork is unavailable). ``fn`` must be a module-level
-    function; jobs and results cross the process boundary by pickle."""
+    function; jobs and results cross the process boundary by pickle. ``progress``: the label of a
+    bar counting finished jobs (on a terminal only, :func:`pipeline.progress.progress_bar`)."""
     jobs = list(jobs)
     workers = min(workers, len(jobs), os.cpu_count() or 1)
-    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        return [fn(job) for job in jobs]
-    sys.stdout.flush()
-    sys.stderr.flush()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
-                             initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
-        return list(pool.map(fn, jobs))
+    with progress_bar(len(jobs), progress) as bar:
+        if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+            results = []
+            for job in jobs:
+                results.append(fn(job))
+                bar.update()
+            return results
+        sys.stdout.flush()
+        sys.stderr.flush()
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
+            futures = [pool.submit(fn, job) for job in jobs]
+            for _ in as_completed(futures):
+                bar.update()
+            return [f.result() for f in futures]  # the first failed job's error, in job order

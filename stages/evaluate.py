@@ -59,7 +59,8 @@ def run(cfg) -> None:
     period = factories.dataset_config(cfg, task.dataset).period
     steps = int(round(task.duration_s / period))
     models = [str(m).lower() for m in task.models]  # YAML may read true as a bool
-    rolls = forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in models], cfg.workers)
+    rolls = forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in models], cfg.workers,
+                       progress=f"evaluate {cfg.system.name}: closed loops")
     for name, roll in zip(models, rolls):
         read = {"task": factories.plain(task), "mpc": factories.plain(cfg.mpc), "model": name,
                 "system": factories.plain(cfg.system.params), "plant": cfg.system.plant,

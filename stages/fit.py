@@ -22,12 +22,13 @@ from stages import factories
 log = logging.getLogger(__name__)
 
 
-def _settings(cfg, mean: str) -> FitSettings:
+def _settings(cfg, mean: str, dataset: str) -> FitSettings:
     """The GP fit's settings for prior mean ``mean`` (its lengthscale band from model.lengthscale_bounds)."""
     m = cfg.model
     return FitSettings(restarts=m.restarts, max_iter=m.max_iter, noise_floor=m.noise_floor, noise_init=m.noise_init,
                        period=m.periodic_period, seed=cfg.seed, workers=m.workers, mean=mean,
-                       lengthscale_bounds=lengthscale_bounds(m, mean))
+                       lengthscale_bounds=lengthscale_bounds(m, mean),
+                       progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 
 
 def run(cfg) -> None:
@@ -44,7 +45,7 @@ def run(cfg) -> None:
         config = {"seed": cfg.seed, "gp_inputs": list(ds.gp_inputs), "gp_outputs": factories.plain(ds.gp_outputs)}
         for path, mean in gps:
             record = fit_record(x, u, x_next, system, list(ds.gp_inputs), factories.plain(ds.gp_outputs), ds.period,
-                                _settings(cfg, mean), name)
+                                _settings(cfg, mean, name), name)
             out = path(name)
             record.write(out, config={"model": {**factories.plain(cfg.model), "mean": mean}, **config}, inputs=[src])
             log.info(f"fit: {name}: {len(record.s)} points, {mean} mean, "

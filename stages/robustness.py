@@ -69,7 +69,7 @@ def run(cfg) -> None:
     models = [str(m).lower() for m in rb.models]
     jobs = [(cfg, name, rb.push_impulse) for name in models]
     jobs += [(cfg, name, float(impulse)) for impulse in rb.impulse_sweep for name in models]
-    results = forked_map(_push_job, jobs, cfg.workers)
+    results = forked_map(_push_job, jobs, cfg.workers, progress=f"robustness {cfg.system.name}: pushed runs")
     held, swept = results[:len(models)], results[len(models):]
     for name, (roll, pushes, survived) in zip(models, held):
         meta = {"model": name, "impulse": rb.push_impulse, "pushes": len(rb.push_times),

@@ -14,6 +14,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+import pipeline  # noqa: F401  first: it pins the numerical kernels (pipeline.CPU_NEUTRAL_NUMERICS) before they load
+
 import numpy as np
 import pytest
 import torch

@@ -147,12 +147,16 @@ def test_batched_result_is_independent_of_the_worker_count():
 @pytest.mark.parametrize(("periodic_dims", "rbf_dims"), [([], [0, 1]), ([0, 1], [])])
 @pytest.mark.parametrize("mean", ["constant", "affine"])
 def test_layouts_without_periodic_or_rbf_inputs(periodic_dims, rbf_dims, mean):
-    """Only RBF or only periodic inputs: the batched fit is nowhere worse than the per-output one
-    (measured gaps ≤ 6e-10, and −0.05 on one output: a lower optimum)."""
+    """Only RBF or only periodic inputs: with enough restarts, the batched fit is nowhere worse
+    than the per-output one. The two optimisers (a vectorised BFGS, L-BFGS-B per run) can settle in
+    different local optima from the same starts: with 2 restarts, output 1 of the periodic-only
+    layout (constant mean) ended at −1.51 batched against −1.95 per output on the pinned AVX2
+    kernels (pipeline.CPU_NEUTRAL_NUMERICS; −0.05 the other way on the default ones); with 6 both
+    reach the lower basin (−1.99 batched)."""
     rng = np.random.default_rng(0)
     s = rng.uniform(-1, 1, (15, 2))
     y = np.column_stack([np.sin(2 * s[:, 0]) + s[:, 1], np.cos(s[:, 1])])
-    kw = dict(restarts=2, max_iter=200, mean=mean, noise_floor=1e-4)
+    kw = dict(restarts=6, max_iter=200, mean=mean, noise_floor=1e-4)
     per = fit_gps(s, y, periodic_dims, rbf_dims, fit_settings(**kw))[3]
     bat = fit_gps(s, y, periodic_dims, rbf_dims, fit_settings(batched=True, **kw))[3]
     assert np.all(np.array(bat) - np.array(per) <= LOSS_TOL), (bat, per)

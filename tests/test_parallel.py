@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import re
+import time
 
 import pytest
 
@@ -37,3 +39,36 @@ def test_a_failing_job_raises_its_own_error_in_the_caller():
 
 def test_no_jobs_is_an_empty_list():
     assert forked_map(_square_and_pid, [], 2) == []
+
+
+def _slow_square(x):
+    time.sleep(0.25)  # longer than the bar's refresh interval, so each finished job is drawn
+    return x * x
+
+
+class _Terminal:
+    """A stand-in stderr that says it is a terminal and keeps what is written to it."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_the_progress_bar_counts_every_job_on_a_terminal_and_is_silent_otherwise(monkeypatch, capsys, workers):
+    assert forked_map(_square_and_pid, range(4), workers, progress="closed loops")[3][0] == 9
+    assert capsys.readouterr().err == ""  # stderr is not a terminal here: nothing drawn
+    terminal = _Terminal()
+    monkeypatch.setattr("sys.stderr", terminal)
+    out = forked_map(_slow_square, range(4), workers, progress="closed loops")
+    assert out == [0, 1, 4, 9]
+    assert "closed loops" in terminal.text and "0/4" in terminal.text
+    assert re.search(r"closed loops: +\d+%\|[^|]*\| [1-4]/4", terminal.text), terminal.text  # finished jobs counted

@@ -3,6 +3,7 @@ no stale temporaries after a killed stage, the usual permissions, no fit worker 
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -164,3 +165,36 @@ def test_fit_workers_die_with_a_killed_parent():
         parent.kill()
         for pid in filter(_alive, workers):
             os.kill(pid, signal.SIGKILL)
+
+
+# --- a stage writes all of its outputs or none ------------------------------------------------
+def test_all_or_nothing_moves_every_staged_file_into_place_only_when_the_block_succeeds(tmp_path):
+    old = tmp_path / "kept" / "a.json"
+    artifacts.write_json_atomic(old, {"v": 0})
+    before = tree(tmp_path)
+    with pytest.raises(RuntimeError, match="second dataset"):
+        with artifacts.all_or_nothing():
+            artifacts.write_json_atomic(old, {"v": 1})
+            artifacts.write_bytes_atomic(tmp_path / "new" / "deep" / "b.bin", b"x")
+            assert not (tmp_path / "new").exists() and json.loads(old.read_text()) == {"v": 0}  # staged, not placed
+            raise RuntimeError("the second dataset is malformed")
+    assert tree(tmp_path) == before  # no file, no folder, the old output as it was
+    with artifacts.all_or_nothing():
+        artifacts.write_json_atomic(old, {"v": 1})
+        with artifacts.all_or_nothing():  # an inner block joins the outer one
+            artifacts.write_bytes_atomic(tmp_path / "new" / "deep" / "b.bin", b"x")
+        artifacts.write_json_atomic(old, {"v": 2})  # a later write of the same path wins
+        assert not (tmp_path / "new").exists()
+    assert json.loads(old.read_text()) == {"v": 2} and (tmp_path / "new" / "deep" / "b.bin").read_bytes() == b"x"
+    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["a.json"]  # no temporaries left
+
+
+def test_a_stage_failing_on_its_second_dataset_leaves_no_output_of_the_first(tmp_path):
+    """Through the entry point: cluster reads 'phase' (fine) then 'swingup' (missing)."""
+    data = tmp_path / "data"
+    assert run_main("stage=collect", "system=pendulum", f"paths.data={data}").code == 0
+    (data / "pendulum" / "collect" / "swingup.parquet").unlink()
+    before = tree(tmp_path)
+    result = run_main("stage=cluster", "system=pendulum", f"paths.data={data}")
+    assert result.code == 2 and "swingup.parquet" in assert_one_error_line(result.stderr)
+    assert tree(tmp_path) == before and not (data / "pendulum" / "cluster").exists()

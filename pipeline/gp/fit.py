@@ -68,6 +68,7 @@ class FitSettings:
     # all (output, restart) fits as one batch in this process (pipeline.gp.fit_batched): the same
     # objective, starts and selection, a vectorised per-member BFGS; off: the per-task fits above
     batched: bool = False
+    progress: str | None = None  # the label of a bar over the (output, restart) fits (on a terminal only)
 
     def __post_init__(self):
         if self.mean not in MEANS:
@@ -281,7 +282,7 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
                               [[t[6] for t in ts] for ts in per_output], band,
                               _affine_kernel(x, periodic_dims, rbf_dims, settings))
     else:
-        results = forked_map(_run_task, tasks, settings.workers)
+        results = forked_map(_run_task, tasks, settings.workers, progress=settings.progress)
     fitted, losses = [], []
     for o in range(y_all.shape[1]):
         runs = [r for t, r in zip(tasks, results) if t[0] == o and r is not None]
