@@ -484,6 +484,46 @@ stages:
       - reports/cartpole/headline.json:
           cache: false
 
+  # --- results over seeds (issue: curves over seeds) ------------------------------------------
+  pendulum_curve:
+    cmd: python -m pipeline +experiment=pendulum_data_curve '~system.datasets.phase'
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/pendulum.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/pendulum.yaml
+      - conf/experiment/pendulum_data_curve.yaml
+    outs:
+      - data/pendulum_curve
+
+  ablations_report:
+    cmd: python -m pipeline stage=ablations system=pendulum
+    deps:
+      - pipeline
+      - stages
+      - data/pendulum_curve
+    params:
+      - conf/config.yaml:
+          - ablations
+          - report
+    outs:
+      - reports/ablations/pendulum_data_curve.png:
+          cache: false
+      - reports/ablations/report.md:
+          cache: false
+      - reports/ablations/config.yaml:
+          cache: false
+      - reports/ablations/metrics.json:
+          cache: false
+      - reports/ablations/pendulum_data_curve.csv:
+          cache: false
+    metrics:
+      - reports/ablations/headline.json:
+          cache: false
+
   # --- the browsable report: every system's report in one self-contained page ------------------
   site:
     cmd: python -m pipeline stage=site
@@ -491,6 +531,9 @@ stages:
       - pipeline
       - stages
       - reports/bench/bench.json
+      - reports/ablations/report.md
+      - reports/ablations/metrics.json
+      - reports/ablations/config.yaml
       - reports/pendulum/report.md
       - reports/pendulum/metrics.json
       - reports/pendulum/config.yaml
@@ -511,6 +554,12 @@ stages:
 
 # `dvc plots show` / `dvc plots diff`: the curves the reports draw, from the CSVs the report stages write.
 plots:
+  - reports/ablations/pendulum_data_curve.csv:
+      x: n
+      y: [gp, gp_affine, affine]
+      title: "Pendulum swing-up: success rate over seeds against random actuated samples n"
+      x_label: samples n
+      y_label: success rate
   - reports/segway_sim/points.csv:
       x: n_train
       y: [gp, gp_affine, affine]

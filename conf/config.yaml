@@ -40,6 +40,7 @@ hydra:
         robustness pushes under an unmodelled swinging weight: GP-MPC against the nominal MPC
         offline   open-loop prediction errors on held-out logs (system.offline): GP vs affine vs nominal
         report    figures, report.md and metrics.json under reports/<system>/
+        ablations results over seeds (the multiruns of conf/experiment/) -> reports/ablations/
         site      every system's report in one page: reports/index.html and index.md
         all       the stages of stage.chain, in one process (for multirun ablations)
         bench     time the controller step: fast path against the paper's formulation (make bench)
@@ -63,3 +64,7 @@ bench:
   fast_form: condensed   # the fast path's QP form; the sparse form is timed beside it
   output: ${paths.reports}/bench/bench.json
   max_input_diff: 1.0e-4   # the fast path's first input against the Clarabel reference: fail beyond
+
+ablations:
+  pendulum_curve: data/pendulum_curve   # the multirun of +experiment=pendulum_data_curve
+  success_target: 0.9                   # the rate the "smallest reliable n" must reach

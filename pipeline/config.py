@@ -33,6 +33,7 @@ class StageName(StrEnum):
     robustness = "robustness"
     offline = "offline"
     report = "report"
+    ablations = "ablations"
     site = "site"
     bench = "bench"
     all = "all"  # the stages of stage.chain, in one process
@@ -341,6 +342,14 @@ class ReportConfig:
 
 
 @dataclass
+class AblationsConfig:
+    """stage=ablations: the sweeps over seeds it summarises into reports/ablations/."""
+
+    pendulum_curve: str = "data/pendulum_curve"  # the multirun of +experiment=pendulum_data_curve
+    success_target: float = 0.9  # the rate the "smallest reliable n" must reach
+
+
+@dataclass
 class BenchConfig:
     """The controller-step benchmark (stage=bench): grid of training sizes M and horizons N."""
 
@@ -365,6 +374,7 @@ class Config:
     paths: PathsConfig = field(default_factory=PathsConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
+    ablations: AblationsConfig = field(default_factory=AblationsConfig)
     seed: int = 0
     workers: int = 2  # forked processes for a stage's independent closed loops (models, impulses); same result for any count
 
@@ -429,6 +439,8 @@ def check(cfg: DictConfig) -> None:
     _model(c["model"])
     _mpc(c["mpc"], shape)
     _bench(c["bench"])
+    if not 0 < c["ablations"]["success_target"] <= 1:
+        _fail("ablations.success_target", f"{c['ablations']['success_target']} must be in (0, 1]")
     _count("report.dpi", c["report"]["dpi"])
 
 

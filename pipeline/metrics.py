@@ -37,3 +37,19 @@ def time_to_hold(t: np.ndarray, inside: np.ndarray, period: float) -> float | No
     outside = np.flatnonzero(~inside)
     first = 0 if outside.size == 0 else outside[-1] + 1
     return float(t[first] + period)
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95 % for the default z):
+
+    .. math:: \\frac{\\hat p + z^2/2n \\pm z\\sqrt{\\hat p(1-\\hat p)/n + z^2/4n^2}}{1 + z^2/n},
+              \\quad \\hat p = k/n.
+
+    Unlike the normal approximation it stays inside [0, 1] and is not empty at k = 0 or k = n."""
+    if trials <= 0 or not 0 <= successes <= trials:
+        raise ValueError(f"wilson_interval: need 0 <= successes <= trials, trials > 0; got {successes}/{trials}")
+    n, p = float(trials), successes / trials
+    denominator = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denominator
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
+    return max(0.0, float(centre - half)), min(1.0, float(centre + half))

@@ -101,12 +101,13 @@ def write_outputs(cfg, metrics: dict, markdown: str, runs: dict, headline: dict 
     artifacts.write_bytes_atomic(out / "report.md", markdown.encode())
 
 
-def settings_yaml(cfg) -> str:
-    """The composed, resolved configuration the report was generated from (``config.yaml`` beside
-    it: the settings behind every number; the bench's settings are left out, they time nothing here)."""
+def settings_yaml(cfg, folder: str | None = None) -> str:
+    """The composed, resolved configuration the report in ``reports/<folder>`` (default: the
+    system's) was generated from (``config.yaml`` beside it: the settings behind every number;
+    the bench's settings are left out, they time nothing here)."""
     settings = {k: v for k, v in factories.plain(cfg).items() if k != "bench"}
-    return (f"# The settings behind reports/{cfg.system.name}: the composed config of "
-            f"`python -m pipeline stage=report system={cfg.system.name}` (written by it; do not edit).\n"
+    return (f"# The settings behind reports/{folder or cfg.system.name}: the composed config of "
+            f"`python -m pipeline stage={cfg.stage.name} system={cfg.system.name}` (written by it; do not edit).\n"
             + OmegaConf.to_yaml(settings))
 
 
@@ -116,13 +117,14 @@ NOT_IN_PAPER = "no such figure (beyond the paper)."
 def figure_lines(images: list[tuple[str, str]], paper: str, this_run: str) -> list[str]:
     """A figure block: the images on one line, then one caption paragraph saying what the paper
     showed (``paper``; :data:`NOT_IN_PAPER` for figures of our own) and what this run shows."""
+    end = "" if this_run.endswith(".") else "."
     return ["", " ".join(f"![{alt}]({path})" for path, alt in images), "",
-            f"*The paper:* {paper} *This run:* {this_run}", ""]
+            f"*The paper:* {paper} *This run:* {this_run}{end}", ""]
 
 
 def outcome_list(outcomes: dict[str, str]) -> str:
-    """``{model: outcome}`` as one sentence fragment: 'gp: …; affine: …'."""
-    return "; ".join(f"{name}: {what}" for name, what in outcomes.items()) + "."
+    """``{model: outcome}`` as one sentence fragment: 'gp: …; affine: …' (no final period)."""
+    return "; ".join(f"{name}: {what}" for name, what in outcomes.items())
 
 
 def fmt(v, spec=".3g") -> str:

@@ -11,7 +11,8 @@ Reads what the report stages wrote under ``paths.reports`` (each ``<system>/repo
   (pipeline.report_html) with a contents sidebar; there, the links to a system's report.md go to
   its section.
 
-Systems are ordered by ``report.site_order``, then any other report folder alphabetically.
+Systems are ordered by ``report.site_order``, then any other report folder alphabetically, then
+the summaries over many runs (``reports/ablations``).
 """
 
 from __future__ import annotations
@@ -52,11 +53,15 @@ def run(cfg) -> None:
     log.info(f"site: {reports / 'index.html'} ({len(systems)} systems: {', '.join(s.name for s in systems)})")
 
 
+SUMMARIES = ("ablations",)  # report folders over several runs, not one system's: after the systems
+
+
 def _system_names(reports: Path, order: list[str]) -> list[str]:
     found = sorted(p.parent.name for p in reports.glob("*/report.md"))
     for name in sorted(set(order) - set(found)):
         log.warning(f"site: report.site_order names '{name}', but {reports / name / 'report.md'} does not exist")
-    return [n for n in order if n in found] + [n for n in found if n not in order]
+    systems = [n for n in order if n in found] + [n for n in found if n not in order and n not in SUMMARIES]
+    return systems + [n for n in SUMMARIES if n in found]
 
 
 def _read(reports: Path, name: str) -> SystemReport:
@@ -145,6 +150,8 @@ def _links(cfg, system: str, reports: Path) -> list[str]:
     catalog = Catalog(Path(cfg.paths.data), reports, system)
     out = [_link(label, reports / system / name, reports)
            for label, name in (("report", "report.md"), ("metrics", "metrics.json"), ("settings", "config.yaml"))]
+    if system in SUMMARIES:  # its report names the multiruns it reads
+        return out
     stage_dirs = sorted(p for p in (Path(cfg.paths.data) / system).glob("*") if p.is_dir() and p.name != "recordings")
     out.append("artifacts: " + (", ".join(_link(p.name, p, reports) for p in stage_dirs)
                                 if stage_dirs else f"none under {Path(cfg.paths.data) / system}"))

@@ -115,7 +115,8 @@ def test_the_third_system_touches_only_its_own_files():
     mentions = set()
     for name in tracked.split():
         path = ROOT / name
-        if name.startswith(f"reports/{NEW_SYSTEM}/") or not path.is_file() or path.suffix in {".png", ".parquet"}:
+        generated = name.startswith(f"reports/{NEW_SYSTEM}/") or name in ("reports/index.html", "reports/index.md")
+        if generated or not path.is_file() or path.suffix in {".png", ".parquet"}:  # (index.*: every report, by stage=site)
             continue
         if re.search(NEW_SYSTEM, path.read_text(errors="ignore"), flags=re.IGNORECASE):
             mentions.add(name)

@@ -1,0 +1,100 @@
+"""stage=ablations: success rates over seeds with Wilson intervals, from a multirun's folders.
+
+The Wilson interval against its closed forms; the stage on a synthetic sweep (rollouts whose
+outcomes are set by the test) against counts done by hand; an unfinished job is one error line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import assert_one_error_line, run_main, tree
+
+from pipeline.catalog import Catalog
+from pipeline.metrics import wilson_interval
+from pipeline.records import Rollout
+from stages.ablations import smallest_reliable_n
+
+Z = 1.959963984540054
+
+
+def test_wilson_interval_matches_its_closed_forms():
+    # k = 0: [0, z²/(n + z²)]; k = n: [n/(n + z²), 1]; k = n/2: centred on 1/2 with half-width
+    # z √(n/4 + z²/4) / (n + z²).
+    for n in (1, 10, 37):
+        assert wilson_interval(0, n) == pytest.approx((0.0, Z * Z / (n + Z * Z)), abs=1e-12)
+        assert wilson_interval(n, n) == pytest.approx((n / (n + Z * Z), 1.0), abs=1e-12)
+    half = Z * math.sqrt(10 / 4 + Z * Z / 4) / (10 + Z * Z)
+    assert wilson_interval(5, 10) == pytest.approx((0.5 - half, 0.5 + half), abs=1e-12)
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)  # the textbook value
+    lo, hi = wilson_interval(3, 20)
+    assert lo < 3 / 20 < hi and 0 < lo and hi < 1
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+def test_smallest_reliable_n_needs_every_larger_n_to_hold():
+    rows = [{"n": n, "rate": r} for n, r in [(6, 0.0), (8, 0.95), (12, 0.8), (20, 0.9), (34, 1.0)]]
+    assert smallest_reliable_n(rows, 0.9) == 20  # 8 reaches 90 % but 12 falls back
+    assert smallest_reliable_n(rows, 1.0) == 34
+    assert smallest_reliable_n([{"n": 6, "rate": 0.5}], 0.9) is None
+
+
+def _rollout(success: bool, time: float | None) -> Rollout:
+    n, nx, nu = 3, 2, 1
+    zeros = np.zeros((n, nx))
+    return Rollout(t=np.arange(n) * 0.05, x=zeros, u=np.zeros((n, nu)), x_next=zeros, x_pred_next=zeros, x_ref=zeros,
+                   goals_reached=np.zeros(n, dtype=int), plan_x=np.zeros((n, 4, nx)), plan_u=np.zeros((n, 3, nu)),
+                   status=["solved"] * n, fell=False, goals_total_reached=0, period=0.05)
+
+
+# (n, seed) -> model -> time to upright (None: no swing-up)
+OUTCOMES = {(6, 0): {"gp": None, "affine": None}, (6, 1): {"gp": 2.5, "affine": None},
+            (6, 2): {"gp": None, "affine": None},
+            (20, 0): {"gp": 2.3, "affine": None}, (20, 1): {"gp": 2.4, "affine": 3.0},
+            (20, 2): {"gp": 2.6, "affine": None}}
+
+
+def _sweep(root):
+    for (n, seed), models in OUTCOMES.items():
+        job = Catalog(root / f"n_{n}" / f"seed_{seed}", root, "pendulum")
+        for model, time in models.items():
+            _rollout(time is not None, time).write(job.rollout(model), config={},
+                                                   meta={"success": time is not None, "time_to_target_s": time})
+    return root
+
+
+def test_the_stage_counts_each_model_s_successes_per_n_over_the_seeds(tmp_path):
+    sweep = _sweep(tmp_path / "sweep")
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}", f"paths.reports={reports}",
+                      "ablations.success_target=0.6")
+    assert result.code == 0, result
+    m = json.loads((reports / "ablations" / "metrics.json").read_text())["pendulum_swingup_vs_n"]
+    assert m["grid_n"] == [6, 20] and m["seeds"] == [0, 1, 2]
+    gp, affine = m["curves"]["gp"], m["curves"]["affine"]
+    assert [(r["n"], r["successes"], r["trials"]) for r in gp] == [(6, 1, 3), (20, 3, 3)]
+    assert [r["successes"] for r in affine] == [0, 1]
+    assert gp[0]["wilson_95"] == pytest.approx(list(wilson_interval(1, 3)))
+    assert gp[1]["median_time_s"] == pytest.approx(2.4) and gp[0]["median_time_s"] == pytest.approx(2.5)
+    assert affine[0]["median_time_s"] is None
+    assert m["smallest_reliable_n"] == {"gp": 20, "affine": None}
+    csv = (reports / "ablations" / "pendulum_data_curve.csv").read_text().splitlines()
+    assert csv[0] == "n,gp,affine" and csv[1].startswith("6,0.333")
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "| 6 | 1/3 (" in md and "needs the GP" in md
+
+
+def test_an_unfinished_job_is_one_error_line_and_nothing_is_written(tmp_path):
+    sweep = _sweep(tmp_path / "sweep")
+    (sweep / "n_20" / "seed_3").mkdir()  # a job that wrote nothing
+    before = tree(tmp_path)
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}",
+                      f"paths.reports={tmp_path / 'reports'}")
+    assert result.code == 2
+    assert "n_20/seed_3" in assert_one_error_line(result.stderr)
+    assert tree(tmp_path) == before
