@@ -163,5 +163,8 @@ report:
   - pendulum
   - segway_sim
   - segway_hw
+ablations:
+  pendulum_curve: data/pendulum_curve
+  success_target: 0.9
 seed: 0
 workers: 2

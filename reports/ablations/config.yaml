@@ -1,0 +1,170 @@
+# The settings behind reports/ablations: the composed config of `python -m pipeline stage=ablations system=pendulum` (written by it; do not edit).
+stage:
+  name: ablations
+  description: results over seeds from the multiruns of conf/experiment/ -> reports/ablations/
+  chain: []
+system:
+  name: pendulum
+  model: pipeline.systems.pendulum.Pendulum
+  params:
+    mass: 0.25
+    length: 0.5
+    gravity: 9.81
+  states: null
+  inputs: null
+  angle_states: null
+  plant: pipeline.plants.pybullet_pendulum.PyBulletPendulum
+  plant_args: {}
+  sensor_noise_std: []
+  physics_dt: 0.0001
+  report: stages.report_pendulum
+  datasets:
+    phase:
+      'n': 37
+      period: 0.01
+      method: uniform
+      state_low:
+      - -3.141592653589793
+      - -5.0
+      state_high:
+      - 3.141592653589793
+      - 5.0
+      input_low:
+      - 0.0
+      input_high:
+      - 0.0
+      exploration_std: null
+      gp_inputs:
+      - theta
+      - theta_dot
+      gp_outputs: null
+      cluster: passthrough
+      n_clusters: null
+    swingup:
+      'n': 34
+      period: 0.05
+      method: uniform
+      state_low:
+      - -3.141592653589793
+      - -5.0
+      state_high:
+      - 3.141592653589793
+      - 5.0
+      input_low:
+      - -0.6
+      input_high:
+      - 0.6
+      exploration_std: null
+      gp_inputs:
+      - theta
+      - theta_dot
+      - u
+      gp_outputs: null
+      cluster: passthrough
+      n_clusters: null
+  phase:
+    dataset: phase
+    grid: 100
+    low:
+    - -3.141592653589793
+    - -5.0
+    high:
+    - 3.141592653589793
+    - 5.0
+    input:
+    - 0.0
+  closed_loop:
+    dataset: swingup
+    x0:
+    - -3.141592653589793
+    - 0.0
+    duration_s: 6.0
+    target:
+    - 0.0
+    - 0.0
+    kind: hold
+    tolerance:
+    - 0.05
+    - 0.2
+    goals: null
+    goal_radius: 1.0
+    goal_lookahead: null
+    position:
+    - X
+    - 'Y'
+    pitch: null
+    fall_pitch_limit: null
+    stop_at_last_goal: true
+    final_radius: null
+    models:
+    - gp
+    - gp_affine
+    - affine
+    - 'true'
+    true_model_substeps: 5
+  logs: null
+  twin: null
+  robustness: null
+  offline: null
+model:
+  restarts: 5
+  max_iter: 200
+  noise_floor: 1.0e-08
+  noise_init: 0.0001
+  periodic_period: 6.283185307179586
+  threads: 1
+  workers: 2
+  affine_ridge: 1.0e-06
+  mean: constant
+  affine_mean_gp: true
+  lengthscale_bounds:
+    constant: null
+    affine:
+    - 0.1
+    - .inf
+mpc:
+  horizon: 30
+  Q:
+  - 1.0
+  - 0.1
+  R:
+  - 0.01
+  Q_f:
+  - 100.0
+  - 10.0
+  x_lo: null
+  x_hi: null
+  u_lo:
+  - -0.6
+  u_hi:
+  - 0.6
+  trust_u: 1.0
+  trust_x: null
+  first_step_iterations: 10
+  candidate: rollout
+  qp_form: condensed
+  qp:
+    eps_abs: 1.0e-06
+    eps_rel: 1.0e-06
+    max_iter: 20000
+    polish: true
+    polish_refine_iter: 10
+    check_termination: 10
+    adaptive_rho_interval: 25
+paths:
+  data: data
+  reports: reports
+  collect_from: null
+report:
+  dpi: 120
+  rerun: true
+  sweep: null
+  site_order:
+  - pendulum
+  - segway_sim
+  - segway_hw
+ablations:
+  pendulum_curve: data/pendulum_curve
+  success_target: 0.9
+seed: 0
+workers: 2
