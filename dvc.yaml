@@ -499,12 +499,28 @@ stages:
     outs:
       - data/pendulum_curve
 
+  segway_hw_push_seeds:
+    cmd: python -m pipeline +experiment=segway_hw_push_seeds '~system.datasets.move_forward'
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/segway_hw.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/segway_hw.yaml
+      - conf/experiment/segway_hw_push_seeds.yaml
+      - data/segway_hw/collect
+    outs:
+      - data/segway_hw_pushes
+
   ablations_report:
     cmd: python -m pipeline stage=ablations system=pendulum
     deps:
       - pipeline
       - stages
       - data/pendulum_curve
+      - data/segway_hw_pushes
     params:
       - conf/config.yaml:
           - ablations
@@ -519,6 +535,10 @@ stages:
       - reports/ablations/metrics.json:
           cache: false
       - reports/ablations/pendulum_data_curve.csv:
+          cache: false
+      - reports/ablations/segway_hw_push_margin.png:
+          cache: false
+      - reports/ablations/segway_hw_push_margin.csv:
           cache: false
     metrics:
       - reports/ablations/headline.json:
@@ -554,6 +574,12 @@ stages:
 
 # `dvc plots show` / `dvc plots diff`: the curves the reports draw, from the CSVs the report stages write.
 plots:
+  - reports/ablations/segway_hw_push_margin.csv:
+      x: impulse_Ns
+      y: [gp, gp_affine, affine, nominal]
+      title: "Segway twin: fraction of seeds surviving every push against push impulse"
+      x_label: push impulse [N·s]
+      y_label: fraction of seeds
   - reports/ablations/pendulum_data_curve.csv:
       x: n
       y: [gp, gp_affine, affine]

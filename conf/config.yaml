@@ -67,4 +67,5 @@ bench:
 
 ablations:
   pendulum_curve: data/pendulum_curve   # the multirun of +experiment=pendulum_data_curve
-  success_target: 0.9                   # the rate the "smallest reliable n" must reach
+  push_sweep: data/segway_hw_pushes     # the multirun of +experiment=segway_hw_push_seeds (null: left out)
+  success_target: 0.9                   # the rate the "smallest reliable n" (and the reliable impulse) must reach

@@ -346,7 +346,8 @@ class AblationsConfig:
     """stage=ablations: the sweeps over seeds it summarises into reports/ablations/."""
 
     pendulum_curve: str = "data/pendulum_curve"  # the multirun of +experiment=pendulum_data_curve
-    success_target: float = 0.9  # the rate the "smallest reliable n" must reach
+    push_sweep: Optional[str] = "data/segway_hw_pushes"  # +experiment=segway_hw_push_seeds; null: left out
+    success_target: float = 0.9  # the rate the "smallest reliable n" (and the reliable impulse) must reach
 
 
 @dataclass

@@ -1,12 +1,19 @@
 """ablations: the sweeps over seeds, summarised in reports/ablations/ (report.md, metrics.json,
 headline.json, a figure and a CSV for `dvc plots`).
 
-Today one curve: the pendulum swing-up's success rate against the number of random actuated
-samples n (``ablations.pendulum_curve``: the multirun of ``+experiment=pendulum_data_curve``,
-one folder per n and seed, ``n_<n>/seed_<seed>/``). Per model and n: the successes over the
-seeds, the rate with its 95 % Wilson interval (:func:`pipeline.metrics.wilson_interval`) and the
-median time to upright among the successes; per model, the smallest n of the grid from which
-every larger n succeeds at least ``ablations.success_target`` of the time.
+Two curves:
+
+- the pendulum swing-up's success rate against the number of random actuated samples n
+  (``ablations.pendulum_curve``: the multirun of ``+experiment=pendulum_data_curve``, one folder
+  per n and seed, ``n_<n>/seed_<seed>/``). Per model and n: the successes over the seeds, the
+  rate with its 95 % Wilson interval (:func:`pipeline.metrics.wilson_interval`) and the median
+  time to upright among the successes; per model, the smallest n of the grid from which every
+  larger n succeeds at least ``ablations.success_target`` of the time;
+- the segway twin's push margin over seeds (``ablations.push_sweep``: the multirun of
+  ``+experiment=segway_hw_push_seeds``, ``seed_<seed>/``; null: left out). Per controller and
+  impulse: the seeds whose run survived all its pushes, with the Wilson interval; per
+  controller, the largest impulse up to which every impulse of the sweep is survived at least
+  ``ablations.success_target`` of the time.
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ from pipeline.catalog import Catalog
 from pipeline.errors import ArtifactError
 from pipeline.figures.ablations import success_curve_figure
 from pipeline.metrics import wilson_interval
-from pipeline.records import Rollout
+from pipeline.records import PushSweep, Rollout
 from stages.report_common import figure_lines, fmt, outcome_list, settings_yaml, write_plot_csv
 from stages.report_models import LEARNED, TaskRow, comparison_section, headline
 
@@ -56,15 +63,45 @@ def sweep_outcomes(sweep: Path, system: str) -> dict[str, dict[int, list[tuple[i
     return out
 
 
+def push_outcomes(sweep: Path, system: str) -> dict[str, dict[float, list[tuple[int, bool, float | None]]]]:
+    """``{model: {impulse: [(seed, survived every push, None), ...]}}`` from each ``seed_<seed>/``
+    job's push sweep; a job without one is an error naming it."""
+    seed_dirs = sorted((p for p in sweep.glob("seed_*") if _SEED.fullmatch(p.name)), key=lambda p: int(p.name[5:]))
+    if not seed_dirs:
+        raise ArtifactError(f"{sweep}: no seed_<seed>/ job folders (run `python -m pipeline "
+                            "+experiment=segway_hw_push_seeds`)")
+    out: dict[str, dict[float, list]] = {}
+    for seed_dir in seed_dirs:
+        path = Catalog(seed_dir, Path("."), system).push_sweep()
+        if not path.exists():
+            raise ArtifactError(f"{seed_dir}: no push sweep ({path.relative_to(seed_dir)}; an unfinished job?)")
+        for row in PushSweep.read(path).rows:
+            out.setdefault(row["model"], {}).setdefault(float(row["impulse"]), []).append(
+                (int(seed_dir.name[5:]), row["pushes_survived"] == row["pushes"], None))
+    return out
+
+
+def largest_reliable_impulse(rows: list[dict], target: float) -> float | None:
+    """The largest impulse up to which every impulse of the sweep is survived at least ``target``
+    of the time (rows keyed ``n``: the impulse)."""
+    best = None
+    for row in rows:
+        if row["rate"] < target:
+            break
+        best = row["n"]
+    return best
+
+
 def curve_rows(outcomes: dict[int, list[tuple[int, bool, float | None]]]) -> list[dict]:
     """Per n: trials, successes, rate, its Wilson 95 % interval, the median time among successes."""
     rows = []
     for n in sorted(outcomes):
         runs = outcomes[n]
         ok = [t for _, success, t in runs if success]
+        times = [t for t in ok if t is not None]
         rows.append({"n": n, "trials": len(runs), "successes": len(ok), "rate": len(ok) / len(runs),
                      "wilson_95": list(wilson_interval(len(ok), len(runs))),
-                     "median_time_s": float(np.median(ok)) if ok else None,
+                     "median_time_s": float(np.median(times)) if times else None,
                      "seeds": sorted(seed for seed, _, _ in runs)})
     return rows
 
@@ -92,19 +129,25 @@ def run(cfg) -> None:
                   "every larger n of the grid", cells={m: fmt(least[m]) for m in curves},
                   score={m: (math.inf if least[m] is None else float(least[m])) for m in curves},
                   better="lower", runs=runs)
-    comparison, section = comparison_section([row], list(curves), cfg)
-    metrics = {"pendulum_swingup_vs_n": {"grid_n": grid, "seeds": seeds, "success_target": target,
-                                         "curves": curves, "smallest_reliable_n": least},
-               "where_gp_helps": comparison}
+    rows, metrics, push_lines = [row], {"pendulum_swingup_vs_n": {"grid_n": grid, "seeds": seeds,
+                                                                  "success_target": target, "curves": curves,
+                                                                  "smallest_reliable_n": least}}, []
     dpi = cfg.report.dpi
+    if ab.push_sweep is not None:
+        pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
+        metrics["segway_hw_push_margin"] = pushes
+        rows.append(push_row)
+    comparison, section = comparison_section(rows, list(dict.fromkeys(m for r in rows for m in r.cells)), cfg)
+    metrics["where_gp_helps"] = comparison
     success_curve_figure(out / "pendulum_data_curve.png", curves, target, "random actuated samples n",
                          "Pendulum swing-up from (−π, 0), |u| ≤ 0.6", dpi)
     write_plot_csv(out / "pendulum_data_curve.csv", "n", grid,
                    {m: [next((r["rate"] for r in rows if r["n"] == n), None) for n in grid] for m, rows in curves.items()})
     artifacts.write_json_atomic(out / "metrics.json", metrics)
-    artifacts.write_json_atomic(out / "headline.json", headline([row]))
+    artifacts.write_json_atomic(out / "headline.json", headline(rows))
     artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg, "ablations").encode())
-    artifacts.write_bytes_atomic(out / "report.md", render_markdown(curves, least, grid, seeds, target, section).encode())
+    artifacts.write_bytes_atomic(out / "report.md", (render_markdown(curves, least, grid, seeds, target, section)
+                                                     + "\n".join(push_lines)).encode())
     log.info(f"ablations: pendulum swing-up vs n over {len(seeds)} seeds: smallest reliable n "
              + ", ".join(f"{m}: {least[m]}" for m in curves) + f" -> {out}")
 
@@ -138,3 +181,51 @@ def render_markdown(curves, least, grid, seeds, target, comparison) -> str:
                           + " (left: the success rate with its 95 % Wilson interval; right: the median time to "
                           "upright among the seeds that succeeded).")
     return "\n".join(lines) + "\n"
+
+
+def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:
+    """The push margin over seeds: metrics, the where-the-GP-helps row, the Markdown section."""
+    curves = {m: [{k: v for k, v in r.items() if k != "median_time_s"} for r in curve_rows(o)]
+              for m, o in push_outcomes(sweep, "segway_hw").items()}
+    largest = {m: largest_reliable_impulse(rows, target) for m, rows in curves.items()}
+    impulses = sorted({r["n"] for rows in curves.values() for r in rows})
+    seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
+    runs = f"{len(seeds)} seeds per impulse (fit restarts and sensor noise each)"
+    row = TaskRow("segway_hw_push_margin", f"segway twin: largest impulse [N·s] up to which every impulse is "
+                  f"survived on ≥ {target:.0%} of the seeds", cells={m: fmt(largest[m]) for m in curves},
+                  score={m: (0.0 if largest[m] is None else float(largest[m])) for m in curves},
+                  better="higher", runs=runs)
+    for rows in curves.values():
+        for r in rows:
+            r["impulse"] = r.pop("n")
+    success_curve_figure(out / "segway_hw_push_margin.png",
+                         {m: [{**r, "n": r["impulse"]} for r in rows] for m, rows in curves.items()},
+                         target, "push impulse [N·s]", "Segway twin: every push survived, over seeds", dpi)
+    write_plot_csv(out / "segway_hw_push_margin.csv", "impulse_Ns", impulses,
+                   {m: [next((r["rate"] for r in rows if r["impulse"] == i), None) for i in impulses]
+                    for m, rows in curves.items()})
+    models = list(curves)
+    lines = ["## Segway twin: the push margin over seeds", "",
+             f"For each of {len(seeds)} seeds ({seeds[0]}–{seeds[-1]}): the robustness model refitted on the same "
+             "clustered logs (restarts seeded by the seed), and each controller holding its position on the test "
+             "plant (the 4 kg swinging weight) under five pushes at each impulse, read through a new sensor-noise "
+             "sequence (`+experiment=segway_hw_push_seeds`). A seed counts as survived when its run survives all "
+             "five pushes.", "",
+             "| impulse [N·s] | " + " | ".join(f"{m}: survived (95 % CI)" for m in models) + " |",
+             "|---|" + "---|" * len(models)]
+    for i in impulses:
+        cells = []
+        for m in models:
+            r = next((r for r in curves[m] if r["impulse"] == i), None)
+            cells.append(f"{r['successes']}/{r['trials']} ({r['wilson_95'][0]:.2f}–{r['wilson_95'][1]:.2f})" if r else "—")
+        lines.append(f"| {i:g} | " + " | ".join(cells) + " |")
+    lines += figure_lines([("segway_hw_push_margin.png", "push margin")],
+                          "Figs. 6–7: one run per controller at one push strength; the nominal MPC falls, the "
+                          "GP-MPC holds.",
+                          f"the largest impulse up to which every impulse is survived on ≥ {target:.0%} of the seeds "
+                          "— " + outcome_list({m: (f"{fmt(largest[m])} N·s" if largest[m] is not None else "none")
+                                               for m in models})
+                          + " (the fraction of seeds surviving all five pushes, with its 95 % Wilson interval)")
+    metrics = {"impulses": impulses, "seeds": seeds, "success_target": target, "curves": curves,
+               "largest_reliable_impulse": largest}
+    return metrics, row, lines

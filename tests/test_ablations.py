@@ -16,8 +16,8 @@ from conftest import assert_one_error_line, run_main, tree
 
 from pipeline.catalog import Catalog
 from pipeline.metrics import wilson_interval
-from pipeline.records import Rollout
-from stages.ablations import smallest_reliable_n
+from pipeline.records import PushSweep, Rollout
+from stages.ablations import largest_reliable_impulse, smallest_reliable_n
 
 Z = 1.959963984540054
 
@@ -72,7 +72,7 @@ def test_the_stage_counts_each_model_s_successes_per_n_over_the_seeds(tmp_path):
     sweep = _sweep(tmp_path / "sweep")
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}", f"paths.reports={reports}",
-                      "ablations.success_target=0.6")
+                      "ablations.success_target=0.6", "ablations.push_sweep=null")
     assert result.code == 0, result
     m = json.loads((reports / "ablations" / "metrics.json").read_text())["pendulum_swingup_vs_n"]
     assert m["grid_n"] == [6, 20] and m["seeds"] == [0, 1, 2]
@@ -94,7 +94,44 @@ def test_an_unfinished_job_is_one_error_line_and_nothing_is_written(tmp_path):
     (sweep / "n_20" / "seed_3").mkdir()  # a job that wrote nothing
     before = tree(tmp_path)
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}",
-                      f"paths.reports={tmp_path / 'reports'}")
+                      f"paths.reports={tmp_path / 'reports'}", "ablations.push_sweep=null")
     assert result.code == 2
     assert "n_20/seed_3" in assert_one_error_line(result.stderr)
     assert tree(tmp_path) == before
+
+
+def test_largest_reliable_impulse_stops_at_the_first_impulse_below_the_target():
+    rows = [{"n": i, "rate": r} for i, r in [(30.0, 1.0), (40.0, 0.9), (50.0, 0.4), (60.0, 1.0)]]
+    assert largest_reliable_impulse(rows, 0.9) == 40.0  # 60 survived again, but 50 did not
+    assert largest_reliable_impulse([{"n": 30.0, "rate": 0.2}], 0.9) is None
+
+
+# seed -> model -> impulse -> pushes survived (of 5)
+PUSHES = {0: {"gp": {30.0: 5, 40.0: 5}, "nominal": {30.0: 2, 40.0: 0}},
+          1: {"gp": {30.0: 5, 40.0: 3}, "nominal": {30.0: 5, 40.0: 1}},
+          3: {"gp": {30.0: 5, 40.0: 5}, "nominal": {30.0: 1, 40.0: 0}}}
+
+
+def test_the_push_margin_counts_the_seeds_that_survive_every_push(tmp_path):
+    pend = _sweep(tmp_path / "pendulum")
+    pushes = tmp_path / "pushes"
+    for seed, models in PUSHES.items():
+        rows = [{"impulse": i, "model": m, "pushes": 5, "pushes_survived": k, "fell": k < 5,
+                 "stop_reason": "fell" if k < 5 else "ran full duration"}
+                for m, by_impulse in models.items() for i, k in by_impulse.items()]
+        PushSweep(rows, {"models": list(models)}).write(
+            Catalog(pushes / f"seed_{seed}", tmp_path, "segway_hw").push_sweep(), config={})
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+                      f"ablations.push_sweep={pushes}", f"paths.reports={reports}", "ablations.success_target=0.6")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    m = metrics["segway_hw_push_margin"]
+    assert m["impulses"] == [30.0, 40.0] and m["seeds"] == [0, 1, 3]
+    assert [(r["impulse"], r["successes"], r["trials"]) for r in m["curves"]["gp"]] == [(30.0, 3, 3), (40.0, 2, 3)]
+    assert [r["successes"] for r in m["curves"]["nominal"]] == [1, 0]
+    assert m["largest_reliable_impulse"] == {"gp": 40.0, "nominal": None}  # 2/3 >= 0.6 at 40
+    assert metrics["where_gp_helps"]["segway_hw_push_margin"]["score"] == {"gp": 40.0, "nominal": 0.0}
+    assert (reports / "ablations" / "segway_hw_push_margin.png").stat().st_size > 10_000
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "| 40 | 2/3 (" in md and "## Segway twin: the push margin over seeds" in md

@@ -12,10 +12,13 @@ from pipeline.figures.common import model_style, save
 
 def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: float, x_label: str, title: str,
                          dpi: int) -> None:
-    """Left: each model's success rate against the data count with its 95 % Wilson interval
-    (``curves[model]`` rows: n, rate, wilson_95, median_time_s), the target rate dashed; right:
-    the median time to success among the seeds that succeeded."""
-    fig, (rate_ax, time_ax) = plt.subplots(1, 2, figsize=(10, 3.6))
+    """Left: each model's success rate against ``n`` (a data count, an impulse) with its 95 %
+    Wilson interval (``curves[model]`` rows: n, rate, wilson_95, and median_time_s where a
+    success has a time), the target rate dashed; right, where the rows carry times: the median
+    time to success among the seeds that succeeded."""
+    timed = any("median_time_s" in r for rows in curves.values() for r in rows)
+    fig, axes = plt.subplots(1, 2 if timed else 1, figsize=(10 if timed else 6, 3.6), squeeze=False)
+    rate_ax, time_ax = axes[0, 0], (axes[0, 1] if timed else None)
     for k, (model, rows) in enumerate(curves.items()):
         n = np.array([r["n"] for r in rows], dtype=np.float64) * (1 + 0.015 * (k - 1))  # a nudge: bars apart
         rate = np.array([r["rate"] for r in rows])
@@ -23,11 +26,13 @@ def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: floa
         style = model_style(model)
         yerr = np.maximum(0.0, [rate - lo, hi - rate])  # the interval holds the rate (up to rounding)
         rate_ax.errorbar(n, rate, yerr=yerr, marker="o", ms=4, capsize=3, label=model, **style)
-        times = [np.nan if r["median_time_s"] is None else r["median_time_s"] for r in rows]
-        time_ax.plot(n, times, marker="o", ms=4, label=model, **style)
+        if timed:
+            times = [np.nan if r.get("median_time_s") is None else r["median_time_s"] for r in rows]
+            time_ax.plot(n, times, marker="o", ms=4, label=model, **style)
     rate_ax.axhline(target, color="r", ls="--", lw=0.8, label=f"{target:.0%}")
     rate_ax.set(xlabel=x_label, ylabel="success rate over seeds", ylim=(-0.05, 1.05), title=title)
-    time_ax.set(xlabel=x_label, ylabel="median time to upright [s]", title="Among the seeds that succeeded")
     rate_ax.legend(title="MPC model")
-    time_ax.legend(title="MPC model")
+    if timed:
+        time_ax.set(xlabel=x_label, ylabel="median time to upright [s]", title="Among the seeds that succeeded")
+        time_ax.legend(title="MPC model")
     save(fig, path, dpi)
