@@ -165,6 +165,7 @@ report:
   - segway_hw
 ablations:
   pendulum_curve: data/pendulum_curve
+  push_sweep: data/segway_hw_pushes
   success_target: 0.9
 seed: 0
 workers: 2
