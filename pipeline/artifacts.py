@@ -214,15 +214,7 @@ class _Staged:
 
     def commit(self) -> None:
         for path, staged in self.files.items():
-            tmp = _prepare(path)
-            try:
-                shutil.copyfile(staged, tmp)
-                with open(tmp, "rb") as stream:
-                    os.fsync(stream.fileno())
-                os.replace(tmp, path)
-            except BaseException:
-                tmp.unlink(missing_ok=True)
-                raise
+            _write_in_place(path, lambda tmp, staged=staged: shutil.copyfile(staged, tmp))
 
 
 _STAGED: list[_Staged] = []  # the active all_or_nothing block, if any
@@ -243,12 +235,12 @@ def all_or_nothing():
     staged = _Staged()
     _STAGED.append(staged)
     try:
-        yield
-        _STAGED.pop()
+        try:
+            yield
+        finally:
+            _STAGED.pop()  # before the commit: its writes are the real ones
         staged.commit()
     finally:
-        if _STAGED and _STAGED[-1] is staged:
-            _STAGED.pop()
         shutil.rmtree(staged.root, ignore_errors=True)
 
 
@@ -258,7 +250,12 @@ def write_atomic(path: str | os.PathLike, write: Any) -> None:
     path = Path(path)
     if _STAGED:
         _STAGED[-1].write(path, write)
-        return
+    else:
+        _write_in_place(path, write)
+
+
+def _write_in_place(path: Path, write: Any) -> None:
+    """``write(tmp)`` beside ``path``, fsync, rename onto ``path``; the temporary goes on failure."""
     tmp = _prepare(path)
     os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))  # the umask applies
     try:

@@ -36,20 +36,22 @@ from stages.report_models import LEARNED, TaskRow, comparison_section, headline
 
 log = logging.getLogger(__name__)
 
-_JOB = re.compile(r"n_(\d+)")
-_SEED = re.compile(r"seed_(\d+)")
+def _numbered(folder: Path, prefix: str) -> list[tuple[int, Path]]:
+    """The job folders ``<prefix><k>`` under ``folder``, as (k, path) in the order of k."""
+    pattern = re.compile(re.escape(prefix) + r"(\d+)")
+    found = ((pattern.fullmatch(p.name), p) for p in folder.glob(f"{prefix}*"))
+    return sorted((int(m.group(1)), p) for m, p in found if m)
 
 
 def sweep_outcomes(sweep: Path, system: str) -> dict[str, dict[int, list[tuple[int, bool, float | None]]]]:
     """``{model: {n: [(seed, success, time to target), ...]}}`` of every finished job under
     ``sweep`` (``n_<n>/seed_<seed>/``); a job whose rollouts are missing is an error naming it."""
     out: dict[str, dict[int, list]] = {}
-    n_dirs = sorted((p for p in sweep.glob("n_*") if _JOB.fullmatch(p.name)), key=lambda p: int(p.name[2:]))
+    n_dirs = _numbered(sweep, "n_")
     if not n_dirs:
         raise ArtifactError(f"{sweep}: no n_<n>/ job folders (run `python -m pipeline +experiment=pendulum_data_curve`)")
-    for n_dir in n_dirs:
-        for seed_dir in sorted((p for p in n_dir.glob("seed_*") if _SEED.fullmatch(p.name)),
-                               key=lambda p: int(p.name[5:])):
+    for n, n_dir in n_dirs:
+        for seed, seed_dir in _numbered(n_dir, "seed_"):
             job = Catalog(seed_dir, Path("."), system)
             found = [m for m in LEARNED if job.rollout(m).exists()]
             if not found:
@@ -58,62 +60,80 @@ def sweep_outcomes(sweep: Path, system: str) -> dict[str, dict[int, list[tuple[i
                 meta = Rollout.read(job.rollout(model)).meta
                 if "success" not in meta:
                     raise ArtifactError(f"{job.rollout(model)}: the rollout records no task outcome ('success')")
-                out.setdefault(model, {}).setdefault(int(n_dir.name[2:]), []).append(
-                    (int(seed_dir.name[5:]), bool(meta["success"]), meta.get("time_to_target_s")))
+                out.setdefault(model, {}).setdefault(n, []).append(
+                    (seed, bool(meta["success"]), meta.get("time_to_target_s")))
     return out
 
 
 def push_outcomes(sweep: Path, system: str) -> dict[str, dict[float, list[tuple[int, bool, float | None]]]]:
     """``{model: {impulse: [(seed, survived every push, None), ...]}}`` from each ``seed_<seed>/``
     job's push sweep; a job without one is an error naming it."""
-    seed_dirs = sorted((p for p in sweep.glob("seed_*") if _SEED.fullmatch(p.name)), key=lambda p: int(p.name[5:]))
+    seed_dirs = _numbered(sweep, "seed_")
     if not seed_dirs:
         raise ArtifactError(f"{sweep}: no seed_<seed>/ job folders (run `python -m pipeline "
                             "+experiment=segway_hw_push_seeds`)")
     out: dict[str, dict[float, list]] = {}
-    for seed_dir in seed_dirs:
+    for seed, seed_dir in seed_dirs:
         path = Catalog(seed_dir, Path("."), system).push_sweep()
         if not path.exists():
             raise ArtifactError(f"{seed_dir}: no push sweep ({path.relative_to(seed_dir)}; an unfinished job?)")
         for row in PushSweep.read(path).rows:
             out.setdefault(row["model"], {}).setdefault(float(row["impulse"]), []).append(
-                (int(seed_dir.name[5:]), row["pushes_survived"] == row["pushes"], None))
+                (seed, row["pushes_survived"] == row["pushes"], None))
     return out
 
 
-def largest_reliable_impulse(rows: list[dict], target: float) -> float | None:
-    """The largest impulse up to which every impulse of the sweep is survived at least ``target``
-    of the time (rows keyed ``n``: the impulse)."""
-    best = None
+def curve_rows(outcomes: dict, key: str = "n", timed: bool = True) -> list[dict]:
+    """Per value of ``key`` (the data count n, the impulse): trials, successes, rate, its Wilson
+    95 % interval and, if ``timed``, the median time among successes."""
+    rows = []
+    for x in sorted(outcomes):
+        runs = outcomes[x]
+        ok = [t for _, success, t in runs if success]
+        row = {key: x, "trials": len(runs), "successes": len(ok), "rate": len(ok) / len(runs),
+               "wilson_95": list(wilson_interval(len(ok), len(runs))), "seeds": sorted(seed for seed, _, _ in runs)}
+        if timed:
+            times = [t for t in ok if t is not None]
+            row["median_time_s"] = float(np.median(times)) if times else None
+        rows.append(row)
+    return rows
+
+
+def _reliable_edge(rows, key: str, target: float):
+    """The ``key`` of the last row of the leading run of rows with a rate ≥ ``target`` (None: no such run)."""
+    edge = None
     for row in rows:
         if row["rate"] < target:
             break
-        best = row["n"]
-    return best
-
-
-def curve_rows(outcomes: dict[int, list[tuple[int, bool, float | None]]]) -> list[dict]:
-    """Per n: trials, successes, rate, its Wilson 95 % interval, the median time among successes."""
-    rows = []
-    for n in sorted(outcomes):
-        runs = outcomes[n]
-        ok = [t for _, success, t in runs if success]
-        times = [t for t in ok if t is not None]
-        rows.append({"n": n, "trials": len(runs), "successes": len(ok), "rate": len(ok) / len(runs),
-                     "wilson_95": list(wilson_interval(len(ok), len(runs))),
-                     "median_time_s": float(np.median(times)) if times else None,
-                     "seeds": sorted(seed for seed, _, _ in runs)})
-    return rows
+        edge = row[key]
+    return edge
 
 
 def smallest_reliable_n(rows: list[dict], target: float) -> int | None:
     """The smallest n of the grid from which every larger n succeeds at least ``target`` of the time."""
-    best = None
-    for row in reversed(rows):
-        if row["rate"] < target:
-            break
-        best = row["n"]
-    return best
+    return _reliable_edge(reversed(rows), "n", target)
+
+
+def largest_reliable_impulse(rows: list[dict], target: float) -> float | None:
+    """The largest impulse up to which every impulse of the sweep is survived at least ``target``
+    of the time."""
+    return _reliable_edge(rows, "impulse", target)
+
+
+def _at(rows: list[dict], key: str, x) -> dict | None:
+    return next((r for r in rows if r[key] == x), None)
+
+
+def _rate_cell(row: dict | None) -> str:
+    """'k/n (lo–hi)': the successes and the 95 % interval of the rate; '—' where not run."""
+    if row is None:
+        return "—"
+    return f"{row['successes']}/{row['trials']} ({row['wilson_95'][0]:.2f}–{row['wilson_95'][1]:.2f})"
+
+
+def _rates(curves: dict[str, list[dict]], key: str, grid: list) -> dict[str, list]:
+    """Each model's rate at each grid value (None where not run): the columns of a plot CSV."""
+    return {m: [r["rate"] if r else None for r in (_at(rows, key, x) for x in grid)] for m, rows in curves.items()}
 
 
 def run(cfg) -> None:
@@ -141,8 +161,7 @@ def run(cfg) -> None:
     metrics["where_gp_helps"] = comparison
     success_curve_figure(out / "pendulum_data_curve.png", curves, target, "random actuated samples n",
                          "Pendulum swing-up from (−π, 0), |u| ≤ 0.6", dpi)
-    write_plot_csv(out / "pendulum_data_curve.csv", "n", grid,
-                   {m: [next((r["rate"] for r in rows if r["n"] == n), None) for n in grid] for m, rows in curves.items()})
+    write_plot_csv(out / "pendulum_data_curve.csv", "n", grid, _rates(curves, "n", grid))
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_json_atomic(out / "headline.json", headline(rows))
     artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg, "ablations").encode())
@@ -168,11 +187,9 @@ def render_markdown(curves, least, grid, seeds, target, comparison) -> str:
              " | ".join(f"{m}: median time [s]" for m in models) + " |",
              "|---|" + "---|" * (2 * len(models))]
     for n in grid:
-        rows = {m: next((r for r in curves[m] if r["n"] == n), None) for m in models}
-        rate = [f"{r['successes']}/{r['trials']} ({r['wilson_95'][0]:.2f}–{r['wilson_95'][1]:.2f})" if r else "—"
-                for r in rows.values()]
-        time = [fmt(r["median_time_s"]) if r else "—" for r in rows.values()]
-        lines.append(f"| {n} | " + " | ".join(rate) + " | " + " | ".join(time) + " |")
+        rows = [_at(curves[m], "n", n) for m in models]
+        time = [fmt(r["median_time_s"]) if r else "—" for r in rows]
+        lines.append(f"| {n} | " + " | ".join(map(_rate_cell, rows)) + " | " + " | ".join(time) + " |")
     lines += figure_lines([("pendulum_data_curve.png", "success against n")],
                           "Fig. 3 shows one swing-up from 34 samples; no curve over data counts or seeds "
                           "(beyond the paper).",
@@ -185,25 +202,18 @@ def render_markdown(curves, least, grid, seeds, target, comparison) -> str:
 
 def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:
     """The push margin over seeds: metrics, the where-the-GP-helps row, the Markdown section."""
-    curves = {m: [{k: v for k, v in r.items() if k != "median_time_s"} for r in curve_rows(o)]
-              for m, o in push_outcomes(sweep, "segway_hw").items()}
+    curves = {m: curve_rows(o, "impulse", timed=False) for m, o in push_outcomes(sweep, "segway_hw").items()}
     largest = {m: largest_reliable_impulse(rows, target) for m, rows in curves.items()}
-    impulses = sorted({r["n"] for rows in curves.values() for r in rows})
+    impulses = sorted({r["impulse"] for rows in curves.values() for r in rows})
     seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
     runs = f"{len(seeds)} seeds per impulse (fit restarts and sensor noise each)"
     row = TaskRow("segway_hw_push_margin", f"segway twin: largest impulse [N·s] up to which every impulse is "
                   f"survived on ≥ {target:.0%} of the seeds", cells={m: fmt(largest[m]) for m in curves},
                   score={m: (0.0 if largest[m] is None else float(largest[m])) for m in curves},
                   better="higher", runs=runs)
-    for rows in curves.values():
-        for r in rows:
-            r["impulse"] = r.pop("n")
-    success_curve_figure(out / "segway_hw_push_margin.png",
-                         {m: [{**r, "n": r["impulse"]} for r in rows] for m, rows in curves.items()},
-                         target, "push impulse [N·s]", "Segway twin: every push survived, over seeds", dpi)
-    write_plot_csv(out / "segway_hw_push_margin.csv", "impulse_Ns", impulses,
-                   {m: [next((r["rate"] for r in rows if r["impulse"] == i), None) for i in impulses]
-                    for m, rows in curves.items()})
+    success_curve_figure(out / "segway_hw_push_margin.png", curves, target, "push impulse [N·s]",
+                         "Segway twin: every push survived, over seeds", dpi, x_key="impulse")
+    write_plot_csv(out / "segway_hw_push_margin.csv", "impulse_Ns", impulses, _rates(curves, "impulse", impulses))
     models = list(curves)
     lines = ["## Segway twin: the push margin over seeds", "",
              f"For each of {len(seeds)} seeds ({seeds[0]}–{seeds[-1]}): the robustness model refitted on the same "
@@ -214,11 +224,7 @@ def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[
              "| impulse [N·s] | " + " | ".join(f"{m}: survived (95 % CI)" for m in models) + " |",
              "|---|" + "---|" * len(models)]
     for i in impulses:
-        cells = []
-        for m in models:
-            r = next((r for r in curves[m] if r["impulse"] == i), None)
-            cells.append(f"{r['successes']}/{r['trials']} ({r['wilson_95'][0]:.2f}–{r['wilson_95'][1]:.2f})" if r else "—")
-        lines.append(f"| {i:g} | " + " | ".join(cells) + " |")
+        lines.append(f"| {i:g} | " + " | ".join(_rate_cell(_at(curves[m], "impulse", i)) for m in models) + " |")
     lines += figure_lines([("segway_hw_push_margin.png", "push margin")],
                           "Figs. 6–7: one run per controller at one push strength; the nominal MPC falls, the "
                           "GP-MPC holds.",

@@ -222,6 +222,21 @@ def assert_one_error_line(stderr: str, start: str = "error: ") -> str:
     return lines[0]
 
 
+def csv_lines(path: Path) -> list[str]:
+    """A CSV log's lines, newlines kept (line 0: the header)."""
+    return path.read_text().splitlines(keepends=True)
+
+
+def set_csv_cell(path: Path, row: int, column: str, text: str) -> None:
+    """Replace the cell of data row ``row`` (0: the line after the header) in ``column`` by ``text``."""
+    lines = csv_lines(path)
+    j = lines[0].rstrip("\n").split(",").index(column)
+    cells = lines[row + 1].rstrip("\n").split(",")
+    cells[j] = text
+    lines[row + 1] = ",".join(cells) + "\n"
+    path.write_text("".join(lines))
+
+
 def tree(root: Path) -> dict[str, str | None]:
     """Every entry under ``root``: sha256 of files, None for folders ({} if absent)."""
     import hashlib

@@ -101,9 +101,9 @@ def test_an_unfinished_job_is_one_error_line_and_nothing_is_written(tmp_path):
 
 
 def test_largest_reliable_impulse_stops_at_the_first_impulse_below_the_target():
-    rows = [{"n": i, "rate": r} for i, r in [(30.0, 1.0), (40.0, 0.9), (50.0, 0.4), (60.0, 1.0)]]
+    rows = [{"impulse": i, "rate": r} for i, r in [(30.0, 1.0), (40.0, 0.9), (50.0, 0.4), (60.0, 1.0)]]
     assert largest_reliable_impulse(rows, 0.9) == 40.0  # 60 survived again, but 50 did not
-    assert largest_reliable_impulse([{"n": 30.0, "rate": 0.2}], 0.9) is None
+    assert largest_reliable_impulse([{"impulse": 30.0, "rate": 0.2}], 0.9) is None
 
 
 # seed -> model -> impulse -> pushes survived (of 5)

@@ -32,7 +32,7 @@ import polars as pl
 import pytest
 import scipy.linalg
 
-from conftest import ROOT, compose_config, run_cli, segway
+from conftest import ROOT, compose_config, csv_lines, run_cli, segway, set_csv_cell
 
 from pipeline import artifacts
 from pipeline.logs.readers import SignalSource, read_signals
@@ -227,19 +227,6 @@ def good_csv(path: Path) -> Path:
     return write_log(path, simulated_log())
 
 
-def _lines(path: Path) -> list[str]:
-    return path.read_text().splitlines(keepends=True)
-
-
-def _set_cell(path: Path, row: int, column: str, text: str) -> None:
-    lines = _lines(path)
-    j = lines[0].rstrip("\n").split(",").index(column)
-    cells = lines[row + 1].rstrip("\n").split(",")
-    cells[j] = text
-    lines[row + 1] = ",".join(cells) + "\n"
-    path.write_text("".join(lines))
-
-
 @dataclass
 class Case:
     log: Path
@@ -265,28 +252,28 @@ def case_missing_column(d):
 @cli_case
 def case_nan_value(d):
     p = good_csv(d / "log.csv")
-    _set_cell(p, 8, "psi", "NaN")  # the state at t = 0.2 s
+    set_csv_cell(p, 8, "psi", "NaN")  # the state at t = 0.2 s
     return Case(p, ("psi row 8", "nan", "not finite"))
 
 
 @cli_case
 def case_inf_value(d):
     p = good_csv(d / "log.csv")
-    _set_cell(p, 12, "psi_dot", "inf")
+    set_csv_cell(p, 12, "psi_dot", "inf")
     return Case(p, ("psi_dot row 12", "inf", "not finite"))
 
 
 @cli_case
 def case_non_monotonic_timestamps(d):
     p = good_csv(d / "log.csv")
-    _set_cell(p, 20, "t", "0.43")  # the state of t = 0.5 s stamped before the one of 0.45 s (row 18)
+    set_csv_cell(p, 20, "t", "0.43")  # the state of t = 0.5 s stamped before the one of 0.45 s (row 18)
     return Case(p, ("X row 20", "0.43", "goes back", "0.45", "increase"))
 
 
 @cli_case
 def case_duplicate_timestamps(d):
     p = good_csv(d / "log.csv")
-    lines = _lines(p)
+    lines = csv_lines(p)
     lines.insert(22, lines[21])  # the state row 20 (t = 0.5 s) logged twice: rows 20 and 21
     p.write_text("".join(lines))
     return Case(p, ("X row 21", "duplicate timestamp", "0.5"))
@@ -302,7 +289,7 @@ def case_empty_file(d):
 @cli_case
 def case_header_only(d):
     p = good_csv(d / "log.csv")
-    p.write_text(_lines(p)[0])
+    p.write_text(csv_lines(p)[0])
     return Case(p, ("no rows",))
 
 
@@ -310,7 +297,7 @@ def case_header_only(d):
 def case_truncated_csv(d):
     p = good_csv(d / "log.csv")
     text = p.read_text()
-    start = text.index("\n" + _lines(p)[151]) + 1  # the state row 150 (t = 3.75 s)
+    start = text.index("\n" + csv_lines(p)[151]) + 1  # the state row 150 (t = 3.75 s)
     cut = start + [i for i, ch in enumerate(text[start:]) if ch == ","][3] + 4  # inside its 5th cell
     p.write_text(text[:cut])
     return Case(p, ("truncated",))
@@ -336,14 +323,14 @@ def case_truncated_bag(d):
 @cli_case
 def case_wrong_dtype(d):
     p = good_csv(d / "log.csv")
-    _set_cell(p, 6, "v", "abc")
+    set_csv_cell(p, 6, "v", "abc")
     return Case(p, ("v row 6", "expected a number", "'abc'"))
 
 
 @cli_case
 def case_implausible_value(d):
     p = good_csv(d / "log.csv")
-    _set_cell(p, 10, "psi", "1.6")  # 92°: lying on the ground
+    set_csv_cell(p, 10, "psi", "1.6")  # 92°: lying on the ground
     return Case(p, ("psi row 10", "1.6", "plausible range", "1.5"))
 
 
@@ -507,7 +494,7 @@ def test_the_logs_the_bad_cases_break_ingest_when_whole(tmp_path, name):
     "nan", "Inf", "NaN", "-inf", "x1"])
 def test_a_bad_cell_is_reported_at_its_own_row(tmp_path, text):
     p = good_csv(tmp_path / "log.csv")
-    _set_cell(p, 8, "psi", text)
+    set_csv_cell(p, 8, "psi", text)
     with pytest.raises(LogError) as err:
         ingest(p)
     assert "psi row 8:" in str(err.value) and text.lower() in str(err.value).lower(), str(err.value)
@@ -515,7 +502,7 @@ def test_a_bad_cell_is_reported_at_its_own_row(tmp_path, text):
 
 def test_a_short_row_in_the_middle_is_refused(tmp_path):
     p = good_csv(tmp_path / "log.csv")
-    lines = _lines(p)
+    lines = csv_lines(p)
     lines[41] = ",".join(lines[41].split(",")[:4]) + "\n"  # state row 40 lost its last 6 cells
     p.write_text("".join(lines))
     with pytest.raises(LogError, match="row 40"):
@@ -538,7 +525,7 @@ def test_a_parquet_signal_without_samples_says_so(tmp_path):
 
 def test_error_messages_print_plain_numbers(tmp_path):
     p = good_csv(tmp_path / "log.csv")
-    _set_cell(p, 10, "psi", "1.6")
+    set_csv_cell(p, 10, "psi", "1.6")
     with pytest.raises(LogError) as err:
         ingest(p)
     assert "np.float64" not in str(err.value), str(err.value)
@@ -546,7 +533,7 @@ def test_error_messages_print_plain_numbers(tmp_path):
 
 def test_a_missing_timestamp_is_reported_at_its_row(tmp_path):
     p = good_csv(tmp_path / "log.csv")
-    _set_cell(p, 14, "t", "")
+    set_csv_cell(p, 14, "t", "")
     with pytest.raises(LogError, match=r"log\.csv: t row 14: missing or NaN timestamp"):
         ingest(p)
 

@@ -30,7 +30,7 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import assert_one_error_line, run_main
+from conftest import assert_one_error_line, csv_lines, run_main, set_csv_cell
 
 from pipeline import artifacts
 from pipeline.logs.writers import write_csv, write_rosbag2
@@ -100,19 +100,6 @@ def good_bag(d: Path, name: str = "bag") -> Path:
     return path
 
 
-def _lines(path: Path) -> list[str]:
-    return path.read_text().splitlines(keepends=True)
-
-
-def _set_cell(path: Path, row: int, column: str, text: str) -> None:
-    lines = _lines(path)
-    j = lines[0].rstrip("\n").split(",").index(column)
-    cells = lines[row + 1].rstrip("\n").split(",")
-    cells[j] = text
-    lines[row + 1] = ",".join(cells) + "\n"
-    path.write_text("".join(lines))
-
-
 def ingest(d: Path, log: Path | str, *extra: str) -> list[str]:
     return ["stage=ingest", "system=segway_hw", f"paths.data={d}/data", f"paths.reports={d}/reports",
             f'system.logs.files=["{log}"]', "system.datasets.move_forward.n_clusters=10",
@@ -129,7 +116,7 @@ def csv_case(edit, *keywords, extra=()):
 
 
 def _cell(row, column, text):
-    return lambda p: _set_cell(p, row, column, text)
+    return lambda p: set_csv_cell(p, row, column, text)
 
 
 def _drop(column):

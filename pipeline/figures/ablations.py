@@ -11,16 +11,16 @@ from pipeline.figures.common import model_style, save
 
 
 def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: float, x_label: str, title: str,
-                         dpi: int) -> None:
-    """Left: each model's success rate against ``n`` (a data count, an impulse) with its 95 %
-    Wilson interval (``curves[model]`` rows: n, rate, wilson_95, and median_time_s where a
-    success has a time), the target rate dashed; right, where the rows carry times: the median
+                         dpi: int, x_key: str = "n") -> None:
+    """Left: each model's success rate against ``x_key`` (a data count n, an impulse) with its
+    95 % Wilson interval (``curves[model]`` rows: x_key, rate, wilson_95, and median_time_s where
+    a success has a time), the target rate dashed; right, where the rows carry times: the median
     time to success among the seeds that succeeded."""
     timed = any("median_time_s" in r for rows in curves.values() for r in rows)
     fig, axes = plt.subplots(1, 2 if timed else 1, figsize=(10 if timed else 6, 3.6), squeeze=False)
     rate_ax, time_ax = axes[0, 0], (axes[0, 1] if timed else None)
     for k, (model, rows) in enumerate(curves.items()):
-        n = np.array([r["n"] for r in rows], dtype=np.float64) * (1 + 0.015 * (k - 1))  # a nudge: bars apart
+        n = np.array([r[x_key] for r in rows], dtype=np.float64) * (1 + 0.015 * (k - 1))  # a nudge: bars apart
         rate = np.array([r["rate"] for r in rows])
         lo, hi = (np.array([r["wilson_95"][i] for r in rows]) for i in (0, 1))
         style = model_style(model)
