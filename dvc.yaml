@@ -100,6 +100,7 @@ stages:
       - conf/system/pendulum.yaml
       - conf/model/gp.yaml
       - conf/mpc/pendulum.yaml
+      - conf/hydra/launcher/local.yaml
       - conf/experiment/pendulum_seeds.yaml
     outs:
       - data/pendulum_seeds
@@ -218,6 +219,7 @@ stages:
       - conf/system/segway_sim.yaml
       - conf/model/gp.yaml
       - conf/mpc/segway_sim.yaml
+      - conf/hydra/launcher/local.yaml
       - conf/experiment/segway_points.yaml
       - data/segway_sim/collect
     outs:
@@ -254,7 +256,13 @@ stages:
           cache: false
       - reports/segway_sim/one_step_error.csv:
           cache: false
-      - reports/segway_sim/points.csv:
+      - reports/ablations/pendulum_designs.csv:
+      x: n
+      y: [gp_uniform, gp_sobol, gp_affine_uniform, gp_affine_sobol]
+      title: "Pendulum swing-up: success rate over seeds against samples n, by sampling design"
+      x_label: samples n
+      y_label: success rate
+  - reports/segway_sim/points.csv:
           cache: false
     metrics:
       - reports/segway_sim/headline.json:
@@ -324,11 +332,15 @@ stages:
       - conf/config.yaml:
           - seed
       - conf/model/gp.yaml:
+      - conf/segway/ninebot.yaml:
       - conf/system/segway_hw.yaml:
           - datasets.move_forward.gp_inputs
           - datasets.move_forward.gp_outputs
           - datasets.robustness.gp_inputs
           - datasets.robustness.gp_outputs
+          - residual_gp                      # the nominal model's residual GP: model, params and substeps below
+          - model
+          - closed_loop.true_model_substeps
     outs:
       - data/segway_hw/fit
 
@@ -495,9 +507,26 @@ stages:
       - conf/system/pendulum.yaml
       - conf/model/gp.yaml
       - conf/mpc/pendulum.yaml
+      - conf/hydra/launcher/local.yaml
       - conf/experiment/pendulum_data_curve.yaml
     outs:
       - data/pendulum_curve
+
+  pendulum_design_curve:
+    cmd: python -m pipeline +experiment=pendulum_design_curve '~system.datasets.phase'
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/pendulum.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/pendulum.yaml
+      - conf/hydra/launcher/local.yaml
+      - conf/experiment/pendulum_data_curve.yaml
+      - conf/experiment/pendulum_design_curve.yaml
+    outs:
+      - data/pendulum_designs
 
   segway_hw_push_seeds:
     cmd: python -m pipeline +experiment=segway_hw_push_seeds '~system.datasets.move_forward'
@@ -509,6 +538,7 @@ stages:
       - conf/system/segway_hw.yaml
       - conf/model/gp.yaml
       - conf/mpc/segway_hw.yaml
+      - conf/hydra/launcher/local.yaml
       - conf/experiment/segway_hw_push_seeds.yaml
       - data/segway_hw/collect
     outs:
@@ -520,6 +550,7 @@ stages:
       - pipeline
       - stages
       - data/pendulum_curve
+      - data/pendulum_designs
       - data/segway_hw_pushes
     params:
       - conf/config.yaml:
@@ -535,6 +566,10 @@ stages:
       - reports/ablations/metrics.json:
           cache: false
       - reports/ablations/pendulum_data_curve.csv:
+          cache: false
+      - reports/ablations/pendulum_designs.png:
+          cache: false
+      - reports/ablations/pendulum_designs.csv:
           cache: false
       - reports/ablations/segway_hw_push_margin.png:
           cache: false
@@ -576,7 +611,7 @@ stages:
 plots:
   - reports/ablations/segway_hw_push_margin.csv:
       x: impulse_Ns
-      y: [gp, gp_affine, affine, nominal]
+      y: [gp, gp_affine, affine, gp_residual, nominal]
       title: "Segway twin: fraction of seeds surviving every push against push impulse"
       x_label: push impulse [N·s]
       y_label: fraction of seeds
@@ -594,7 +629,7 @@ plots:
       y_label: goals reached
   - reports/segway_hw/impulse_sweep.csv:
       x: impulse_Ns
-      y: [gp, gp_affine, affine, nominal]
+      y: [gp, gp_affine, affine, gp_residual, nominal]
       title: "Segway twin: fraction of pushes survived against push impulse (one run per impulse)"
       x_label: push impulse [N·s]
       y_label: fraction survived
@@ -604,7 +639,7 @@ plots:
       y:
         reports/pendulum/one_step_error.csv: [gp, gp_affine, affine, "true"]
         reports/segway_sim/one_step_error.csv: [gp, gp_affine, affine, nominal]
-        reports/segway_hw/one_step_error.csv: [gp, gp_affine, affine, nominal]
+        reports/segway_hw/one_step_error.csv: [gp, gp_affine, affine, gp_residual, nominal]
         reports/cartpole/one_step_error.csv: [gp, gp_affine, affine, "true"]
       x_label: t [s]
       y_label: one-step error

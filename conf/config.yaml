@@ -27,7 +27,8 @@ hydra:
 
       Run one stage:     python -m pipeline stage=<stage> system=<system>
       Show the config:   python -m pipeline stage=fit system=pendulum --cfg job
-      Ablation sweep:    python -m pipeline -m stage=all system=pendulum seed=0,1,2 paths.data=runs/seeds hydra/launcher=joblib
+      Ablation sweep:    python -m pipeline -m stage=all system=pendulum seed=0,1,2 paths.data=runs/seeds hydra/launcher=local
+      Elsewhere:         ... hydra/launcher=ray_cluster (Ray) | hydra/launcher=slurm (SLURM); resume=true skips finished jobs
 
       Stages (stage=...):
         collect   simulate the plant and record (x, u, x_next) transitions
@@ -67,5 +68,6 @@ bench:
 
 ablations:
   pendulum_curve: data/pendulum_curve   # the multirun of +experiment=pendulum_data_curve
+  pendulum_designs: data/pendulum_designs  # <design>/ multiruns of +experiment=pendulum_design_curve (null: left out)
   push_sweep: data/segway_hw_pushes     # the multirun of +experiment=segway_hw_push_seeds (null: left out)
   success_target: 0.9                   # the rate the "smallest reliable n" (and the reliable impulse) must reach

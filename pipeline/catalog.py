@@ -39,6 +39,10 @@ class Catalog:
         root = self.collect_from if reading and self.collect_from is not None else self.data
         return root / self.system / "collect" / f"{dataset}.parquet"
 
+    def chain_finished(self) -> Path:
+        """JSON marker: stage=all's chain finished in this data root (its config hash; ``resume``)."""
+        return self.data / self.system / "chain_finished.json"
+
     def clustered(self, dataset: str) -> Path:
         """Transitions: the training set the models are fitted on."""
         return self.stage_dir("cluster") / f"{dataset}.parquet"
@@ -50,6 +54,10 @@ class Catalog:
     def gp_affine_model(self, dataset: str) -> Path:
         """GPModel with the affine prior mean (model.affine_mean_gp) on the same training set."""
         return self.stage_dir("fit") / f"{dataset}.gp_affine.parquet"
+
+    def gp_residual_model(self, dataset: str) -> Path:
+        """GPModel of the analytic model's residual (system.residual_gp) on the same training set."""
+        return self.stage_dir("fit") / f"{dataset}.gp_residual.parquet"
 
     def affine_model(self, dataset: str) -> Path:
         """AffineModel (least squares) fitted on the same training set as the GP."""

@@ -17,15 +17,19 @@ import sys
 import hydra
 import yaml
 from hydra.errors import HydraException, MissingConfigException, OverrideParseException
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from pipeline import CPU_NEUTRAL_NUMERICS
 from pipeline.config import check, register_configs, validate
 from pipeline.errors import PipelineError
 from pipeline.multirun import separate_job_data
 from pipeline.resources import conf_dir
 
 register_configs()
+# ${diffgp_numerics:} in a launcher config: the numerics pins a remote worker's environment needs
+# (conf/hydra/launcher/ray_cluster.yaml), from their one definition.
+OmegaConf.register_new_resolver("diffgp_numerics", lambda: OmegaConf.create(dict(CPU_NEUTRAL_NUMERICS)), replace=True)
 
 CONF_DIR = str(conf_dir())  # the checkout's conf/, or the wheel's pipeline/conf (pipeline/resources.py)
 INPUT_ERRORS = (PipelineError, OmegaConfBaseException, HydraException, yaml.YAMLError)

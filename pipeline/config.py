@@ -48,6 +48,12 @@ class DatasetMethod(StrEnum):
     logs = "logs"
 
 
+class SampleDesign(StrEnum):  # pipeline.sampling.sample_box
+    uniform = "uniform"  # independent uniform draws (the paper's)
+    sobol = "sobol"  # a scrambled Sobol' sequence over the state-input box (space-filling)
+    lhs = "lhs"  # a Latin hypercube over the state-input box (one point per stratum of each coordinate)
+
+
 class ClusterMethod(StrEnum):
     passthrough = "passthrough"
     agglomerative = "agglomerative"
@@ -82,9 +88,11 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 # as a bool, which an Enum field refuses; check() validates them against these names.
 # gp: the GP with prior mean model.mean (the paper's: constant); gp_affine: the GP with the affine
 # prior mean and bounded lengthscales (model.affine_mean_gp); affine: the least-squares baseline
-# on the GP's points; true / nominal: the analytic model.
-MODEL_NAMES = ("gp", "gp_affine", "affine", "true", "nominal")
-LEARNED_MODELS = MODEL_NAMES[:3]  # the models fitted on the data (stage=fit)
+# on the GP's points; gp_residual: the analytic model plus a GP of its residual
+# (system.residual_gp); true / nominal: the analytic model.
+MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_residual", "true", "nominal")
+DATA_ONLY_MODELS = MODEL_NAMES[:3]  # learned from the data alone: the models a "where the GP helps" verdict compares
+LEARNED_MODELS = MODEL_NAMES[:4]  # the models fitted on the data (stage=fit)
 
 
 @dataclass
@@ -127,7 +135,8 @@ class LogsConfig:
 class DatasetConfig:
     """One training set of ``n`` transitions of one hold ``period``.
 
-    ``method: uniform`` draws (x, u) uniformly from the boxes; ``method: mpc_task`` records the
+    ``method: uniform`` draws (x, u) from the boxes, by ``design`` (independent uniform draws, or
+    a space-filling Sobol' or Latin-hypercube design over the joint box); ``method: mpc_task`` records the
     nominal-model MPC doing the system's closed-loop task, with Gaussian input noise of
     ``exploration_std`` (clipped to the MPC's input bounds); ``method: logs`` is filled by
     ``stage=ingest`` from ``system.logs`` (then ``n`` is the most transitions kept).
@@ -136,6 +145,7 @@ class DatasetConfig:
     n: int = MISSING
     period: float = MISSING
     method: DatasetMethod = DatasetMethod.uniform
+    design: SampleDesign = SampleDesign.uniform  # method uniform: how (x, u) fill the box
     state_low: Optional[list[float]] = None
     state_high: Optional[list[float]] = None
     input_low: Optional[list[float]] = None
@@ -261,6 +271,9 @@ class SystemConfig:
     sensor_noise_std: list[float] = field(default_factory=list)  # per state: the plant is read with noise
     physics_dt: Optional[float] = None  # s: the plant's step; every hold period must be a multiple
     report: str = "stages.report_generic"  # the report builder: a module with build(cfg)
+    # Also fit a GP of the analytic model's residual x_{t+T} − F(x_t, u_t) on every dataset
+    # (closed-loop model gp_residual; needs model): learning what the nominal model misses.
+    residual_gp: bool = False
     datasets: dict[str, DatasetConfig] = field(default_factory=dict)
     phase: Optional[PhaseConfig] = None
     closed_loop: Optional[ClosedLoopConfig] = None
@@ -282,6 +295,7 @@ class ModelConfig:
     affine_ridge: float = 1e-6  # the least-squares baseline's ridge (pipeline.linear_model.fit_affine)
     mean: GPMean = GPMean.constant
     affine_mean_gp: bool = True  # also fit the affine-mean GP (closed-loop model gp_affine) beside each GP
+    residual_mean: GPMean = GPMean.affine  # the prior mean of the residual GP (system.residual_gp)
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
@@ -346,6 +360,7 @@ class AblationsConfig:
     """stage=ablations: the sweeps over seeds it summarises into reports/ablations/."""
 
     pendulum_curve: str = "data/pendulum_curve"  # the multirun of +experiment=pendulum_data_curve
+    pendulum_designs: Optional[str] = "data/pendulum_designs"  # +experiment=pendulum_design_curve; null: left out
     push_sweep: Optional[str] = "data/segway_hw_pushes"  # +experiment=segway_hw_push_seeds; null: left out
     success_target: float = 0.9  # the rate the "smallest reliable n" (and the reliable impulse) must reach
 
@@ -378,6 +393,9 @@ class Config:
     ablations: AblationsConfig = field(default_factory=AblationsConfig)
     seed: int = 0
     workers: int = 2  # forked processes for a stage's independent closed loops (models, impulses); same result for any count
+    # stage=all: skip a job whose chain already finished with this same config (its marker,
+    # Catalog.chain_finished): rerunning an interrupted sweep with resume=true runs only the rest.
+    resume: bool = False
 
 
 def register_configs() -> None:
@@ -425,7 +443,7 @@ def check(cfg: DictConfig) -> None:
         _phase(sc["phase"], datasets, shape)
     if sc["closed_loop"] is not None:
         _closed_loop(sc["closed_loop"], datasets, shape)
-        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model, c["model"])
+        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model, c["model"], sc)
     if sc["logs"] is not None:
         _logs(sc["logs"], shape)
     if sc["offline"] is not None:
@@ -436,7 +454,9 @@ def check(cfg: DictConfig) -> None:
         _robustness(sc["robustness"], datasets)
         if sc["plant"] in (None, ANALYTIC_PLANT):
             _fail("system.robustness", f"pushes need a plant class with push(), not '{sc['plant']}'")
-        _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"])
+        _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"], sc)
+    if sc["residual_gp"] and model is None:
+        _fail("system.residual_gp", "a residual GP corrects the analytic model, and system.model is null")
     _model(c["model"])
     _mpc(c["mpc"], shape)
     _bench(c["bench"])
@@ -553,6 +573,8 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
                 check(f"{key}.{k}", ds[k])
         _ordered(f"{key}.state_low", ds["state_low"], f"{key}.state_high", ds["state_high"])
         _ordered(f"{key}.input_low", ds["input_low"], f"{key}.input_high", ds["input_high"])
+    if ds["design"] != SampleDesign.uniform and method != DatasetMethod.uniform:
+        _fail(f"{key}.design", f"'{ds['design']}' places the points of method: uniform, not of method: {method}")
     if method == DatasetMethod.mpc_task and sc["closed_loop"] is None:
         _fail(f"{key}.method", "mpc_task needs system.closed_loop (the task the MPC does)")
     if method == DatasetMethod.logs and sc["logs"] is None:
@@ -693,15 +715,17 @@ def _plant(sc: dict, model, shape: _Shape) -> None:
         _fail(f"{k}.plant", f"'{plant}' is neither '{ANALYTIC_PLANT}' nor an import path (package.module.Class)")
 
 
-def _need_model(key: str, models, model, fit: dict) -> None:
+def _need_model(key: str, models, model, fit: dict, sc: dict) -> None:
     """The analytic model names (true, nominal) need system.model; gp_affine needs
-    model.affine_mean_gp (the fit stage writes it only then)."""
+    model.affine_mean_gp and gp_residual system.residual_gp (the fit stage writes them only then)."""
     names = [str(m).lower() for m in models]
     analytic = [m for m in names if m in ("true", "nominal")]
     if analytic and model is None:
         _fail(key, f"{analytic} need system.model (the analytic model), which is null")
     if "gp_affine" in names and not fit["affine_mean_gp"]:
         _fail(key, "gp_affine needs model.affine_mean_gp=true (the fit stage fits it only then)")
+    if "gp_residual" in names and not sc["residual_gp"]:
+        _fail(key, "gp_residual needs system.residual_gp=true (the fit stage fits it only then)")
 
 
 def _twin(tw: dict, shape: _Shape) -> None:

@@ -163,3 +163,49 @@ class SystemDynamics:
 
     def affine(self, x: np.ndarray, u: np.ndarray):
         return self.system.discrete_affine(np.atleast_2d(x), np.atleast_2d(u), self.period, self.substeps)
+
+
+class ResidualDynamics:
+    """x⁺ = F(x, u) + r(s): an analytic (nominal) model's RK4 map F corrected by a GP r of its
+    residual x_{t+T} − F(x_t, u_t) on the learned states ``output_index`` (the paper's first
+    future-work item: learn what the model misses, not the whole dynamics). States outside
+    ``output_index`` (e.g. the segway's X, Y) keep the nominal prediction.
+
+    Linearised at (x̄, ū) from the nominal model's exact (A_F, B_F, C_F) and the GP's Jacobian
+    J = ∂r/∂[x; u] (scattered from s = [x; u][input_index]):
+
+        A = A_F + J_x,   B = B_F + J_u,   C = C_F + r(s̄) − J_x x̄ − J_u ū.
+    """
+
+    def __init__(self, nominal: SystemDynamics, posterior: GPPosterior, input_index: list[int],
+                 output_index: list[int], evaluator=None):
+        if nominal.nx <= max(output_index) or posterior.n_out != len(output_index):
+            raise ValueError(f"residual GP has {posterior.n_out} outputs for states {output_index} "
+                             f"of a {nominal.nx}-state model")
+        self.nominal, self.posterior = nominal, posterior
+        self.nx, self.nu, self.period = nominal.nx, nominal.nu, nominal.period
+        self.input_index, self.output_index = list(input_index), list(output_index)
+        self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
+
+    def _residual(self, x: np.ndarray, u: np.ndarray):
+        """r (n, nx) and ∂r/∂[x; u] (n, nx, nx + nu), zero outside the learned rows."""
+        m, jac_s = self._fast(np.concatenate([x, u], axis=-1)[:, self.input_index])
+        n = x.shape[0]
+        r = np.zeros((n, self.nx))
+        jac = np.zeros((n, self.nx, self.nx + self.nu))
+        r[:, self.output_index] = m
+        jac[:, np.array(self.output_index)[:, None], np.array(self.input_index)[None, :]] = jac_s
+        return r, jac
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        x, u = np.atleast_2d(x), np.atleast_2d(u)
+        r, _ = self._residual(x, u)
+        return self.nominal.predict(x, u) + r
+
+    def affine(self, x: np.ndarray, u: np.ndarray):
+        x, u = np.atleast_2d(x), np.atleast_2d(u)
+        A, B, C = self.nominal.affine(x, u)
+        r, jac = self._residual(x, u)
+        jx, ju = jac[:, :, : self.nx], jac[:, :, self.nx:]
+        C = C + r - (jx @ x[..., None])[..., 0] - (ju @ u[..., None])[..., 0]
+        return A + jx, B + ju, C

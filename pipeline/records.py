@@ -127,10 +127,17 @@ class GPModel(_FittedModel):
                            np.array(m["y_std"]))
 
     def dynamics(self):
-        """x⁺ = x + h(x, u) with h the posterior mean (pipeline.dynamics.GPDynamics)."""
-        from pipeline.dynamics import GPDynamics
+        """x⁺ = x + h(x, u) with h the posterior mean (pipeline.dynamics.GPDynamics); for a fit of
+        an analytic model's residual (meta ``residual_of``), x⁺ = F(x, u) + h (ResidualDynamics)."""
+        from pipeline.dynamics import GPDynamics, ResidualDynamics
 
-        return GPDynamics(self.posterior(), **self.layout())
+        layout = self.layout()
+        if "residual_of" in self.meta:
+            from pipeline.gp.training import nominal_dynamics
+
+            return ResidualDynamics(nominal_dynamics(self.meta["residual_of"], layout["period"]), self.posterior(),
+                                    layout["input_index"], layout["output_index"])
+        return GPDynamics(self.posterior(), **layout)
 
 
 @dataclass

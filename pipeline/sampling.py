@@ -1,10 +1,12 @@
-"""Data collection by uniform sampling: one hold period from uniformly drawn (x, u)."""
+"""Data collection from the state-input box: one hold period from each drawn (x, u)."""
 
 from __future__ import annotations
 
+import warnings
 import zlib
 
 import numpy as np
+from scipy.stats import qmc
 
 from pipeline.plants.base import Plant
 
@@ -14,14 +16,40 @@ def dataset_rng(seed: int, dataset: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(dataset.encode())])
 
 
+def sample_box(n: int, state_low, state_high, input_low, input_high, design: str,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """n points (x (n, nx), u (n, nu)) of the box [state_low, state_high] × [input_low, input_high].
+
+    ``uniform``: x ~ U(state box), then u ~ U(input box), independent draws (the paper's).
+    ``sobol``: the first n points of a scrambled Sobol' sequence in the joint (nx + nu)-cube,
+    mapped affinely onto the box (its balance is exact for n a power of 2, and near it otherwise).
+    ``lhs``: a Latin hypercube in the joint cube: each coordinate's n strata hold one point each.
+    The scrambling and the hypercube's permutations are drawn from ``rng``.
+    """
+    lo = np.concatenate([np.asarray(state_low, dtype=float), np.asarray(input_low, dtype=float)])
+    hi = np.concatenate([np.asarray(state_high, dtype=float), np.asarray(input_high, dtype=float)])
+    nx = len(state_low)
+    if design == "uniform":
+        return (rng.uniform(lo[:nx], hi[:nx], size=(n, nx)), rng.uniform(lo[nx:], hi[nx:], size=(n, len(lo) - nx)))
+    if design == "sobol":
+        with warnings.catch_warnings():  # n need not be a power of 2: the first n points are still space-filling
+            warnings.filterwarnings("ignore", message="The balance properties of Sobol' points", category=UserWarning)
+            cube = qmc.Sobol(len(lo), scramble=True, seed=rng).random(n)
+    elif design == "lhs":
+        cube = qmc.LatinHypercube(len(lo), seed=rng).random(n)
+    else:
+        raise ValueError(f"unknown design '{design}' (uniform | sobol | lhs)")
+    points = lo + (hi - lo) * cube
+    return points[:, :nx], points[:, nx:]
+
+
 def sample_uniform_transitions(plant: Plant, n: int, period: float, state_low, state_high,
-                               input_low, input_high, rng: np.random.Generator):
-    """x ~ U(state_low, state_high), u ~ U(input_low, input_high), x_next = plant after T.
+                               input_low, input_high, rng: np.random.Generator, design: str = "uniform"):
+    """(x, u) from the box by ``design`` (:func:`sample_box`), x_next = plant after T.
 
     Returns x (n, nx), u (n, nu), x_next (n, nx).
     """
-    x = rng.uniform(np.asarray(state_low), np.asarray(state_high), size=(n, len(state_low)))
-    u = rng.uniform(np.asarray(input_low), np.asarray(input_high), size=(n, len(input_low)))
+    x, u = sample_box(n, state_low, state_high, input_low, input_high, design, rng)
     x_next = np.empty_like(x)
     for i in range(n):
         plant.reset(x[i])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 import logging
 import time
 
@@ -12,13 +13,53 @@ from pipeline.config import StageName
 STAGES = tuple(s.value for s in StageName if s is not StageName.all)  # each a module stages/<name>.py
 
 
+# Keys whose value does not change a job's results (process counts) or says how to run it.
+_NOT_RESULTS = ("workers", "resume", "model.workers")
+
+
+def chain_hash(cfg) -> str:
+    """sha256 of the resolved job config without the keys of ``_NOT_RESULTS``: what a finished
+    chain's marker records, so that ``resume`` skips only a job that would compute the same."""
+    from omegaconf import OmegaConf
+
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain.pop("hydra", None)
+    for key in _NOT_RESULTS:
+        *parents, leaf = key.split(".")
+        node = plain
+        for part in parents:
+            node = node.get(part, {})
+        node.pop(leaf, None)
+    return artifacts.sha256_json(plain)
+
+
+def run_chain(cfg) -> None:
+    """stage=all: every stage of ``cfg.stage.chain`` in order, then the job's finished marker.
+    With ``resume``, a job whose marker records this config's hash is skipped (a sweep rerun after
+    an interruption runs only the jobs that did not finish); any other marker is ignored."""
+    from stages.factories import catalog
+
+    marker, digest = catalog(cfg).chain_finished(), chain_hash(cfg)
+    log = logging.getLogger(__name__)
+    if cfg.resume and marker.exists():
+        try:
+            done = json.loads(marker.read_text())
+        except (OSError, ValueError):
+            done = {}
+        if done.get("config_hash") == digest:
+            log.info(f"all: skipped: this job finished before with the same config ({marker})")
+            return
+    for step in cfg.stage.chain:
+        run_stage(step, cfg)
+    artifacts.write_json_atomic(marker, {"chain": list(cfg.stage.chain), "config_hash": digest})
+
+
 def run_stage(name: str, cfg) -> None:
-    """Run stage ``name`` (or, for ``all``, every stage of ``cfg.stage.chain`` in order)."""
+    """Run stage ``name`` (or, for ``all``, :func:`run_chain`)."""
     from pipeline.errors import ConfigError
 
     if name == "all":
-        for step in cfg.stage.chain:
-            run_stage(step, cfg)
+        run_chain(cfg)
         return
     if name not in STAGES:
         raise ConfigError(f"unknown stage '{name}' (known: {', '.join(STAGES)}, all)")

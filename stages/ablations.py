@@ -9,6 +9,9 @@ Two curves:
   rate with its 95 % Wilson interval (:func:`pipeline.metrics.wilson_interval`) and the median
   time to upright among the successes; per model, the smallest n of the grid from which every
   larger n succeeds at least ``ablations.success_target`` of the time;
+- the same curve with the samples placed by a space-filling design (``ablations.pendulum_designs``:
+  ``<design>/n_<n>/seed_<seed>/`` of ``+experiment=pendulum_design_curve``; null: left out), each
+  design's rates and smallest reliable n beside the uniform draws';
 - the segway twin's push margin over seeds (``ablations.push_sweep``: the multirun of
   ``+experiment=segway_hw_push_seeds``, ``seed_<seed>/``; null: left out). Per controller and
   impulse: the seeds whose run survived all its pushes, with the Wilson interval; per
@@ -31,7 +34,7 @@ from pipeline.errors import ArtifactError
 from pipeline.figures.ablations import success_curve_figure
 from pipeline.metrics import wilson_interval
 from pipeline.records import PushSweep, Rollout
-from stages.report_common import figure_lines, fmt, outcome_list, settings_yaml, write_plot_csv
+from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, settings_yaml, write_plot_csv
 from stages.report_models import LEARNED, TaskRow, comparison_section, headline
 
 log = logging.getLogger(__name__)
@@ -153,6 +156,11 @@ def run(cfg) -> None:
                                                                   "success_target": target, "curves": curves,
                                                                   "smallest_reliable_n": least}}, []
     dpi = cfg.report.dpi
+    design_lines = []
+    if ab.pendulum_designs is not None:
+        by_design, design_lines = design_section(cfg, curves, Path(ab.pendulum_designs), target, out, dpi)
+        metrics["pendulum_swingup_by_design"] = by_design
+        metrics["min_count_90"] = {"pendulum": {d: v["smallest_reliable_n"] for d, v in by_design.items()}}
     if ab.push_sweep is not None:
         pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
         metrics["segway_hw_push_margin"] = pushes
@@ -166,7 +174,7 @@ def run(cfg) -> None:
     artifacts.write_json_atomic(out / "headline.json", headline(rows))
     artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg, "ablations").encode())
     artifacts.write_bytes_atomic(out / "report.md", (render_markdown(curves, least, grid, seeds, target, section)
-                                                     + "\n".join(push_lines)).encode())
+                                                     + "\n".join(design_lines + push_lines)).encode())
     log.info(f"ablations: pendulum swing-up vs n over {len(seeds)} seeds: smallest reliable n "
              + ", ".join(f"{m}: {least[m]}" for m in curves) + f" -> {out}")
 
@@ -198,6 +206,55 @@ def render_markdown(curves, least, grid, seeds, target, comparison) -> str:
                           + " (left: the success rate with its 95 % Wilson interval; right: the median time to "
                           "upright among the seeds that succeeded).")
     return "\n".join(lines) + "\n"
+
+
+DESIGN_NAMES = {"uniform": "independent uniform draws (the paper's)", "sobol": "a scrambled Sobol' sequence",
+                "lhs": "a Latin hypercube"}
+
+
+def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: float, out: Path,
+                   dpi: int) -> tuple[dict, list[str]]:
+    """The swing-up curve per sampling design: ``uniform`` (the data curve) and every
+    ``<design>/`` sweep under ``folder``; metrics, figure, CSV and the Markdown section."""
+    found = sorted(p.name for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")) \
+        if folder.is_dir() else []
+    if not found:
+        raise ArtifactError(f"{folder}: no <design>/ sweep folders (run `python -m pipeline "
+                            "+experiment=pendulum_design_curve '~system.datasets.phase'`)")
+    designs = {"uniform": uniform, **{d: {m: curve_rows(o) for m, o in sweep_outcomes(folder / d, cfg.system.name)
+                                          .items()} for d in found}}
+    metrics = {d: {"curves": c, "smallest_reliable_n": {m: smallest_reliable_n(rows, target) for m, rows in c.items()}}
+               for d, c in designs.items()}
+    models = list(dict.fromkeys(m for c in designs.values() for m in c))
+    grid = sorted({r["n"] for c in designs.values() for rows in c.values() for r in rows})
+    seeds = sorted({s for c in designs.values() for rows in c.values() for r in rows for s in r["seeds"]})
+    lead = "gp" if "gp" in models else models[0]
+    series = {f"{lead}, {d}": c[lead] for d, c in designs.items() if lead in c}
+    success_curve_figure(out / "pendulum_designs.png", series, target, "actuated samples n",
+                         f"Pendulum swing-up by sampling design ({lead})", dpi, legend_title="model, design")
+    write_plot_csv(out / "pendulum_designs.csv", "n", grid,
+                   {f"{m}_{d}": col for d, c in designs.items() for m, col in _rates(c, "n", grid).items()})
+    lines = ["", "## Pendulum swing-up by sampling design", "",
+             f"The same chain, grid and {len(seeds)} seeds as above with the n training points placed by "
+             + ", ".join(f"`{d}`: {DESIGN_NAMES.get(d, d)}" for d in designs)
+             + " over the state-input box [−π, π] × [−5, 5] × [−0.6, 0.6] (`system.datasets.swingup.design`; "
+             "`+experiment=pendulum_design_curve`).", "",
+             "| design | n | " + " | ".join(f"{m}: success (95 % CI)" for m in models) + " |",
+             "|---|---|" + "---|" * len(models)]
+    for d, c in designs.items():
+        for n in grid:
+            lines.append(f"| {d} | {n} | " + " | ".join(_rate_cell(_at(c.get(m, []), "n", n)) for m in models) + " |")
+    lines += ["", f"Smallest n from which every larger n of the grid succeeds on ≥ {target:.0%} of the seeds:", "",
+              "| design | " + " | ".join(models) + " |", "|---|" + "---|" * len(models)]
+    for d, v in metrics.items():
+        lines.append(f"| {d} | " + " | ".join(fmt(v["smallest_reliable_n"].get(m)) for m in models) + " |")
+    lines += figure_lines([("pendulum_designs.png", "success against n by design")],
+                          NOT_IN_PAPER,
+                          f"{lead}'s smallest reliable n — " + outcome_list(
+                              {d: fmt(v["smallest_reliable_n"].get(lead)) for d, v in metrics.items()})
+                          + " (left: success rate with its 95 % Wilson interval; right: median time to upright "
+                          "among the seeds that succeeded).")
+    return metrics, lines
 
 
 def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:

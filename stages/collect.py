@@ -19,7 +19,7 @@ def _uniform(cfg, ds, plant, rng):
         if ds[key] is None:
             raise ConfigError(f"dataset method 'uniform' needs {key}")
     return sample_uniform_transitions(plant, ds.n, ds.period, ds.state_low, ds.state_high, ds.input_low,
-                                      ds.input_high, rng)
+                                      ds.input_high, rng, str(ds.design))
 
 
 def _mpc_task(cfg, ds, plant, rng):
@@ -53,6 +53,10 @@ def run(cfg) -> None:
                     "state_names": list(coords.state_names), "input_names": list(coords.input_names),
                     "angle_states": list(coords.angle_states), "plant": cfg.system.plant,
                     "source": "simulation"}
+            how = ""
+            if ds.method == "uniform":
+                meta["design"] = str(ds.design)
+                how = f", {ds.design} design"
             out = catalog.transitions(name)
             Transitions(x, u, x_next, np.arange(len(x)), meta).write(out, config=read)
-            log.info(f"collect: {name}: {len(x)} transitions of {ds.period} s -> {out}")
+            log.info(f"collect: {name}: {len(x)} transitions of {ds.period} s{how} -> {out}")

@@ -36,7 +36,7 @@ def run(cfg) -> None:
     xdot_true = factories.system_model(cfg, "the phase plot (true ẋ)").f_numpy(x, u)
     for model in LEARNED_MODELS:
         inputs = factories.model_inputs(cfg, model, phase.dataset)
-        if model != "gp" and not inputs[0].exists():  # gp_affine off (model.affine_mean_gp=false)
+        if model != "gp" and not inputs[0].exists():  # not fitted (model.affine_mean_gp, system.residual_gp off)
             continue
         summary = _derive_grid(cfg, catalog, model, x, u, xdot_true)
         log.info(f"derive: {model}: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")

@@ -104,35 +104,43 @@ def read_gp_model(cfg: DictConfig, path: Path) -> GPModel:
     return GPModel.read(path, coordinates(cfg), f"system '{cfg.system.name}'")
 
 
+def true_model_substeps(cfg: DictConfig) -> int:
+    """RK4 substeps per hold period of the analytic model (closed_loop.true_model_substeps; 5 without a task)."""
+    return int(cfg.system.closed_loop.true_model_substeps) if cfg.system.closed_loop is not None else 5
+
+
 def analytic_dynamics(cfg: DictConfig, period: float) -> SystemDynamics:
     """The analytic ("true" / "nominal") model's RK4 map over one hold period."""
-    substeps = cfg.system.closed_loop.true_model_substeps if cfg.system.closed_loop is not None else 5
-    return SystemDynamics(system_model(cfg, "the true / nominal model"), period, substeps)
+    return SystemDynamics(system_model(cfg, "the true / nominal model"), period, true_model_substeps(cfg))
 
 
 ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each paper figure uses
 
 
 def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str):
-    """The MPC model called ``name``: the GP (prior mean model.mean), the affine-mean GP or the
-    affine least-squares model fitted on ``dataset``, or the analytic model. ``key`` names the
+    """The MPC model called ``name``: the GP (prior mean model.mean), the affine-mean GP, the GP
+    of the analytic model's residual or the affine least-squares model fitted on ``dataset``, or
+    the analytic model. ``key`` names the
     config list the name came from."""
     if name == "gp":
         return read_gp_model(cfg, catalog(cfg).gp_model(dataset)).dynamics()
     if name == "gp_affine":
         return read_gp_model(cfg, catalog(cfg).gp_affine_model(dataset)).dynamics()
+    if name == "gp_residual":
+        return read_gp_model(cfg, catalog(cfg).gp_residual_model(dataset)).dynamics()
     if name == "affine":
         return AffineModel.read(catalog(cfg).affine_model(dataset), coordinates(cfg),
                                 f"system '{cfg.system.name}'").dynamics()
     if name in ANALYTIC_NAMES:
         return analytic_dynamics(cfg, period)
-    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | affine | {' | '.join(ANALYTIC_NAMES)})")
+    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | gp_residual | affine | "
+                      f"{' | '.join(ANALYTIC_NAMES)})")
 
 
 def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
     fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
-              "affine": catalog(cfg).affine_model}
+              "gp_residual": catalog(cfg).gp_residual_model, "affine": catalog(cfg).affine_model}
     return [fitted[name](dataset)] if name in fitted else []
 
 

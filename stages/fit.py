@@ -1,7 +1,8 @@
 """fit: one exact GP per state dimension on s = [x; u][gp_inputs], targets Δx = x_next − x.
 
 With ``model.affine_mean_gp``, a second GP with the affine prior mean and lengthscales bounded
-relative to the data's spread (closed-loop model ``gp_affine``). Beside them, the affine
+relative to the data's spread (closed-loop model ``gp_affine``). With ``system.residual_gp``, a GP
+of the analytic model's residual x_next − F(x, u) (``gp_residual``; prior mean ``model.residual_mean``). Beside them, the affine
 least-squares baseline Δx ≈ W s + b on the same points and layout
 (``model.affine_ridge``), so every experiment can say what a line already does.
 """
@@ -31,26 +32,38 @@ def _settings(cfg, mean: str, dataset: str) -> FitSettings:
                        progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 
 
+def _residual_of(cfg) -> dict:
+    """The analytic model a residual GP corrects (its RK4 map over each dataset's period)."""
+    sc = cfg.system
+    return {"model": sc.model, "params": factories.plain(sc.params), "substeps": factories.true_model_substeps(cfg)}
+
+
 def run(cfg) -> None:
     factories.pin_threads(cfg.model.threads)
     system, catalog = factories.coordinates(cfg), factories.catalog(cfg)
-    gps = [(catalog.gp_model, str(cfg.model.mean))]
+    gps = [(catalog.gp_model, str(cfg.model.mean), None)]
     if cfg.model.affine_mean_gp:
-        gps.append((catalog.gp_affine_model, GPMean.affine.value))
+        gps.append((catalog.gp_affine_model, GPMean.affine.value, None))
+    if cfg.system.residual_gp:
+        gps.append((catalog.gp_residual_model, str(cfg.model.residual_mean), _residual_of(cfg)))
     for name in cfg.system.datasets:
         ds = factories.dataset_config(cfg, name)
         src = catalog.clustered(name)
         data = factories.read_transitions(cfg, src)
         x, u, x_next = data.x, data.u, data.x_next
         config = {"seed": cfg.seed, "gp_inputs": list(ds.gp_inputs), "gp_outputs": factories.plain(ds.gp_outputs)}
-        for path, mean in gps:
+        for path, mean, residual_of in gps:
             record = fit_record(x, u, x_next, system, list(ds.gp_inputs), factories.plain(ds.gp_outputs), ds.period,
-                                _settings(cfg, mean, name), name)
+                                _settings(cfg, mean, name), name, residual_of)
             out = path(name)
-            record.write(out, config={"model": {**factories.plain(cfg.model), "mean": mean}, **config}, inputs=[src])
-            log.info(f"fit: {name}: {len(record.s)} points, {mean} mean, "
+            extra = {} if residual_of is None else {"residual_of": residual_of}
+            record.write(out, config={"model": {**factories.plain(cfg.model), "mean": mean}, **config, **extra},
+                         inputs=[src])
+            what = f"{mean} mean" + ("" if residual_of is None else f", residual of {residual_of['model']}")
+            log.info(f"fit: {name}: {len(record.s)} points, {what}, "
                      f"-mll/pt {np.round(record.meta['neg_mll_per_point'], 3).tolist()} -> {out}")
-        s, y, meta = record.s, record.y, record.meta
+            if residual_of is None:
+                s, y, meta = record.s, record.y, record.meta
         layout = {k: meta[k] for k in ("gp_inputs", "input_index", "output_index", "kinematics", "state_names",
                                        "input_names", "angle_states", "period", "dataset")}
         affine = fit_affine(s, y, cfg.model.affine_ridge)

@@ -1,12 +1,14 @@
 """offline: open-loop prediction errors on held-out logs, before the loop is ever closed.
 
-For each scored dataset (``system.offline.datasets``; empty: every ``method: logs`` one), three
-models are rolled out H steps open loop, for every H of ``system.offline.horizons``, from every
+For each scored dataset (``system.offline.datasets``; empty: every ``method: logs`` one), the
+models below are rolled out H steps open loop, for every H of ``system.offline.horizons``, from every
 window of the held-out logs with the logged inputs, and scored per state (RMS at step H, and
 that RMS over the std of the state's logged H-step change x_{k+H} − x_k; angles wrapped;
 definitions in pipeline/prediction.py):
 
-- ``gp``: the GP fitted on the dataset (``fit``);
+- ``gp``: the GP fitted on the dataset (``fit``); ``gp_affine``, its affine-mean variant
+  (``model.affine_mean_gp``); ``gp_residual``, the nominal model plus a GP of its residual
+  (``system.residual_gp``);
 - ``affine``: the least-squares baseline Δx ≈ W s + b that ``fit`` fitted beside the GP on the
   same training points and layout (``model.affine_ridge``; :class:`pipeline.records.AffineModel`);
 - ``nominal``: the analytic model ``system.model`` (RK4 over the period), when the system has one.
@@ -66,7 +68,8 @@ def run(cfg) -> None:
         if not np.isclose(gp.meta["period"], ds.period, rtol=0, atol=1e-12):
             raise ArtifactError(f"{gp_path}: fitted at a period of {gp.meta['period']} s, dataset '{name}' has "
                                 f"{ds.period} s: run stage=fit again")
-        fitted = ["gp_affine", "affine"] if cfg.model.affine_mean_gp else ["affine"]
+        fitted = (["gp_affine"] if cfg.model.affine_mean_gp else []) + ["affine"] + (
+            ["gp_residual"] if sc.residual_gp else [])
         models = {"gp": gp.dynamics(),
                   **{m: factories.dynamics_for(cfg, m, name, ds.period, "offline") for m in fitted}}
         if sc.model is not None:

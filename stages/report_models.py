@@ -11,7 +11,8 @@ learned model the result needs:
   better: an error below (1 − MARGIN) × the line's, a margin above (1 + MARGIN) × the line's);
 - ``no learned model does this``: none of them succeeds.
 
-The analytic model (``true`` / ``nominal``) is shown for reference and never enters a verdict.
+The analytic model (``true`` / ``nominal``) and the GP of its residual (``gp_residual``, which
+rests on that model as well as on the data) are shown for reference and never enter a verdict.
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.config import LEARNED_MODELS
+from pipeline.config import DATA_ONLY_MODELS
 from stages.report_common import fmt
 
-LEARNED = LEARNED_MODELS  # the models a verdict compares
+LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
 LINE = "affine"
 GPS = ("gp", "gp_affine")
 
@@ -44,6 +45,9 @@ def model_legend(cfg, models) -> list[str]:
                      "(`model.affine_mean_gp`)",
         "affine": f"`affine`: Δx ≈ W s + b by ridge least squares (λ = {m.affine_ridge:g}) on the GP's training "
                   "points, in its layout",
+        "gp_residual": f"`gp_residual`: the nominal analytic model plus a GP (prior mean {m.residual_mean}) of its "
+                       "residual x_{t+T} − F(x_t, u_t) on the same points (`system.residual_gp`; not in a verdict: "
+                       "it rests on the analytic model too)",
         "true": "`true`: the analytic model the plant simulates (a reference, not learned)",
         "nominal": "`nominal`: the analytic reference model (not learned; the plant differs from it)",
     }

@@ -59,8 +59,8 @@ OUTCOMES = {(6, 0): {"gp": None, "affine": None}, (6, 1): {"gp": 2.5, "affine": 
             (20, 2): {"gp": 2.6, "affine": None}}
 
 
-def _sweep(root):
-    for (n, seed), models in OUTCOMES.items():
+def _sweep(root, outcomes=OUTCOMES):
+    for (n, seed), models in outcomes.items():
         job = Catalog(root / f"n_{n}" / f"seed_{seed}", root, "pendulum")
         for model, time in models.items():
             _rollout(time is not None, time).write(job.rollout(model), config={},
@@ -72,7 +72,8 @@ def test_the_stage_counts_each_model_s_successes_per_n_over_the_seeds(tmp_path):
     sweep = _sweep(tmp_path / "sweep")
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}", f"paths.reports={reports}",
-                      "ablations.success_target=0.6", "ablations.push_sweep=null")
+                      "ablations.success_target=0.6", "ablations.push_sweep=null",
+                      "ablations.pendulum_designs=null")
     assert result.code == 0, result
     m = json.loads((reports / "ablations" / "metrics.json").read_text())["pendulum_swingup_vs_n"]
     assert m["grid_n"] == [6, 20] and m["seeds"] == [0, 1, 2]
@@ -94,7 +95,8 @@ def test_an_unfinished_job_is_one_error_line_and_nothing_is_written(tmp_path):
     (sweep / "n_20" / "seed_3").mkdir()  # a job that wrote nothing
     before = tree(tmp_path)
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}",
-                      f"paths.reports={tmp_path / 'reports'}", "ablations.push_sweep=null")
+                      f"paths.reports={tmp_path / 'reports'}", "ablations.push_sweep=null",
+                      "ablations.pendulum_designs=null")
     assert result.code == 2
     assert "n_20/seed_3" in assert_one_error_line(result.stderr)
     assert tree(tmp_path) == before
@@ -123,7 +125,8 @@ def test_the_push_margin_counts_the_seeds_that_survive_every_push(tmp_path):
             Catalog(pushes / f"seed_{seed}", tmp_path, "segway_hw").push_sweep(), config={})
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
-                      f"ablations.push_sweep={pushes}", f"paths.reports={reports}", "ablations.success_target=0.6")
+                      f"ablations.push_sweep={pushes}", f"paths.reports={reports}", "ablations.success_target=0.6",
+                      "ablations.pendulum_designs=null")
     assert result.code == 0, result
     metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
     m = metrics["segway_hw_push_margin"]
@@ -135,3 +138,32 @@ def test_the_push_margin_counts_the_seeds_that_survive_every_push(tmp_path):
     assert (reports / "ablations" / "segway_hw_push_margin.png").stat().st_size > 10_000
     md = (reports / "ablations" / "report.md").read_text()
     assert "| 40 | 2/3 (" in md and "## Segway twin: the push margin over seeds" in md
+
+
+# A space-filling design's sweep: gp swings up at n = 6 on every seed (uniform: 1 of 3).
+SOBOL = {**OUTCOMES, (6, 0): {"gp": 2.0, "affine": None}, (6, 2): {"gp": 2.2, "affine": 2.9}}
+
+
+def test_each_sampling_design_gets_its_curve_and_smallest_reliable_n(tmp_path):
+    uniform = _sweep(tmp_path / "uniform")
+    designs = tmp_path / "designs"
+    _sweep(designs / "sobol", SOBOL)
+    (designs / ".hydra").mkdir()  # the multirun's own folder is not a design
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={uniform}",
+                      f"ablations.pendulum_designs={designs}", f"paths.reports={reports}",
+                      "ablations.success_target=0.9", "ablations.push_sweep=null")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    by = metrics["pendulum_swingup_by_design"]
+    assert set(by) == {"uniform", "sobol"}
+    assert [(r["n"], r["successes"]) for r in by["sobol"]["curves"]["gp"]] == [(6, 3), (20, 3)]
+    assert [(r["n"], r["successes"]) for r in by["uniform"]["curves"]["gp"]] == [(6, 1), (20, 3)]
+    assert metrics["min_count_90"]["pendulum"] == {"uniform": {"gp": 20, "affine": None},
+                                                   "sobol": {"gp": 6, "affine": None}}
+    csv = (reports / "ablations" / "pendulum_designs.csv").read_text().splitlines()
+    assert csv[0] == "n,gp_uniform,affine_uniform,gp_sobol,affine_sobol"
+    assert [float(v) for v in csv[1].split(",")] == pytest.approx([6, 1 / 3, 0, 1, 1 / 3])
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "## Pendulum swing-up by sampling design" in md and "| sobol | 6 | 3/3 (" in md
+    assert (reports / "ablations" / "pendulum_designs.png").stat().st_size > 10_000

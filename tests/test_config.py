@@ -426,6 +426,11 @@ BAD_VALUES = [
     (["system=segway_hw", "system.datasets.move_forward.n_clusters=20000"], "system.datasets.move_forward.n_clusters"),
     (["system=segway_hw", "system.robustness.push_duration=0"], "system.robustness.push_duration"),
     (["system=segway_sim", "mpc.u_hi=[6.0]"], "mpc.u_hi"),
+    (["system=segway_sim", "system.closed_loop.models=[gp,gp_residual]"], "system.closed_loop.models"),
+    (["system=segway_hw", "system.residual_gp=false"], "system.closed_loop.models"),
+    (["system=segway_hw", "system.closed_loop.models=[gp]", "system.residual_gp=false"], "system.robustness.models"),
+    (["system.model=null", "system.states=[theta,theta_dot]", "system.inputs=[u]", "system.closed_loop.models=[gp]",
+      "system.residual_gp=true"], "system.residual_gp"),
 ]
 
 

@@ -2,8 +2,9 @@
 of tests/dynamics_contract.py: each class below only says how its model is built.
 
 Variants: the paper's GP (constant prior mean, closed-loop name ``gp``), the affine-mean GP
-(``gp_affine``), the affine least-squares baseline (``affine``) and the analytic model
-(``true`` / ``nominal``), on the pendulum (nx = 2, nu = 1: the swing-up dataset's layout,
+(``gp_affine``), the affine least-squares baseline (``affine``), the analytic model
+(``true`` / ``nominal``) and, on the segway, the nominal model plus a GP of its residual
+(``gp_residual``), on the pendulum (nx = 2, nu = 1: the swing-up dataset's layout,
 s = [θ, θ̇, u]) and on the segway (nx = 7, nu = 2: X, Y left out of the model's inputs and
 outputs and propagated by the planar midpoint kinematics). Models are built as the fit stage
 builds them (``pipeline.gp.training.fit_record``, the stage's affine record), on few points with
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from conftest import fit_settings, pendulum, rk4_transitions, segway
+from conftest import fit_settings, pendulum, rk4_transitions, segway, segway_params
 from dynamics_contract import DynamicsContract
 
 from pipeline import api
@@ -24,6 +25,7 @@ from pipeline.gp.layout import input_index, output_layout
 from pipeline.gp.training import fit_record
 from pipeline.linear_model import fit_affine
 from pipeline.records import AffineModel
+from pipeline.systems import Segway
 
 T = 0.05  # s, the control period of both systems' closed loops
 SUBSTEPS = 5  # the analytic model's RK4 substeps per period (closed_loop.true_model_substeps)
@@ -108,6 +110,28 @@ class _LeastSquares:
         return AffineModel(s, y, {**layout, "fit": fit.to_dict(), "ridge": MODEL.affine_ridge})
 
 
+class _ResidualGP(_GP):
+    """The nominal segway plus a GP of its residual (``gp_residual``, fitted as stage=fit fits it
+    with ``system.residual_gp``), on transitions of a segway whose body is 20 % heavier and whose
+    motor constant is 10 % lower than the nominal model's: a mismatch the GP must learn. Its prior
+    mean is the fit stage's default ``model.residual_mean``."""
+
+    mean = MODEL.residual_mean
+
+    def data(self):
+        x, u = self._states(np.random.default_rng(0), 40)
+        plant = Segway(**{**segway_params(), "m_b": 1.2 * segway_params()["m_b"], "K": 0.9 * segway_params()["K"]})
+        return x, u, SystemDynamics(plant, T, SUBSTEPS).predict(x, u)
+
+    def create_record(self):
+        settings = fit_settings(restarts=1, max_iter=100, noise_floor=MODEL.noise_floor, noise_init=MODEL.noise_init,
+                                period=MODEL.periodic_period, mean=self.mean.value,
+                                lengthscale_bounds=lengthscale_bounds(MODEL, self.mean))
+        residual_of = {"model": "pipeline.systems.segway.Segway", "params": segway_params(), "substeps": SUBSTEPS}
+        return fit_record(*self.data(), self.coordinates, self.gp_inputs, self.gp_outputs, T, settings, "contract",
+                          residual_of)
+
+
 class _Analytic:
     """The true / nominal model (stages/factories.analytic_dynamics): no saved form."""
 
@@ -144,4 +168,8 @@ class TestSegwayLeastSquares(_LeastSquares, _Segway, DynamicsContract):
 
 
 class TestSegwayAnalytic(_Analytic, _Segway, DynamicsContract):
+    pass
+
+
+class TestSegwayResidualGP(_ResidualGP, _Segway, DynamicsContract):
     pass

@@ -10,7 +10,7 @@
 defaults:
   - override /stage: all
   - override /system: pendulum
-  - override /hydra/launcher: joblib
+  - override /hydra/launcher: local   # conf/hydra/launcher/: local | ray_cluster | slurm
 
 stage:
   chain: [collect, cluster, fit, evaluate]
@@ -23,7 +23,7 @@ system:
   closed_loop:
     models: [gp, gp_affine, affine]   # the true model does not depend on the data
 
-# Two jobs run at once (the launcher's n_jobs): each job's fits and closed loops then stay in one process.
+# Jobs run side by side (the local launcher: two at once): each job's fits and closed loops then stay in one process.
 workers: 1
 model:
   workers: 1
@@ -36,5 +36,3 @@ hydra:
     params:
       system.datasets.swingup.n: 6,8,12,20,34
       seed: range(0,10)
-  launcher:
-    n_jobs: 2

@@ -5,12 +5,12 @@
 defaults:
   - override /stage: all
   - override /system: pendulum
-  - override /hydra/launcher: joblib
+  - override /hydra/launcher: local   # conf/hydra/launcher/: local | ray_cluster | slurm
 
 paths:
   data: data/pendulum_seeds/seed_${seed}
 
-# Two jobs run at once (the launcher's n_jobs): each job's fits and closed loops then stay in one process.
+# Jobs run side by side (the local launcher: two at once): each job's fits and closed loops then stay in one process.
 workers: 1
 model:
   workers: 1
@@ -22,8 +22,6 @@ hydra:
   sweeper:
     params:
       seed: range(1,11)
-  launcher:
-    n_jobs: 2
 
 # The true-model run does not depend on the seed (same x0, no data): run it once, in the main chain.
 system:

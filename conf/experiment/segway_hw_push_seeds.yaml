@@ -9,7 +9,7 @@
 defaults:
   - override /stage: all
   - override /system: segway_hw
-  - override /hydra/launcher: joblib
+  - override /hydra/launcher: local   # conf/hydra/launcher/: local | ray_cluster | slurm
 
 stage:
   chain: [cluster, fit, robustness]
@@ -25,7 +25,7 @@ system:
   robustness:
     impulse_sweep: [30.0, 40.0, 50.0, 60.0]
 
-# Two jobs run at once (the launcher's n_jobs): each job's fits and closed loops then stay in one process.
+# Jobs run side by side (the local launcher: two at once): each job's fits and closed loops then stay in one process.
 workers: 1
 model:
   workers: 1
@@ -37,5 +37,3 @@ hydra:
   sweeper:
     params:
       seed: range(0,5)
-  launcher:
-    n_jobs: 2

@@ -5,7 +5,7 @@
 defaults:
   - override /stage: all
   - override /system: segway_sim
-  - override /hydra/launcher: joblib
+  - override /hydra/launcher: local   # conf/hydra/launcher/: local | ray_cluster | slurm
 
 stage:
   chain: [cluster, fit, evaluate]
@@ -18,7 +18,7 @@ system:
   closed_loop:
     models: [gp, gp_affine, affine]
 
-# Two jobs run at once (the launcher's n_jobs): each job's fits and closed loops then stay in one process.
+# Jobs run side by side (the local launcher: two at once): each job's fits and closed loops then stay in one process.
 workers: 1
 model:
   workers: 1
@@ -30,5 +30,3 @@ hydra:
   sweeper:
     params:
       system.datasets.goals.n_clusters: 130,100,80,60,40,25,20,15,12,10,8
-  launcher:
-    n_jobs: 2

@@ -8,6 +8,7 @@ threads: 1
 workers: 2            # forked processes for the independent (output, restart) fits; same result for any count
 affine_ridge: 1.0e-6  # the affine least-squares baseline fitted beside each GP (fraction of each input's variance)
 mean: constant        # prior mean per output: constant (the targets' mean) | affine (w's + c; angles by sin, cos; weights integrated out)
+residual_mean: affine # prior mean of the nominal model's residual GP (system.residual_gp: closed-loop model gp_residual)
 affine_mean_gp: true  # also fit the affine-mean GP (bounded lengthscales) beside each GP: closed-loop model gp_affine
 lengthscale_bounds:   # per mean: [lo, hi] x each input's training std (periodic: p sqrt(lambda)/2pi); null: unbounded
   constant: null      # off: the constant-mean fits stay bit-identical

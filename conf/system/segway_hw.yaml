@@ -20,6 +20,7 @@ plant_args:                               # the twin: what the robot carries and
 sensor_noise_std: [0.001, 0.001, 0.001, 0.005, 0.002, 0.001, 0.005]   # per state, SI units (encoders + IMU)
 physics_dt: 1.0e-3
 report: stages.report_segway
+residual_gp: true                         # also learn the nominal model's residual (closed-loop model gp_residual)
 twin:                                     # stage=twin_logs: the logger on that plant
   log_duration_s: 60.0
   log_goals: [[3.0, 0.0], [3.0, 2.0], [0.0, 2.0], [0.0, 0.0]]   # a loop: forward, left turns
@@ -90,7 +91,7 @@ robustness:                    # test: a 4 kg weight off centre, free to swing; 
   duration_s: 17.0
   recovery_window_s: 1.0
   impulse_sweep: [10.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0, 60.0]
-  models: [gp, gp_affine, affine, nominal]
+  models: [gp, gp_affine, affine, gp_residual, nominal]
 closed_loop:                   # move forward 3 m, stabilise there
   kind: goals
   dataset: move_forward
@@ -104,5 +105,5 @@ closed_loop:                   # move forward 3 m, stabilise there
   stop_at_last_goal: false
   final_radius: 0.3
   duration_s: 15.0
-  models: [gp, gp_affine, affine, nominal]
+  models: [gp, gp_affine, affine, gp_residual, nominal]
   true_model_substeps: 5

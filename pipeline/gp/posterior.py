@@ -29,11 +29,12 @@ class GPPosterior:
 
     def __init__(self, inputs: np.ndarray, targets: np.ndarray, hypers: KernelHypers,
                  y_mean: np.ndarray, y_std: np.ndarray):
-        self.inputs = torch.as_tensor(np.array(inputs, dtype=np.float64))  # a private copy
+        # Private C-ordered copies: the products below (and so the last bits of α) follow the layout.
+        self.inputs = torch.as_tensor(np.array(inputs, dtype=np.float64, order="C"))
         self.hypers = hypers
         self.y_mean = torch.as_tensor(np.asarray(y_mean, dtype=np.float64))
         self.y_std = torch.as_tensor(np.asarray(y_std, dtype=np.float64))
-        targets = torch.as_tensor(np.array(targets, dtype=np.float64))
+        targets = torch.as_tensor(np.array(targets, dtype=np.float64, order="C"))
         ystd = (targets - self.prior_mean(self.inputs)) / self.y_std
         K = kernel_matrix(hypers, self.inputs, self.inputs)
         K = K + hypers.noise[:, None, None] * torch.eye(self.inputs.shape[0], dtype=torch.float64)

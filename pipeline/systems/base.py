@@ -54,8 +54,13 @@ class ControlSystem(NamedCoordinates, ABC):
     """ẋ = f(x, u) with named coordinates.
 
     Subclasses set ``state_names``, ``input_names`` and ``angle_states`` (the coordinates on
-    which the dynamics are 2π-periodic) and implement :meth:`f`.
+    which the dynamics are 2π-periodic) and implement :meth:`f`. A subclass whose :meth:`f` is
+    holomorphic (built from +, −, ×, ÷, integer powers, sin, cos, exp only: no abs, clamp, where
+    or comparisons) sets ``holomorphic = True``; :meth:`discrete_affine` then takes the complex
+    step, exact to rounding and several times cheaper than reverse mode through RK4.
     """
+
+    holomorphic: bool = False
 
     @property
     def coordinates(self) -> Coordinates:
@@ -88,7 +93,12 @@ class ControlSystem(NamedCoordinates, ABC):
         """Affine model x⁺ ≈ A x + B u + C of the RK4 map F_T, linearised at (x̄, ū).
 
         A = ∂F/∂x, B = ∂F/∂u, C = F(x̄, ū) − A x̄ − B ū; shapes (n, nx, nx), (n, nx, nu), (n, nx).
+        Holomorphic models: :meth:`_complex_step`; others: reverse mode (torch.func).
         """
+        if self.holomorphic:
+            nxt, a, b = self._complex_step(x, u, period, substeps)
+            c = nxt - np.einsum("nij,nj->ni", a, x) - np.einsum("nij,nj->ni", b, u)
+            return a, b, c
         xt, ut = _as_tensor(x), _as_tensor(u)
 
         def flow(xi, ui):
@@ -99,6 +109,25 @@ class ControlSystem(NamedCoordinates, ABC):
             nxt = flow(xt, ut)
         c = nxt - torch.einsum("nij,nj->ni", a, xt) - torch.einsum("nij,nj->ni", b, ut)
         return a.numpy(), b.numpy(), c.numpy()
+
+    COMPLEX_STEP = 1e-30  # h: Im F(z + i h e_j) / h = ∂F/∂z_j + O(h²), with no difference to cancel
+
+    def _complex_step(self, x: np.ndarray, u: np.ndarray, period: float, substeps: int):
+        """F (n, nx), ∂F/∂x (n, nx, nx), ∂F/∂u (n, nx, nu) of the RK4 map by the complex step: one
+        batched complex evaluation at z̄ + i h e_j for every coordinate j of z = [x; u]. F is the
+        real part of the first direction's (Re F(z̄ + i h e) = F(z̄) − O(h²): equal up to the
+        rounding of complex arithmetic)."""
+        x, u = np.atleast_2d(np.asarray(x, dtype=np.float64)), np.atleast_2d(np.asarray(u, dtype=np.float64))
+        n, nx, nu = x.shape[0], x.shape[1], u.shape[1]
+        step = 1j * self.COMPLEX_STEP * np.eye(nx + nu)  # (d, d): direction j in row j
+        z = np.concatenate([x, u], axis=1)[None, :, :] + step[:, None, :]  # (d, n, d)
+        zt = torch.as_tensor(z.reshape(-1, nx + nu))
+        with torch.no_grad():
+            out = self.step(zt[:, :nx], zt[:, nx:], period, substeps).numpy()
+        out = out.reshape(nx + nu, n, nx)
+        jac = (out.imag / self.COMPLEX_STEP).transpose(1, 2, 0)  # (n, nx, d)
+        return (np.ascontiguousarray(out[0].real), np.ascontiguousarray(jac[:, :, :nx]),
+                np.ascontiguousarray(jac[:, :, nx:]))
 
     def f_numpy(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """:meth:`f` on numpy arrays."""

@@ -26,6 +26,7 @@ class CartPole(ControlSystem):
     state_names = ("p", "p_dot", "theta", "theta_dot")
     input_names = ("F",)
     angle_states = ("theta",)
+    holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
 
     def __init__(self, cart_mass: float, pole_mass: float, pole_length: float, friction: float, gravity: float):
         self.cart_mass, self.pole_mass, self.pole_length = float(cart_mass), float(pole_mass), float(pole_length)

@@ -16,6 +16,7 @@ class Pendulum(ControlSystem):
     state_names = ("theta", "theta_dot")
     input_names = ("u",)
     angle_states = ("theta",)
+    holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
 
     def __init__(self, mass: float, length: float, gravity: float):
         self.mass, self.length, self.gravity = float(mass), float(length), float(gravity)

@@ -30,6 +30,7 @@ class Segway(ControlSystem):
     state_names = ("X", "Y", "theta", "v", "theta_dot", "psi", "psi_dot")
     input_names = ("u_left", "u_right")
     angle_states = ("theta",)
+    holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
 
     def __init__(self, m_b: float, m_w: float, J_w: float, a2: float, c2: float, A2: float, B2: float,
                  C2: float, K: float, r: float, L: float, gravity: float, b: float):
