@@ -27,6 +27,7 @@ stages:
           - datasets.phase.input_high
           - datasets.swingup.n
           - datasets.swingup.period
+          - datasets.swingup.design
           - datasets.swingup.state_low
           - datasets.swingup.state_high
           - datasets.swingup.input_low
@@ -256,13 +257,7 @@ stages:
           cache: false
       - reports/segway_sim/one_step_error.csv:
           cache: false
-      - reports/ablations/pendulum_designs.csv:
-      x: n
-      y: [gp_uniform, gp_sobol, gp_affine_uniform, gp_affine_sobol]
-      title: "Pendulum swing-up: success rate over seeds against samples n, by sampling design"
-      x_label: samples n
-      y_label: success rate
-  - reports/segway_sim/points.csv:
+      - reports/segway_sim/points.csv:
           cache: false
     metrics:
       - reports/segway_sim/headline.json:
@@ -536,6 +531,7 @@ stages:
       - conf/config.yaml
       - conf/stage/all.yaml
       - conf/system/segway_hw.yaml
+      - conf/segway/ninebot.yaml
       - conf/model/gp.yaml
       - conf/mpc/segway_hw.yaml
       - conf/hydra/launcher/local.yaml
@@ -619,6 +615,12 @@ plots:
       x: n
       y: [gp, gp_affine, affine]
       title: "Pendulum swing-up: success rate over seeds against random actuated samples n"
+      x_label: samples n
+      y_label: success rate
+  - reports/ablations/pendulum_designs.csv:
+      x: n
+      y: [gp_uniform, gp_sobol, gp_affine_uniform, gp_affine_sobol]
+      title: "Pendulum swing-up: success rate over seeds against samples n, by sampling design"
       x_label: samples n
       y_label: success rate
   - reports/segway_sim/points.csv:

@@ -10,7 +10,8 @@ local-directory remote (an S3 or SSH remote is the same commands with another UR
 2. the repository is cloned; what reproduction rewrote in this checkout (`dvc.lock`, reports) is
    copied over, as the collaborator would get it in the pushed commit;
 3. the clone pulls, and must show a clean `dvc status`, a `dvc repro` that reproduces nothing,
-   and every output of `dvc.lock` byte-identical to this checkout's.
+   and every output of `dvc.lock` byte-identical to this checkout's (files `.dvcignore` leaves
+   out of every output, the wall-clock step times, are not pushed and not compared).
 
 Run it after a reproduction: `.venv/bin/python .ci/check_sharing.py`.
 """
@@ -18,6 +19,8 @@ Run it after a reproduction: `.venv/bin/python .ci/check_sharing.py`.
 from __future__ import annotations
 
 import filecmp
+import fnmatch
+import json
 import shutil
 import subprocess
 import sys
@@ -48,16 +51,28 @@ def outputs(root: Path) -> list[str]:
     return sorted({out["path"] for stage in lock["stages"].values() for out in stage.get("outs", [])})
 
 
-def differences(a: Path, b: Path) -> list[str]:
-    """Paths under a and b (files or trees) whose bytes or listings differ."""
+def dvcignored() -> list[str]:
+    """The name patterns of .dvcignore (files DVC leaves out of every output: never pushed)."""
+    lines = (ROOT / ".dvcignore").read_text().splitlines() if (ROOT / ".dvcignore").exists() else []
+    return [ln.strip().rstrip("/") for ln in lines if ln.strip() and not ln.startswith("#")]
+
+
+def differences(a: Path, b: Path, ignore: list[str]) -> list[str]:
+    """Paths under a and b (files or trees) whose bytes or listings differ, names matching
+    ``ignore`` (fnmatch patterns) left out."""
+    if not a.exists():
+        return [f"{a} (in dvc.lock, missing here)"]
     if a.is_file() or b.is_file():
         return [] if a.is_file() and b.is_file() and filecmp.cmp(a, b, shallow=False) else [str(a)]
-    cmp = filecmp.dircmp(a, b)
-    out = [str(a / n) for n in cmp.left_only + cmp.right_only + cmp.funny_files]
+    cmp = filecmp.dircmp(a, b, ignore=[])
+    keep = [n for n in cmp.left_only + cmp.right_only + cmp.funny_files
+            if not any(fnmatch.fnmatch(n, p) for p in ignore)]
+    out = [str(a / n) for n in keep]
     _, mismatch, errors = filecmp.cmpfiles(a, b, cmp.common_files, shallow=False)
-    out += [str(a / n) for n in mismatch + errors]
+    out += [str(a / n) for n in mismatch + errors if not any(fnmatch.fnmatch(n, p) for p in ignore)]
     for sub in cmp.common_dirs:
-        out += differences(a / sub, b / sub)
+        if not any(fnmatch.fnmatch(sub, p) for p in ignore):
+            out += differences(a / sub, b / sub, ignore)
     return out
 
 
@@ -70,30 +85,33 @@ def main() -> int:
         finally:
             dvc("remote", "remove", "--local", REMOTE, cwd=ROOT)
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
-        rewritten = git("diff", "--name-only", "HEAD", cwd=ROOT) + git("ls-files", "--others", "--exclude-standard",
-                                                                        cwd=ROOT)
+        rewritten = git("-c", "core.quotePath=false", "diff", "--name-only", "HEAD", cwd=ROOT) + git(
+            "-c", "core.quotePath=false", "ls-files", "--others", "--exclude-standard", cwd=ROOT)
         for rel in rewritten:
             if (ROOT / rel).is_file():
                 (clone / rel).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(ROOT / rel, clone / rel)
+            elif (clone / rel).is_file():  # deleted here: deleted in the collaborator's commit too
+                (clone / rel).unlink()
         dvc("remote", "add", "--local", REMOTE, str(remote), cwd=clone)
         dvc("pull", "-q", "-r", REMOTE, cwd=clone)
-        status = dvc("status", cwd=clone)
-        if "up to date" not in status:
-            print(f"ci: sharing: `dvc status` after `dvc pull` is not clean:\n{status}", file=sys.stderr)
+        status = json.loads(dvc("status", "--json", cwd=clone) or "{}")
+        if status:
+            print(f"ci: sharing: `dvc status` after `dvc pull` is not clean:\n{json.dumps(status, indent=1)}",
+                  file=sys.stderr)
             return 1
         repro = dvc("repro", "--dry", cwd=clone)  # what `dvc repro` would run, without running it
         if "Running stage" in repro:
             print(f"ci: sharing: `dvc repro` after `dvc pull` would run stages:\n{repro}", file=sys.stderr)
             return 1
-        paths = outputs(ROOT)
-        diff = [d for p in paths for d in differences(ROOT / p, clone / p)]
+        paths, ignore = outputs(ROOT), dvcignored()
+        diff = [d for p in paths for d in differences(ROOT / p, clone / p, ignore)]
         if diff:
             print("ci: sharing: pulled outputs differ from the pushed ones:\n  " + "\n  ".join(diff[:20]),
                   file=sys.stderr)
             return 1
         files = sum(1 for p in paths for f in ([clone / p] if (clone / p).is_file() else (clone / p).rglob("*"))
-                    if f.is_file())
+                    if f.is_file() and not any(fnmatch.fnmatch(part, pat) for part in f.parts for pat in ignore))
         print(f"ci: sharing: dvc push, then dvc pull in a fresh clone: {len(paths)} outputs ({files} files) "
               "identical, dvc status clean, dvc repro ran nothing")
     return 0

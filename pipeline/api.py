@@ -127,10 +127,13 @@ def _coordinates(state_names, input_names, angle_states, nx: int, nu: int) -> Co
 
 # --- the learned model -------------------------------------------------------------------------
 class LearnedModel(NamedCoordinates):
-    """x⁺ = x + m(x, u): the GP posterior mean of the increment, over one hold period.
+    """x⁺ = x + m(x, u): the GP posterior mean of the increment, over one hold period (for a
+    record of an analytic model's residual, ``gp_residual``: x⁺ = F(x, u) + m(x, u), and
+    :meth:`variance` is the residual GP's).
 
     Attributes: ``record`` (:class:`pipeline.records.GPModel`), ``dynamics``
-    (:class:`pipeline.dynamics.GPDynamics`: what the MPC linearises), ``posterior``
+    (:class:`pipeline.dynamics.GPDynamics` or :class:`pipeline.dynamics.ResidualDynamics`: what
+    the MPC linearises), ``posterior``
     (:class:`pipeline.gp.posterior.GPPosterior`), ``state_names``, ``input_names``,
     ``angle_states``, ``learned_states`` (the states the GP predicts, in :meth:`variance`'s column
     order), ``period`` [s].

@@ -13,7 +13,9 @@ holds of the robustness experiment), each a dict ``{model: Rollout}``. On the du
 - ``G/m/plan/<s>/planned`` and ``…/followed``: at each step, the MPC's planned trajectory of ``s``
   over the horizon τ = 0 … N·T and the measured one that followed, as 2D line strips in the unit
   square (x = τ / N·T, y = the value scaled by the state's range over the group; a 2D view keeps
-  one scale for both axes, so raw (t, value) strips would be flat lines);
+  one scale for both axes, so raw (t, value) strips would be flat lines); for a GP model,
+  ``…/band``: the plan ± 2σ of the GP's uncertainty propagated along it
+  (:mod:`pipeline.uncertainty`);
 - ``G/m/events``: a text log of QP status changes, goals reached, pushes and the stop reason;
 - ``G/world/…``: the 3D scene (:mod:`pipeline.recording_scene`): the robot posed from the state,
   the XY path and each step's planned XY path, the goals, the pushes as arrows.
@@ -42,8 +44,10 @@ REFERENCE_COLOR = [150, 150, 150]
 
 
 def record_closed_loops(path: Path, app_id: str, runs: dict, state_names, input_names, scene: Scene | None = None,
-                        pushed: dict | None = None) -> Path:
-    """Write ``runs`` (group ``closed_loop``) and ``pushed`` (group ``pushes``, if any) to ``path``."""
+                        pushed: dict | None = None, bands: dict | None = None) -> Path:
+    """Write ``runs`` (group ``closed_loop``) and ``pushed`` (group ``pushes``, if any) to ``path``;
+    ``bands[group][model]``: the GP's predictive std along each step's plan (n, N + 1, nx),
+    :func:`pipeline.uncertainty.plan_std`), drawn as the plan ± 2σ."""
     path.parent.mkdir(parents=True, exist_ok=True)
     scene = scene or Scene()
     groups = {"closed_loop": runs, **({"pushes": pushed} if pushed else {})}
@@ -59,7 +63,8 @@ def record_closed_loops(path: Path, app_id: str, runs: dict, state_names, input_
             for k, (model, run) in enumerate(group_runs.items()):
                 color = COLORS[k % len(COLORS)]
                 _log_series(rec, f"{group}/{model}", model, run, state_names, input_names, color)
-                _log_plans(rec, f"{group}/{model}", run, state_names, color, ranges)
+                _log_plans(rec, f"{group}/{model}", run, state_names, color, ranges,
+                           ((bands or {}).get(group) or {}).get(model))
                 log_robot(rec, world, model, k, run, state_names, scene, color, rr.TimeColumn("t", duration=run.t))
             planned = [r for r in group_runs.values() if r.plan_x is not None and r.plan_x.size]
             if planned:
@@ -130,10 +135,11 @@ def plan_ranges(runs: dict, nx: int) -> np.ndarray:
     return np.column_stack([lo, np.where(hi > lo, hi, lo + 1.0)])
 
 
-def _log_plans(rec, base: str, run, state_names, color, ranges: np.ndarray) -> None:
+def _log_plans(rec, base: str, run, state_names, color, ranges: np.ndarray, std: np.ndarray | None = None) -> None:
     """Per step and state, the plan over the horizon and what followed, in the unit square:
     x = τ / (N T), y = (hi − value) / (hi − lo) with [lo, hi] = ``ranges`` (legible in a 2D view,
-    whose axes share one scale and whose y points down)."""
+    whose axes share one scale and whose y points down); with ``std`` (n, N + 1, nx), the plan
+    ± 2σ as two thin strips (``…/band``)."""
     if run.plan_x is None or not run.plan_x.size:
         return
     n, m = run.plan_x.shape[:2]
@@ -145,6 +151,13 @@ def _log_plans(rec, base: str, run, state_names, color, ranges: np.ndarray) -> N
         rec.send_columns(f"{base}/plan/{s}/planned", indexes=index, strict=True,
                          columns=rr.LineStrips2D.columns(strips=list(planned)).partition(np.ones(n, dtype=int)))
         rec.log(f"{base}/plan/{s}/planned", rr.LineStrips2D.from_fields(colors=[color], radii=-1.5), static=True)
+        if std is not None:
+            band = [np.column_stack([frac, (hi - (run.plan_x[k, :, i] + sign * 2.0 * std[k, :, i])) / (hi - lo)])
+                    for k in range(n) for sign in (1.0, -1.0)]
+            rec.send_columns(f"{base}/plan/{s}/band", indexes=index, strict=True,
+                             columns=rr.LineStrips2D.columns(strips=band).partition(np.full(n, 2, dtype=int)))
+            rec.log(f"{base}/plan/{s}/band", rr.LineStrips2D.from_fields(colors=[[*color, 110]], radii=-0.75),
+                    static=True)
         y = (hi - run.x[:, i]) / (hi - lo)
         followed = [np.column_stack([frac[:len(y) - k], y[k:k + m]]) for k in range(n)]
         rec.send_columns(f"{base}/plan/{s}/followed", indexes=index, strict=True,

@@ -135,8 +135,12 @@ class GPModel(_FittedModel):
         if "residual_of" in self.meta:
             from pipeline.gp.training import nominal_dynamics
 
-            return ResidualDynamics(nominal_dynamics(self.meta["residual_of"], layout["period"]), self.posterior(),
-                                    layout["input_index"], layout["output_index"])
+            nominal = nominal_dynamics(self.meta["residual_of"], layout["period"])
+            names = list(nominal.system.state_names) + list(nominal.system.input_names)
+            if names != self.meta["state_names"] + self.meta["input_names"]:
+                raise ArtifactError(f"residual GP fitted on {self.meta['state_names']} / {self.meta['input_names']}, "
+                                    f"its nominal model {self.meta['residual_of']['model']} has {names}")
+            return ResidualDynamics(nominal, self.posterior(), layout["input_index"], layout["output_index"])
         return GPDynamics(self.posterior(), **layout)
 
 

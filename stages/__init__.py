@@ -49,6 +49,7 @@ def run_chain(cfg) -> None:
         if done.get("config_hash") == digest:
             log.info(f"all: skipped: this job finished before with the same config ({marker})")
             return
+    marker.unlink(missing_ok=True)  # an interrupted rerun must not leave the last run's marker standing
     for step in cfg.stage.chain:
         run_stage(step, cfg)
     artifacts.write_json_atomic(marker, {"chain": list(cfg.stage.chain), "config_hash": digest})

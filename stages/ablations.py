@@ -160,7 +160,8 @@ def run(cfg) -> None:
     if ab.pendulum_designs is not None:
         by_design, design_lines = design_section(cfg, curves, Path(ab.pendulum_designs), target, out, dpi)
         metrics["pendulum_swingup_by_design"] = by_design
-        metrics["min_count_90"] = {"pendulum": {d: v["smallest_reliable_n"] for d, v in by_design.items()}}
+        metrics[f"min_count_{round(100 * target)}"] = {"pendulum": {d: v["smallest_reliable_n"]
+                                                                    for d, v in by_design.items()}}
     if ab.push_sweep is not None:
         pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
         metrics["segway_hw_push_margin"] = pushes
@@ -208,6 +209,12 @@ def render_markdown(curves, least, grid, seeds, target, comparison) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _box(ds) -> str:
+    """'[lo, hi] × …' of a dataset's state and input box."""
+    lo, hi = [*ds.state_low, *ds.input_low], [*ds.state_high, *ds.input_high]
+    return " × ".join(f"[{fmt(float(a))}, {fmt(float(b))}]" for a, b in zip(lo, hi))
+
+
 DESIGN_NAMES = {"uniform": "independent uniform draws (the paper's)", "sobol": "a scrambled Sobol' sequence",
                 "lhs": "a Latin hypercube"}
 
@@ -218,6 +225,9 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
     ``<design>/`` sweep under ``folder``; metrics, figure, CSV and the Markdown section."""
     found = sorted(p.name for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")) \
         if folder.is_dir() else []
+    if "uniform" in found:  # uniform draws are the data curve's (ablations.pendulum_curve)
+        log.warning(f"ablations: {folder / 'uniform'} left out: the uniform design is {cfg.ablations.pendulum_curve}")
+        found.remove("uniform")
     if not found:
         raise ArtifactError(f"{folder}: no <design>/ sweep folders (run `python -m pipeline "
                             "+experiment=pendulum_design_curve '~system.datasets.phase'`)")
@@ -237,7 +247,7 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
     lines = ["", "## Pendulum swing-up by sampling design", "",
              f"The same chain, grid and {len(seeds)} seeds as above with the n training points placed by "
              + ", ".join(f"`{d}`: {DESIGN_NAMES.get(d, d)}" for d in designs)
-             + " over the state-input box [−π, π] × [−5, 5] × [−0.6, 0.6] (`system.datasets.swingup.design`; "
+             + f" over the state-input box {_box(cfg.system.datasets.swingup)} (`system.datasets.swingup.design`; "
              "`+experiment=pendulum_design_curve`).", "",
              "| design | n | " + " | ".join(f"{m}: success (95 % CI)" for m in models) + " |",
              "|---|---|" + "---|" * len(models)]

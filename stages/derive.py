@@ -11,7 +11,6 @@ import polars as pl
 
 from pipeline import artifacts
 from pipeline.affine import continuous_from_discrete
-from pipeline.config import LEARNED_MODELS
 from pipeline.errors import ConfigError
 from pipeline.metrics import phase_errors
 from stages import factories
@@ -34,10 +33,7 @@ def run(cfg) -> None:
     x = phase_grid(phase.low, phase.high, phase.grid)
     u = np.tile(np.asarray(phase.input, dtype=np.float64), (len(x), 1))
     xdot_true = factories.system_model(cfg, "the phase plot (true ẋ)").f_numpy(x, u)
-    for model in LEARNED_MODELS:
-        inputs = factories.model_inputs(cfg, model, phase.dataset)
-        if model != "gp" and not inputs[0].exists():  # not fitted (model.affine_mean_gp, system.residual_gp off)
-            continue
+    for model in factories.fitted_models(cfg):
         summary = _derive_grid(cfg, catalog, model, x, u, xdot_true)
         log.info(f"derive: {model}: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")
 

@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.config import ANALYTIC_PLANT
+from pipeline.config import ANALYTIC_PLANT, LEARNED_MODELS
 from pipeline.dynamics import SystemDynamics
 from pipeline.errors import ConfigError, PipelineError
 from pipeline.mpc.controller import LTVMPC, MPCSettings
@@ -135,6 +135,17 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
         return analytic_dynamics(cfg, period)
     raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | gp_residual | affine | "
                       f"{' | '.join(ANALYTIC_NAMES)})")
+
+
+GP_MODELS = ("gp", "gp_affine", "gp_residual")  # the MPC models that are a GPModel record
+
+
+def fitted_models(cfg: DictConfig) -> list[str]:
+    """The models stage=fit writes under this config, in LEARNED_MODELS order: gp, gp_affine
+    (model.affine_mean_gp), affine, gp_residual (system.residual_gp)."""
+    on = {"gp": True, "gp_affine": bool(cfg.model.affine_mean_gp), "affine": True,
+          "gp_residual": bool(cfg.system.residual_gp)}
+    return [m for m in LEARNED_MODELS if on[m]]
 
 
 def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:

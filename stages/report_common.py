@@ -92,13 +92,34 @@ def write_outputs(cfg, metrics: dict, markdown: str, runs: dict, headline: dict 
         pushed = {m: Rollout.read(catalog.pushed_rollout(m))  # the robustness experiment's pushed holds, where run
                   for m in (str(m).lower() for m in (rb.models if rb else [])) if catalog.pushed_rollout(m).exists()}
         timed = {m: with_step_times(run, catalog.timing(m)) for m, run in runs.items()}
+        bands = {"closed_loop": plan_bands(cfg, runs, cfg.system.closed_loop.dataset)}
+        if pushed:
+            bands["pushes"] = plan_bands(cfg, pushed, rb.dataset)
         rrd = record_closed_loops(catalog.recording(), f"diffgp_{cfg.system.name}", timed, coords.state_names,
                                   coords.input_names, scene=scene_for(factories.plain(cfg.system), coords.state_names),
-                                  pushed=pushed)
+                                  pushed=pushed, bands=bands)
         log.info(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
     artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg).encode())
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_bytes_atomic(out / "report.md", markdown.encode())
+
+
+def plan_bands(cfg, runs: dict, dataset: str) -> dict:
+    """Per GP model of ``runs``: its predictive std propagated along every step's plan
+    (:func:`pipeline.uncertainty.plan_std`), for the recording's ±2σ bands."""
+    from pipeline.uncertainty import increment_variance, plan_std
+
+    out = {}
+    for model, run in runs.items():
+        if model not in factories.GP_MODELS or run.plan_x is None or not run.plan_x.size:
+            continue
+        path = factories.model_inputs(cfg, model, dataset)[0]
+        if not path.exists():  # a rollout kept without its model (e.g. copied alone): no band, said once
+            log.warning(f"report: no ±2σ band for {model} in the recording: {path} is missing")
+            continue
+        record = factories.read_gp_model(cfg, path)
+        out[model] = plan_std(record.dynamics(), increment_variance(record), run.plan_x, run.plan_u)
+    return out
 
 
 def settings_yaml(cfg, folder: str | None = None) -> str:

@@ -32,7 +32,7 @@ def _run_metrics(run: Rollout) -> dict:
 def _prediction_errors(cfg, dataset: str) -> dict:
     """One-step RMS error per state of the nominal model and of the learned models on the collected data.
 
-    The learned models (``stages.report_models.LEARNED`` that this fit wrote) are scored on the
+    The learned models (``factories.fitted_models``: what this fit wrote) are scored on the
     transitions clustering did not keep (held out); "near equilibrium" is |ψ − ψ_eq| < 0.1 rad,
     |v| < 0.5 m/s, |ψ̇| < 0.5 rad/s. ``<model>_held_out_normalised``: the mean over states of the
     RMS error divided by the std of that state's held-out change Δx (1: predicting the mean change).
@@ -55,7 +55,7 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     out = {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
            "n_near_equilibrium": int(near.sum()), "n_held_out": int(len(held_out))}
     spread = np.std(x_next[held_out] - x[held_out], axis=0)
-    learned = [m for m in LEARNED if factories.model_inputs(cfg, m, dataset)[0].exists()]
+    learned = factories.fitted_models(cfg)
     for name in [*learned, "nominal"]:
         dyn = factories.dynamics_for(cfg, name, dataset, period, "report")
         err = dyn.predict(x[held_out], u[held_out]) - x_next[held_out]
@@ -182,7 +182,7 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
     held = TaskRow("held_out_one_step_error",
                    f"one-step error on the {p['n_held_out']} transitions clustering left out (RMS / std Δx)",
                    cells={}, score={}, better="lower", runs="one fit (seed 0)")
-    for name in (*LEARNED, "nominal"):
+    for name in (*factories.fitted_models(cfg), "nominal"):
         v = p.get(f"{name}_held_out_normalised")
         if v is not None:
             held.cells[name], held.score[name] = fmt(v), v
@@ -277,7 +277,8 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
               "| state | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     rows = [("nominal_all", "nominal, all"),
             ("nominal_near_equilibrium", f"nominal, near eq. (n={p['n_near_equilibrium']})"),
-            *((f"{m}_held_out", f"{m}, held out (n={p['n_held_out']})") for m in (*LEARNED, "nominal"))]
+            *((f"{m}_held_out", f"{m}, held out (n={p['n_held_out']})")
+              for m in (*factories.fitted_models(cfg), "nominal"))]
     for key, label in rows:
         if p.get(key) is not None:
             lines.append(f"| {label} | " + " | ".join(fmt(p[key][n]) for n in names) + " |")

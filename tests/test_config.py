@@ -283,7 +283,7 @@ FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConf
              "RobustnessConfig.dataset", "RobustnessConfig.models", "OfflineConfig.files", "OfflineConfig.datasets",
              "SystemConfig.name", "PathsConfig.data",
              "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "ReportConfig.site_order",
-             "AblationsConfig.pendulum_curve", "AblationsConfig.push_sweep",
+             "AblationsConfig.pendulum_curve", "AblationsConfig.pendulum_designs", "AblationsConfig.push_sweep",
              "BenchConfig.output",
              # import paths of plug-ins (checked when located), coordinate and state names
              "SystemConfig.model", "SystemConfig.plant", "SystemConfig.report", "SystemConfig.states",

@@ -26,6 +26,7 @@ datasets:
   swingup:             # paper Fig. 3: 34 actuated samples at the control period
     n: 34
     period: 0.05
+    design: uniform    # uniform (the paper's) | sobol | lhs (space-filling: reports/ablations compares them)
     state_low: [-3.141592653589793, -5.0]
     state_high: [3.141592653589793, 5.0]
     input_low: [-0.6]

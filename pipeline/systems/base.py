@@ -96,6 +96,7 @@ class ControlSystem(NamedCoordinates, ABC):
         Holomorphic models: :meth:`_complex_step`; others: reverse mode (torch.func).
         """
         if self.holomorphic:
+            x, u = np.atleast_2d(np.asarray(x, dtype=np.float64)), np.atleast_2d(np.asarray(u, dtype=np.float64))
             nxt, a, b = self._complex_step(x, u, period, substeps)
             c = nxt - np.einsum("nij,nj->ni", a, x) - np.einsum("nij,nj->ni", b, u)
             return a, b, c
