@@ -11,7 +11,8 @@ local-directory remote (an S3 or SSH remote is the same commands with another UR
    copied over, as the collaborator would get it in the pushed commit;
 3. the clone pulls, and must show a clean `dvc status`, a `dvc repro` that reproduces nothing,
    and every output of `dvc.lock` byte-identical to this checkout's (files `.dvcignore` leaves
-   out of every output, the wall-clock step times, are not pushed and not compared).
+   out of every output, the wall-clock step times, and empty folders, which DVC does not version,
+   are not pushed and not compared).
 
 Run it after a reproduction: `.venv/bin/python .ci/check_sharing.py`.
 """
@@ -57,6 +58,12 @@ def dvcignored() -> list[str]:
     return [ln.strip().rstrip("/") for ln in lines if ln.strip() and not ln.startswith("#")]
 
 
+def _holds_files(*paths: Path) -> bool:
+    """Whether any of ``paths`` is a file or a tree with a file in it (DVC versions no empty
+    folders, e.g. a multirun's per-job Hydra folders: they are not pulled and not compared)."""
+    return any(p.is_file() or (p.is_dir() and any(f.is_file() for f in p.rglob("*"))) for p in paths)
+
+
 def differences(a: Path, b: Path, ignore: list[str]) -> list[str]:
     """Paths under a and b (files or trees) whose bytes or listings differ, names matching
     ``ignore`` (fnmatch patterns) left out."""
@@ -66,7 +73,7 @@ def differences(a: Path, b: Path, ignore: list[str]) -> list[str]:
         return [] if a.is_file() and b.is_file() and filecmp.cmp(a, b, shallow=False) else [str(a)]
     cmp = filecmp.dircmp(a, b, ignore=[])
     keep = [n for n in cmp.left_only + cmp.right_only + cmp.funny_files
-            if not any(fnmatch.fnmatch(n, p) for p in ignore)]
+            if not any(fnmatch.fnmatch(n, p) for p in ignore) and _holds_files(a / n, b / n)]
     out = [str(a / n) for n in keep]
     _, mismatch, errors = filecmp.cmpfiles(a, b, cmp.common_files, shallow=False)
     out += [str(a / n) for n in mismatch + errors if not any(fnmatch.fnmatch(n, p) for p in ignore)]

@@ -18,11 +18,13 @@ system:
   sensor_noise_std: []
   physics_dt: 0.0001
   report: stages.report_pendulum
+  residual_gp: false
   datasets:
     phase:
       'n': 37
       period: 0.01
       method: uniform
+      design: uniform
       state_low:
       - -3.141592653589793
       - -5.0
@@ -44,6 +46,7 @@ system:
       'n': 34
       period: 0.05
       method: uniform
+      design: uniform
       state_low:
       - -3.141592653589793
       - -5.0
@@ -117,6 +120,7 @@ model:
   affine_ridge: 1.0e-06
   mean: constant
   affine_mean_gp: true
+  residual_mean: affine
   lengthscale_bounds:
     constant: null
     affine:
@@ -165,7 +169,9 @@ report:
   - segway_hw
 ablations:
   pendulum_curve: data/pendulum_curve
+  pendulum_designs: data/pendulum_designs
   push_sweep: data/segway_hw_pushes
   success_target: 0.9
 seed: 0
 workers: 2
+resume: false

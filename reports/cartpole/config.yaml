@@ -20,11 +20,13 @@ system:
   sensor_noise_std: []
   physics_dt: 0.001
   report: stages.report_generic
+  residual_gp: false
   datasets:
     swingup:
       'n': 120
       period: 0.05
       method: uniform
+      design: uniform
       state_low:
       - -2.0
       - -3.0
@@ -99,6 +101,7 @@ model:
   affine_ridge: 1.0e-06
   mean: constant
   affine_mean_gp: true
+  residual_mean: affine
   lengthscale_bounds:
     constant: null
     affine:
@@ -151,7 +154,9 @@ report:
   - segway_hw
 ablations:
   pendulum_curve: data/pendulum_curve
+  pendulum_designs: data/pendulum_designs
   push_sweep: data/segway_hw_pushes
   success_target: 0.9
 seed: 0
 workers: 2
+resume: false

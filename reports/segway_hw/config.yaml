@@ -43,11 +43,13 @@ system:
   - 0.005
   physics_dt: 0.001
   report: stages.report_segway
+  residual_gp: true
   datasets:
     move_forward:
       'n': 100000
       period: 0.05
       method: logs
+      design: uniform
       state_low: null
       state_high: null
       input_low: null
@@ -73,6 +75,7 @@ system:
       'n': 100000
       period: 0.05
       method: logs
+      design: uniform
       state_low: null
       state_high: null
       input_low: null
@@ -132,6 +135,7 @@ system:
     - gp
     - gp_affine
     - affine
+    - gp_residual
     - nominal
     true_model_substeps: 5
   logs:
@@ -277,6 +281,7 @@ system:
     - gp
     - gp_affine
     - affine
+    - gp_residual
     - nominal
   offline:
     files:
@@ -297,6 +302,7 @@ model:
   affine_ridge: 1.0e-06
   mean: constant
   affine_mean_gp: true
+  residual_mean: affine
   lengthscale_bounds:
     constant: null
     affine:
@@ -358,7 +364,9 @@ report:
   - segway_hw
 ablations:
   pendulum_curve: data/pendulum_curve
+  pendulum_designs: data/pendulum_designs
   push_sweep: data/segway_hw_pushes
   success_target: 0.9
 seed: 0
 workers: 2
+resume: false

@@ -28,11 +28,13 @@ system:
   sensor_noise_std: []
   physics_dt: 0.001
   report: stages.report_segway
+  residual_gp: false
   datasets:
     goals:
       'n': 1000
       period: 0.05
       method: mpc_task
+      design: uniform
       state_low: null
       state_high: null
       input_low: null
@@ -119,6 +121,7 @@ model:
   affine_ridge: 1.0e-06
   mean: constant
   affine_mean_gp: true
+  residual_mean: affine
   lengthscale_bounds:
     constant: null
     affine:
@@ -180,7 +183,9 @@ report:
   - segway_hw
 ablations:
   pendulum_curve: data/pendulum_curve
+  pendulum_designs: data/pendulum_designs
   push_sweep: data/segway_hw_pushes
   success_target: 0.9
 seed: 0
 workers: 2
+resume: false
