@@ -245,14 +245,15 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
     write_plot_csv(out / "pendulum_designs.csv", "n", grid,
                    {f"{m}_{d}": col for d, c in designs.items() for m, col in _rates(c, "n", grid).items()})
     lines = ["", "## Pendulum swing-up by sampling design", "",
-             f"The same chain, grid and {len(seeds)} seeds as above with the n training points placed by "
+             f"The same chain and {len(seeds)} seeds as above, on each design's grid, with the n training points "
+             "placed by "
              + ", ".join(f"`{d}`: {DESIGN_NAMES.get(d, d)}" for d in designs)
              + f" over the state-input box {_box(cfg.system.datasets.swingup)} (`system.datasets.swingup.design`; "
              "`+experiment=pendulum_design_curve`).", "",
              "| design | n | " + " | ".join(f"{m}: success (95 % CI)" for m in models) + " |",
              "|---|---|" + "---|" * len(models)]
     for d, c in designs.items():
-        for n in grid:
+        for n in sorted({r["n"] for rows in c.values() for r in rows}):  # the n this design's sweep ran
             lines.append(f"| {d} | {n} | " + " | ".join(_rate_cell(_at(c.get(m, []), "n", n)) for m in models) + " |")
     lines += ["", f"Smallest n from which every larger n of the grid succeeds on ≥ {target:.0%} of the seeds:", "",
               "| design | " + " | ".join(models) + " |", "|---|" + "---|" * len(models)]
