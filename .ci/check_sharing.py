@@ -58,6 +58,10 @@ def dvcignored() -> list[str]:
     return [ln.strip().rstrip("/") for ln in lines if ln.strip() and not ln.startswith("#")]
 
 
+def _ignored(name: str, ignore: list[str]) -> bool:
+    return any(fnmatch.fnmatch(name, p) for p in ignore)
+
+
 def _holds_files(*paths: Path) -> bool:
     """Whether any of ``paths`` is a file or a tree with a file in it (DVC versions no empty
     folders, e.g. a multirun's per-job Hydra folders: they are not pulled and not compared)."""
@@ -73,12 +77,12 @@ def differences(a: Path, b: Path, ignore: list[str]) -> list[str]:
         return [] if a.is_file() and b.is_file() and filecmp.cmp(a, b, shallow=False) else [str(a)]
     cmp = filecmp.dircmp(a, b, ignore=[])
     keep = [n for n in cmp.left_only + cmp.right_only + cmp.funny_files
-            if not any(fnmatch.fnmatch(n, p) for p in ignore) and _holds_files(a / n, b / n)]
+            if not _ignored(n, ignore) and _holds_files(a / n, b / n)]
     out = [str(a / n) for n in keep]
     _, mismatch, errors = filecmp.cmpfiles(a, b, cmp.common_files, shallow=False)
-    out += [str(a / n) for n in mismatch + errors if not any(fnmatch.fnmatch(n, p) for p in ignore)]
+    out += [str(a / n) for n in mismatch + errors if not _ignored(n, ignore)]
     for sub in cmp.common_dirs:
-        if not any(fnmatch.fnmatch(sub, p) for p in ignore):
+        if not _ignored(sub, ignore):
             out += differences(a / sub, b / sub, ignore)
     return out
 
@@ -118,7 +122,7 @@ def main() -> int:
                   file=sys.stderr)
             return 1
         files = sum(1 for p in paths for f in ([clone / p] if (clone / p).is_file() else (clone / p).rglob("*"))
-                    if f.is_file() and not any(fnmatch.fnmatch(part, pat) for part in f.parts for pat in ignore))
+                    if f.is_file() and not any(_ignored(part, ignore) for part in f.parts))
         print(f"ci: sharing: dvc push, then dvc pull in a fresh clone: {len(paths)} outputs ({files} files) "
               "identical, dvc status clean, dvc repro ran nothing")
     return 0
