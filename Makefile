@@ -24,15 +24,16 @@ $(VENV)/.installed: pyproject.toml
 reproduce: setup
 	$(BIN)/dvc repro
 
+# Test files run side by side, one per CPU (pytest-xdist; a file's fixtures are built once).
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 # Controller-step and GP-fit timings (needs the segway artifacts: run `make reproduce` first).
 bench: setup
 	$(BIN)/python -m pipeline stage=bench system=segway_sim
 
 test-fast: setup
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest -n auto --dist loadfile -m "not slow"
 
 clean-data:
 	rm -rf data multirun

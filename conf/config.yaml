@@ -35,7 +35,7 @@ hydra:
         twin_logs record robot-style logs (CSV, MCAP, ROS 2 bag) from a simulated twin
         ingest    robot logs (CSV, Parquet, MCAP, ROS 2 bag) -> the same transitions as collect
         cluster   reduce the transitions (passthrough, or agglomerative with the nearest real row)
-        fit       one exact GPyTorch GP per output (restarts, standardised targets, float64)
+        fit       one exact GP per output (GPyTorch kernels; L-BFGS restarts, standardised targets, float64)
         derive    GP Jacobians -> discrete (A, B, C) and continuous (A_c, B_c, C_c) models; phase plot
         evaluate  closed loop: LTV-MPC (Algorithm 1) with the GP and with the true model
         robustness pushes under an unmodelled swinging weight: GP-MPC against the nominal MPC

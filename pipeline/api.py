@@ -60,7 +60,7 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
         restarts: int = _M.restarts, max_iter: int = _M.max_iter, noise_floor: float = _M.noise_floor,
         noise_init: float = _M.noise_init, periodic_period: float = _M.periodic_period,
         mean: str = "constant", lengthscale_bounds: tuple[float, float] | None = None, seed: int = 0,
-        workers: int = 1, dataset: str = "api", batched: bool = False) -> "LearnedModel":
+        workers: int = 1, dataset: str = "api", engine: str = _M.engine.value) -> "LearnedModel":
     """One exact GP per learned state on transitions (x_t, u_t, x_{t+T}), as ``stage=fit`` does.
 
     x, x_next (n, nx) and u (n, nu) (or (n,) for one input) are float arrays of transitions whose
@@ -70,8 +70,8 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
     are the GP's inputs s; ``gp_outputs`` (state names; default all) the states whose increment is
     learned (only X, Y may be left out, propagated kinematically: pipeline/gp/layout.py).
     The fit settings are :class:`pipeline.gp.fit.FitSettings`' (defaults: conf/model/gp.yaml,
-    except ``workers``); the result does not depend on ``workers``. ``batched`` fits every
-    (output, restart) as one batch in this process (pipeline/gp/fit_batched.py). Torch's thread
+    except ``workers``); the result does not depend on ``workers``. ``engine`` (closed_form |
+    gpytorch | batched) is how each (output, restart) fit runs (pipeline/gp/fit.py). Torch's thread
     count is left as it is (the stages pin it to ``model.threads``).
 
     Raises ValueError for arrays or names that do not fit together, pipeline.errors.ConfigError
@@ -85,7 +85,7 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
     gp_outputs = None if gp_outputs is None else list(gp_outputs)
     settings = FitSettings(restarts=restarts, max_iter=max_iter, noise_floor=noise_floor, noise_init=noise_init,
                            period=periodic_period, seed=seed, workers=workers, mean=mean,
-                           lengthscale_bounds=lengthscale_bounds, batched=batched)
+                           lengthscale_bounds=lengthscale_bounds, engine=engine)
     record = fit_record(x, u, x_next, coords, gp_inputs, gp_outputs, float(period), settings, dataset)
     provenance = {"model": dataclasses.asdict(settings), "seed": seed, "gp_inputs": gp_inputs,
                   "gp_outputs": gp_outputs}

@@ -79,6 +79,12 @@ class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them
     affine = "affine"  # affine in the non-angle inputs, first harmonic in the angles; weights integrated out
 
 
+class FitEngine(StrEnum):  # pipeline.gp.fit.ENGINES (tests/test_gp_closed_form.py ties them)
+    closed_form = "closed_form"  # torch's L-BFGS on the closed-form marginal likelihood, per (output, restart)
+    gpytorch = "gpytorch"  # the same L-BFGS on GPyTorch's model: the reference
+    batched = "batched"  # every (output, restart) as one vectorised BFGS in one process
+
+
 class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
     average = "average"  # u_k: the time-weighted mean of the commands over the interval
     hold = "hold"  # u_k: the last command logged at or before t_k + latency
@@ -292,6 +298,7 @@ class ModelConfig:
     periodic_period: float = 6.283185307179586  # 2π on raw radians
     threads: int = 1
     workers: int = 2  # processes for the independent (output, restart) fits; results do not depend on it
+    engine: FitEngine = FitEngine.closed_form  # how each (output, restart) fit runs (pipeline/gp/fit.py)
     affine_ridge: float = 1e-6  # the least-squares baseline's ridge (pipeline.linear_model.fit_affine)
     mean: GPMean = GPMean.constant
     affine_mean_gp: bool = True  # also fit the affine-mean GP (closed-loop model gp_affine) beside each GP

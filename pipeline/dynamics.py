@@ -28,6 +28,31 @@ class DynamicsModel(Protocol):
     def affine(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
+class OutputScatter:
+    """A model of some states on some coordinates, written into the full state's layout: its
+    outputs m (Q, n_out) into rows ``output_index`` of h (Q, nx), and ∂m/∂s (Q, n_out, d), s = [x;
+    u][input_index], into ∂h/∂[x; u] (Q, nx, nx + nu); every other entry zero."""
+
+    def __init__(self, output_index: list[int], input_index: list[int], nx: int, nu: int):
+        self.nx, self.nu = nx, nu
+        self.outputs, self.inputs = as_index(output_index), as_index(input_index)
+        both = isinstance(self.outputs, slice) and isinstance(self.inputs, slice)
+        self._jac_block = (self.outputs, self.inputs) if both else (
+            np.array(output_index)[:, None], np.array(input_index)[None, :])
+
+    def model_inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """s = [x; u][input_index] (Q, d)."""
+        return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self.inputs]
+
+    def __call__(self, m: np.ndarray, jac_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = m.shape[0]
+        h = np.zeros((n, self.nx))
+        jac = np.zeros((n, self.nx, self.nx + self.nu))
+        h[:, self.outputs] = m
+        jac[(slice(None),) + self._jac_block] = jac_s
+        return h, jac
+
+
 class IncrementDynamics:
     """x⁺ = x + h(x, u), with a model m(s) of Δx for the learned states: the layout both learned
     models share (:class:`GPDynamics`, :class:`AffineDynamics`).
@@ -53,10 +78,7 @@ class IncrementDynamics:
             raise ValueError(f"states {missing} are neither learned nor planar kinematics")
         self.input_index, self.kinematics = list(input_index), kinematics
         self.nx, self.nu, self.period = nx, nu, period
-        self._outputs, self._in = as_index(self.output_index), as_index(self.input_index)
-        both = isinstance(self._outputs, slice) and isinstance(self._in, slice)
-        self._jac_block = (self._outputs, self._in) if both else (
-            np.array(self.output_index)[:, None], np.array(self.input_index)[None, :])
+        self._scatter = OutputScatter(self.output_index, self.input_index, nx, nu)
         if kinematics is not None:
             ix, iy, ith, iv = kinematics
             self._planar_rows, self._planar_out = as_index([ith, iv]), as_index([ix, iy])
@@ -66,18 +88,10 @@ class IncrementDynamics:
     def _mean_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
-    def _inputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.atleast_2d(x), np.atleast_2d(u)], axis=-1)[:, self._in]
-
     def increment_and_jacobian(self, x: np.ndarray, u: np.ndarray):
         """h (n, nx) and ∂h/∂[x; u] (n, nx, nx + nu)."""
         x, u = np.atleast_2d(x), np.atleast_2d(u)
-        m, jac_s = self._mean_and_jacobian(self._inputs(x, u))
-        n = m.shape[0]
-        h = np.zeros((n, self.nx))
-        jac = np.zeros((n, self.nx, self.nx + self.nu))
-        h[:, self._outputs] = m
-        jac[(slice(None),) + self._jac_block] = jac_s
+        h, jac = self._scatter(*self._mean_and_jacobian(self._scatter.model_inputs(x, u)))
         if self.kinematics is not None:
             self._planar(x, h, jac)
         return h, jac
@@ -128,7 +142,7 @@ class GPDynamics(IncrementDynamics):
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x, u = np.atleast_2d(x), np.atleast_2d(u)
         if self.kinematics is None and self.output_index == list(range(self.nx)):
-            return x + self._fast.mean(self._inputs(x, u))
+            return x + self._fast.mean(self._scatter.model_inputs(x, u))
         return super().predict(x, u)
 
 
@@ -186,16 +200,11 @@ class ResidualDynamics:
         self.nx, self.nu, self.period = nominal.nx, nominal.nu, nominal.period
         self.input_index, self.output_index = list(input_index), list(output_index)
         self._fast = evaluator if evaluator is not None else FastMeanJacobian(posterior)
+        self._scatter = OutputScatter(self.output_index, self.input_index, self.nx, self.nu)
 
     def _residual(self, x: np.ndarray, u: np.ndarray):
         """r (n, nx) and ∂r/∂[x; u] (n, nx, nx + nu), zero outside the learned rows."""
-        m, jac_s = self._fast(np.concatenate([x, u], axis=-1)[:, self.input_index])
-        n = x.shape[0]
-        r = np.zeros((n, self.nx))
-        jac = np.zeros((n, self.nx, self.nx + self.nu))
-        r[:, self.output_index] = m
-        jac[:, np.array(self.output_index)[:, None], np.array(self.input_index)[None, :]] = jac_s
-        return r, jac
+        return self._scatter(*self._fast(self._scatter.model_inputs(x, u)))
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x, u = np.atleast_2d(x), np.atleast_2d(u)

@@ -18,8 +18,10 @@ Both start from the same inputs and the same hyperparameters; the posterior for 
 the M transitions kept by agglomerative clustering of the collected set (all of them for M =
 len(data)). The ratio compares medians over the same states, the first ``paper_steps`` − 1;
 the fast path's own median and p99 are over all ``steps`` − 1. Also times the GP
-hyperparameter fit, with one worker and with ``model.workers`` (and records whether both gave
-the same fit). Prints a table, writes ``bench.output``.
+hyperparameter fit with every ``model.engine`` (the per-task ones on one worker and on
+``model.workers``), recording whether the worker count changed the fit and each run's
+per-output gap in −MLL per point to GPyTorch's (``loss_gap_to_gpytorch``: negative where it
+found a better optimum). Prints a table, writes ``bench.output``.
 """
 
 from __future__ import annotations
@@ -148,19 +150,25 @@ def run(cfg) -> None:
         for M in b.fit_M:
             keep = reduce_transitions(x, u, x_next, "agglomerative", min(M, len(x)))
             losses = {}
-            for workers in sorted({1, int(cfg.model.workers)}):
+            # every engine (the per-task ones on one worker and on model.workers); gaps to GPyTorch's
+            workers = sorted({1, int(cfg.model.workers)})
+            runs = [(e, w) for e in ("gpytorch", "closed_form") for w in workers] + [("batched", 1)]
+            for engine, w in runs:
                 settings = FitSettings(restarts=b.fit_restarts, max_iter=cfg.model.max_iter,
                                        noise_floor=cfg.model.noise_floor, noise_init=cfg.model.noise_init,
-                                       period=cfg.model.periodic_period, seed=cfg.seed, workers=workers)
+                                       period=cfg.model.periodic_period, seed=cfg.seed, workers=w, engine=engine)
                 t0 = time.perf_counter()
-                *_, losses[workers] = fit_gps(s_all[keep], y_all[keep], meta["hypers"]["periodic_dims"],
-                                              meta["hypers"]["rbf_dims"], settings)
+                *_, losses[engine, w] = fit_gps(s_all[keep], y_all[keep], meta["hypers"]["periodic_dims"],
+                                                meta["hypers"]["rbf_dims"], settings)
                 seconds = time.perf_counter() - t0
+                gap = np.asarray(losses[engine, w]) - np.asarray(losses["gpytorch", 1])  # −MLL per point, per output
                 fits.append({"M": int(len(keep)), "restarts": int(b.fit_restarts), "seconds": seconds,
-                             "outputs": len(meta["output_index"]), "workers": workers,
-                             "same_as_one_worker": losses[workers] == losses[1]})
+                             "outputs": len(meta["output_index"]), "engine": engine, "workers": w,
+                             "same_as_one_worker": losses[engine, w] == losses[engine, 1],
+                             "loss_gap_to_gpytorch": gap.tolist()})
                 log.info(f"bench: fit M={len(keep)} ({len(meta['output_index'])} outputs, {b.fit_restarts} restarts, "
-                         f"{workers} worker{'s' if workers > 1 else ''}): {seconds:.2f} s")
+                         f"{engine}, {w} worker{'s' if w > 1 else ''}): {seconds:.2f} s, "
+                         f"−mll/pt minus GPyTorch's {np.array2string(gap, precision=1)}")
     result = {"system": cfg.system.name, "steps": rows, "fit": fits, "machine": _machine(int(b.threads)),
               "settings": {"qp": factories.plain(cfg.mpc.qp), "candidate": str(cfg.mpc.candidate),
                            "max_input_diff": float(b.max_input_diff),

@@ -139,7 +139,8 @@ def bench_section(bench: dict | None, path: Path, reports: Path) -> list[str]:
     fits = bench.get("fit", [])
     if fits:
         lines += ["", "GP hyperparameter fit: " + "; ".join(
-            f"M = {f['M']}, {f['outputs']} outputs × {f['restarts']} restarts, {f['workers']} worker(s): "
+            f"M = {f['M']}, {f['outputs']} outputs × {f['restarts']} restarts, {f.get('engine', 'gpytorch')} engine, "
+            f"{f['workers']} worker(s): "
             f"{_num(f['seconds'])} s" for f in fits) + "."]
     return lines + [""]
 

@@ -286,8 +286,12 @@ def test_bench_writes_the_records_the_issue_names(chain):
         assert r["fast_max_input_diff"] == r["condensed_max_input_diff"] <= 1e-4
         assert {"sparse_max_input_diff", "paper_max_input_diff"} <= set(r)
     fits = result["fit"]
-    assert [(f["M"], f["workers"]) for f in fits] == [(10, 1), (10, 2)]
+    assert [(f["M"], f["engine"], f["workers"]) for f in fits] == [
+        (10, "gpytorch", 1), (10, "gpytorch", 2), (10, "closed_form", 1), (10, "closed_form", 2), (10, "batched", 1)]
     assert all(f["restarts"] == 1 and f["seconds"] > 0 and f["same_as_one_worker"] for f in fits)
+    assert fits[0]["loss_gap_to_gpytorch"] == [0.0] * fits[0]["outputs"]
+    assert all(len(f["loss_gap_to_gpytorch"]) == f["outputs"] and np.isfinite(f["loss_gap_to_gpytorch"]).all()
+               for f in fits)
     machine = result["machine"]
     assert machine["blas_threads"] == 1 and machine["torch_threads"] == 1
     assert {"torch", "gpytorch", "osqp", "cvxpy", "numpy"} <= set(machine["packages"])

@@ -309,9 +309,10 @@ def test_gp_dynamics_checks_output_count(pendulum_gp):
 
 
 # --- fit ----------------------------------------------------------------------------------------
-def test_fit_gps_is_deterministic_for_a_seed():
+@pytest.mark.parametrize("engine", ["closed_form", "gpytorch"])
+def test_fit_gps_is_deterministic_for_a_seed(engine):
     s, y = _synthetic(30, 5)
-    settings = fit_settings(restarts=3, max_iter=40, seed=7)
+    settings = fit_settings(restarts=3, max_iter=40, seed=7, engine=engine)
     first = fit_gps(s, y, [0], [1, 2], settings)
     second = fit_gps(s, y, [0], [1, 2], settings)
     assert first[0].to_dict() == second[0].to_dict()
@@ -335,12 +336,13 @@ def test_fit_gps_is_deterministic_for_a_seed():
     np.testing.assert_array_equal(starts[8][0][1], spread[[1, 2]])
 
 
-def test_fit_gps_is_the_same_for_any_worker_count():
+@pytest.mark.parametrize("engine", ["closed_form", "gpytorch"])
+def test_fit_gps_is_the_same_for_any_worker_count(engine):
     """The (output, restart) fits run in forked workers: the result must not depend on how many."""
     s, y = _synthetic(30, 5)
     y = np.column_stack([y, np.sin(s[:, 0]) * s[:, 1]])  # two outputs, so tasks interleave
-    one = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=30, seed=3, workers=1))
-    two = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=30, seed=3, workers=2))
+    one = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=30, seed=3, workers=1, engine=engine))
+    two = fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=30, seed=3, workers=2, engine=engine))
     assert one[0].to_dict() == two[0].to_dict()
     assert one[3] == two[3]
 

@@ -1,4 +1,4 @@
-"""The batched GP fit (``FitSettings(batched=True)``, :mod:`pipeline.gp.fit_batched`) against the
+"""The batched GP fit (``FitSettings(engine="batched")``, :mod:`pipeline.gp.fit_batched`) against the
 per-output fit: its objective against GPyTorch's, and its best negative MLL per output and its
 posterior against the per-output fit's, on pendulum-like and segway-sized data.
 """
@@ -91,26 +91,30 @@ def _both(problem: str, **kw):
     s, y = gen(n, 0)
     q, truth = gen(200, 1)
     out = {}
-    for batched in (False, True):
-        hypers, y_mean, y_std, losses = fit_gps(s, y, P, R, fit_settings(batched=batched, **kw))
-        out[batched] = (np.array(losses), GPPosterior(s, y, hypers, y_mean, y_std).mean(q), hypers)
+    for engine in ("gpytorch", "batched"):
+        hypers, y_mean, y_std, losses = fit_gps(s, y, P, R, fit_settings(engine=engine, **kw))
+        out[engine] = (np.array(losses), GPPosterior(s, y, hypers, y_mean, y_std).mean(q), hypers)
     return out, truth
 
 
-@pytest.mark.parametrize(("problem", "mean", "bounds", "restarts", "floor"), [
+# (problem, mean, lengthscale band, restarts, noise floor): the fits the engines are compared on
+ENGINE_CASES = [
     ("pendulum", "constant", None, 3, 1e-4),
     ("pendulum", "affine", AFFINE_BAND, 3, 1e-4),
     ("pendulum", "constant", (0.5, 2.0), 3, 1e-8),
     ("segway", "constant", None, 2, 1e-8),
     ("segway", "affine", AFFINE_BAND, 2, 1e-8),
-])
+]
+
+
+@pytest.mark.parametrize(("problem", "mean", "bounds", "restarts", "floor"), ENGINE_CASES)
 def test_batched_fit_reaches_the_per_output_optimum(problem, mean, bounds, restarts, floor):
     """Per output, the batched fit's best −MLL per point is at most LOSS_TOL above the per-output
     fit's, and within LOSS_TOL of it on every pendulum output and 3 of 5 segway ones; where the two
     agree, the posterior means at 200 held-out points agree to MEAN_TOL of the targets' std."""
     out, truth = _both(problem, restarts=restarts, max_iter=200, mean=mean, lengthscale_bounds=bounds,
                        noise_floor=floor, noise_init=max(1e-4, 2 * floor))
-    (per_loss, per_mean, _), (bat_loss, bat_mean, hypers) = out[False], out[True]
+    (per_loss, per_mean, _), (bat_loss, bat_mean, hypers) = out["gpytorch"], out["batched"]
     gap = bat_loss - per_loss
     assert np.all(gap <= LOSS_TOL), gap
     same = np.abs(gap) <= LOSS_TOL
@@ -127,8 +131,8 @@ def test_the_loss_bound_can_fail():
     comparison above does detect an unconverged fit (measured gap 0.95, 1.04 per point)."""
     s, y = periodic_targets(34, 0)
     kw = dict(restarts=2, mean="constant", noise_floor=1e-4, noise_init=1e-4)
-    _, _, _, good = fit_gps(s, y, [0], [1, 2], fit_settings(max_iter=200, **kw))
-    _, _, _, early = fit_gps(s, y, [0], [1, 2], fit_settings(max_iter=3, batched=True, **kw))
+    _, _, _, good = fit_gps(s, y, [0], [1, 2], fit_settings(max_iter=200, engine="gpytorch", **kw))
+    _, _, _, early = fit_gps(s, y, [0], [1, 2], fit_settings(max_iter=3, engine="batched", **kw))
     assert np.all(np.array(early) - np.array(good) > 100 * LOSS_TOL), (early, good)
 
 
@@ -136,7 +140,7 @@ def test_batched_result_is_independent_of_the_worker_count():
     """The batch runs in the calling process: workers = 1 and 2 give the same bits."""
     s, y = periodic_targets(20, 2)
     fits = [fit_gps(s, y, [0], [1, 2], fit_settings(restarts=2, max_iter=30, mean="affine",
-                                                    lengthscale_bounds=AFFINE_BAND, batched=True, workers=w))
+                                                    lengthscale_bounds=AFFINE_BAND, engine="batched", workers=w))
             for w in (1, 2)]
     (h1, m1, s1, l1), (h2, m2, s2, l2) = fits
     assert h1.to_dict() == h2.to_dict() and l1 == l2
@@ -157,6 +161,6 @@ def test_layouts_without_periodic_or_rbf_inputs(periodic_dims, rbf_dims, mean):
     s = rng.uniform(-1, 1, (15, 2))
     y = np.column_stack([np.sin(2 * s[:, 0]) + s[:, 1], np.cos(s[:, 1])])
     kw = dict(restarts=6, max_iter=200, mean=mean, noise_floor=1e-4)
-    per = fit_gps(s, y, periodic_dims, rbf_dims, fit_settings(**kw))[3]
-    bat = fit_gps(s, y, periodic_dims, rbf_dims, fit_settings(batched=True, **kw))[3]
+    per = fit_gps(s, y, periodic_dims, rbf_dims, fit_settings(engine="gpytorch", **kw))[3]
+    bat = fit_gps(s, y, periodic_dims, rbf_dims, fit_settings(engine="batched", **kw))[3]
     assert np.all(np.array(bat) - np.array(per) <= LOSS_TOL), (bat, per)

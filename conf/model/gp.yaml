@@ -6,6 +6,7 @@ noise_init: 1.0e-4
 periodic_period: 6.283185307179586
 threads: 1
 workers: 2            # forked processes for the independent (output, restart) fits; same result for any count
+engine: closed_form   # closed_form: L-BFGS on the closed-form likelihood | gpytorch: the same on GPyTorch's model (reference) | batched: one vectorised BFGS
 affine_ridge: 1.0e-6  # the affine least-squares baseline fitted beside each GP (fraction of each input's variance)
 mean: constant        # prior mean per output: constant (the targets' mean) | affine (w's + c; angles by sin, cos; weights integrated out)
 residual_mean: affine # prior mean of the nominal model's residual GP (system.residual_gp: closed-loop model gp_residual)

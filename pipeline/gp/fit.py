@@ -27,8 +27,12 @@ restart whose line search steps into NaN keeps its best finite iterate.
 The (output, restart) fits are independent: their initial values are drawn first, in a fixed
 order, and the fits then run in ``workers`` forked processes (one torch thread each), so the
 result is the same, bit for bit, for any worker count (:func:`pipeline.parallel.forked_map`; a
-worker dies with the process that started it). ``batched`` instead runs every (output, restart)
-fit as one vectorised problem in this process (:mod:`pipeline.gp.fit_batched`; off by default).
+worker dies with the process that started it). ``engine`` picks how each fit runs: by default
+(``closed_form``) torch's L-BFGS on the closed-form objective of :mod:`pipeline.gp.fit_closed_form`
+(the same optimiser, 2-4x faster); ``gpytorch`` the same L-BFGS on GPyTorch's model and
+ExactMarginalLogLikelihood (the reference, described above); ``batched`` every (output, restart)
+fit as one vectorised problem in this process (:mod:`pipeline.gp.fit_batched`: faster again, but
+its line search stops earlier on flat likelihoods).
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ from pipeline.gp.kernel import KernelHypers, input_spread
 from pipeline.parallel import forked_map
 
 MEANS = ("constant", "affine")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
+ENGINES = ("closed_form", "gpytorch", "batched")  # FitSettings.engine; pipeline.config.FitEngine
 
 
 @dataclass(frozen=True)
@@ -65,12 +70,16 @@ class FitSettings:
     # the pendulum (n = 4..12): b = 10 and 100 alike, b = 1 worse (the slope is shrunk); b² scales
     # the Φ Φᵀ term of the fit's covariance, so 10 keeps it 100x better conditioned than 100.
     mean_prior_std: float = 10.0
-    # all (output, restart) fits as one batch in this process (pipeline.gp.fit_batched): the same
-    # objective, starts and selection, a vectorised per-member BFGS; off: the per-task fits above
-    batched: bool = False
+    # how each (output, restart) fit runs (ENGINES): "closed_form" (torch's L-BFGS on the
+    # closed-form objective, pipeline.gp.fit_closed_form), "gpytorch" (the same L-BFGS on GPyTorch's
+    # model: the reference), both one task per restart in ``workers`` processes; "batched" (every
+    # task as one vectorised BFGS in this process, pipeline.gp.fit_batched)
+    engine: str = "closed_form"
     progress: str | None = None  # the label of a bar over the (output, restart) fits (on a terminal only)
 
     def __post_init__(self):
+        if self.engine not in ENGINES:
+            raise ValueError(f"FitSettings.engine: {self.engine!r} is not one of {ENGINES}")
         if self.mean not in MEANS:
             raise ValueError(f"FitSettings.mean: {self.mean!r} is not one of {MEANS}")
         if not self.mean_prior_std > 0:
@@ -236,6 +245,11 @@ def _run_task(task):
     output, x, y, periodic_dims, rbf_dims, settings, start, band = task
     torch.set_num_threads(1)
     torch.manual_seed(settings.seed * 1000 + output)
+    if settings.engine == "closed_form":
+        from pipeline.gp.fit_closed_form import fit_restart_closed_form
+
+        return fit_restart_closed_form(x, y, periodic_dims, rbf_dims, settings, start, band,
+                                       _affine_kernel(x, periodic_dims, rbf_dims, settings))
     return _fit_restart(x, y, periodic_dims, rbf_dims, settings, start, band)
 
 
@@ -274,7 +288,7 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
         y = torch.as_tensor((y_all[:, o] - y_mean[o]) / y_std[o])
         starts = _initial_lengthscales(spread, periodic_dims, rbf_dims, settings, np.random.default_rng([settings.seed, o]))
         tasks += [(o, x, y, list(periodic_dims), list(rbf_dims), settings, start, band) for start in starts]
-    if settings.batched:
+    if settings.engine == "batched":
         from pipeline.gp.fit_batched import fit_batched
 
         per_output = [[t for t in tasks if t[0] == o] for o in range(y_all.shape[1])]

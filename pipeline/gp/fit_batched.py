@@ -1,4 +1,4 @@
-"""The GP fit's (output, restart) runs as one batched problem (``FitSettings(batched=True)``).
+"""The GP fit's (output, restart) runs as one batched problem (``FitSettings(engine="batched")``).
 
 Every member b = (o, r) of the batch (outputs × restarts, output-major) has the objective of
 :func:`pipeline.gp.fit._fit_restart`, the negative exact marginal log likelihood per point
@@ -260,7 +260,19 @@ def fit_batched(x: torch.Tensor, ys: list[torch.Tensor], periodic_dims, rbf_dims
     standardised targets per output, ``starts`` per output the per-restart (λ, ℓ) starts; returns
     what the per-output path does, per task in output-major order: (hypers dict, loss) or None
     (no finite evaluation, or the affine weights' K not positive definite)."""
-    from pipeline.gp.fit import _inside, _interval
+    R = len(starts[0])
+    y = torch.stack([yo for yo in ys for _ in range(R)])  # (B, M), B = n_out · restarts
+    objective = objective_for(x, y, periodic_dims, rbf_dims, settings, band, affine_kernel)
+    theta0 = initial_theta(objective, [start for per_output in starts for start in per_output], settings, band)
+    theta, loss, *_ = batched_bfgs(objective, theta0, settings.max_iter)
+    return fitted_members(objective, theta, loss, periodic_dims, rbf_dims, settings, affine_kernel, x)
+
+
+def objective_for(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings, band,
+                  affine_kernel) -> BatchedNegMLL:
+    """The batch objective of targets ``y`` (B, M) with the per-output fit's constraints (softplus,
+    the noise floor, the lengthscale band) and, with an affine mean, its b² Φ Φᵀ term."""
+    from pipeline.gp.fit import _interval
 
     positive = gpytorch.constraints.Positive
     constraints = {
@@ -269,32 +281,40 @@ def fit_batched(x: torch.Tensor, ys: list[torch.Tensor], periodic_dims, rbf_dims
         "periodic": _interval(band.periodic) or positive(),
         "rbf": _interval(band.rbf) or positive(),
     }
-    R = len(starts[0])
-    y = torch.stack([yo for yo in ys for _ in range(R)])  # (B, M), B = n_out · restarts
-    B = y.shape[0]
     affine_covar = None
     if affine_kernel is not None:  # b² Φ Φᵀ, as AffineMeanKernel
         with torch.no_grad():
             phi = affine_kernel.features(x)
             affine_covar = affine_kernel.prior_var * phi @ phi.T
-    objective = BatchedNegMLL(x, y, periodic_dims, rbf_dims, settings.period, constraints, affine_covar)
-    flat = [start for per_output in starts for start in per_output]
-    f64 = torch.float64
+    return BatchedNegMLL(x, y, periodic_dims, rbf_dims, settings.period, constraints, affine_covar)
+
+
+def initial_theta(objective: BatchedNegMLL, starts: list, settings, band) -> torch.Tensor:
+    """Raw θ0 (B, p) of the per-member (λ, ℓ) ``starts``: outputscale 1, noise ``noise_init`` (at
+    least twice the floor), the lengthscales clipped into the band, as the per-output fit starts."""
+    from pipeline.gp.fit import _inside
+
+    f64, B = torch.float64, len(starts)
 
     def column(k, bounds):
-        if flat[0][k] is None:
+        if starts[0][k] is None:
             return None
-        return torch.as_tensor(np.stack([_inside(st[k], bounds) for st in flat]), dtype=f64)
+        return torch.as_tensor(np.stack([_inside(st[k], bounds) for st in starts]), dtype=f64)
 
-    theta0 = objective.raw(torch.ones(B, dtype=f64),
-                           torch.full((B,), max(settings.noise_init, 2 * settings.noise_floor), dtype=f64),
-                           column(0, band.periodic), column(1, band.rbf))
-    theta, loss, *_ = batched_bfgs(objective, theta0, settings.max_iter)
+    return objective.raw(torch.ones(B, dtype=f64),
+                         torch.full((B,), max(settings.noise_init, 2 * settings.noise_floor), dtype=f64),
+                         column(0, band.periodic), column(1, band.rbf))
+
+
+def fitted_members(objective: BatchedNegMLL, theta: torch.Tensor, loss: torch.Tensor, periodic_dims, rbf_dims,
+                   settings, affine_kernel, x: torch.Tensor) -> list:
+    """Per member: (hypers dict, loss) at θ (B, p), or None where the loss is not finite or the
+    affine weights' K is not positive definite."""
     with torch.no_grad():
         v = objective.values(theta)
         weights = _affine_weights(objective, v, affine_kernel, x) if affine_kernel is not None else None
     results = []
-    for b in range(B):
+    for b in range(theta.shape[0]):
         if not math.isfinite(float(loss[b])):
             results.append(None)
             continue
@@ -327,5 +347,8 @@ def _affine_weights(objective: BatchedNegMLL, v: dict, affine_kernel, x: torch.T
             continue
         solved = torch.cholesky_solve(torch.cat([phi, objective.y[b][:, None]], dim=1), L[b])
         A = phi.T @ solved[:, :-1] + torch.eye(phi.shape[1], dtype=x.dtype) / affine_kernel.prior_var
-        out.append(torch.linalg.solve(A, phi.T @ solved[:, -1]))
+        try:
+            out.append(torch.linalg.solve(A, phi.T @ solved[:, -1]))
+        except RuntimeError:  # singular in floating point: the member is dropped, as the per-output fit's
+            out.append(None)
     return out

@@ -117,8 +117,7 @@ class ControlSystem(NamedCoordinates, ABC):
         """F (n, nx), ∂F/∂x (n, nx, nx), ∂F/∂u (n, nx, nu) of the RK4 map by the complex step: one
         batched complex evaluation at z̄ + i h e_j for every coordinate j of z = [x; u]. F is the
         real part of the first direction's (Re F(z̄ + i h e) = F(z̄) − O(h²): equal up to the
-        rounding of complex arithmetic)."""
-        x, u = np.atleast_2d(np.asarray(x, dtype=np.float64)), np.atleast_2d(np.asarray(u, dtype=np.float64))
+        rounding of complex arithmetic). x (n, nx), u (n, nu): float64, as discrete_affine passes them."""
         n, nx, nu = x.shape[0], x.shape[1], u.shape[1]
         step = 1j * self.COMPLEX_STEP * np.eye(nx + nu)  # (d, d): direction j in row j
         z = np.concatenate([x, u], axis=1)[None, :, :] + step[:, None, :]  # (d, n, d)

@@ -1,0 +1,99 @@
+"""The stages' fit engine (``FitSettings(engine="closed_form")``, :mod:`pipeline.gp.fit_closed_form`):
+torch's L-BFGS on the closed-form marginal likelihood, against the same L-BFGS on GPyTorch's model
+(``engine="gpytorch"``, the reference), from the same starts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import fit_settings, periodic_targets
+from test_gp_batched import AFFINE_BAND, ENGINE_CASES, PROBLEMS
+
+from pipeline import config as schema
+from pipeline.gp.fit import ENGINES, fit_gps
+from pipeline.gp.posterior import GPPosterior
+
+# Per point. The two differ only in how the objective is computed (1e-15 apart), so the same
+# L-BFGS path is followed up to rounding: measured gaps 4e-12 to 8e-9 on these five problems
+# (the largest on the pendulum's affine mean), the closed form 2-4x faster (1.0-4.0 s against
+# 1.9-12.1 s on one core).
+LOSS_TOL = 1e-7
+MEAN_TOL = 1e-5  # of the targets' std, at 200 held-out points
+
+
+def test_the_engines_the_config_offers_are_the_fits():
+    assert set(schema.FitEngine) == set(ENGINES)
+    assert schema.ModelConfig().engine == "closed_form" == fit_settings().engine
+
+
+@pytest.mark.parametrize(("problem", "mean", "bounds", "restarts", "floor"), ENGINE_CASES)
+def test_closed_form_fit_reaches_gpytorchs_optimum(problem, mean, bounds, restarts, floor):
+    """Every output's best −MLL per point within LOSS_TOL of the reference's, the posterior means
+    within MEAN_TOL, and the fitted affine mean (where there is one) the same."""
+    gen, n, P, R = PROBLEMS[problem]
+    s, y = gen(n, 0)
+    q, truth = gen(200, 1)
+    kw = dict(restarts=restarts, max_iter=200, mean=mean, lengthscale_bounds=bounds, noise_floor=floor,
+              noise_init=max(1e-4, 2 * floor))
+    out = {}
+    for engine in ("gpytorch", "closed_form"):
+        hypers, y_mean, y_std, losses = fit_gps(s, y, P, R, fit_settings(engine=engine, **kw))
+        out[engine] = (np.array(losses), GPPosterior(s, y, hypers, y_mean, y_std).mean(q), hypers)
+    (ref_loss, ref_mean, ref_h), (cf_loss, cf_mean, cf_h) = out["gpytorch"], out["closed_form"]
+    np.testing.assert_allclose(cf_loss, ref_loss, rtol=0, atol=LOSS_TOL)
+    assert np.all(np.abs(cf_mean - ref_mean).max(0) / truth.std(0) <= MEAN_TOL)
+    assert (cf_h.mean is None) == (ref_h.mean is None) == (mean != "affine")
+    if mean == "affine":
+        np.testing.assert_allclose(cf_h.mean.weight, ref_h.mean.weight, rtol=1e-3, atol=1e-6)  # measured 3e-4
+
+
+def test_closed_form_fit_is_the_same_for_any_worker_count():
+    s, y = periodic_targets(20, 2)
+    fits = [fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=60, mean="affine",
+                                                    lengthscale_bounds=AFFINE_BAND, workers=w)) for w in (1, 2)]
+    (h1, m1, s1, l1), (h2, m2, s2, l2) = fits
+    assert h1.to_dict() == h2.to_dict() and l1 == l2
+    np.testing.assert_array_equal(m1, m2)
+    np.testing.assert_array_equal(s1, s2)
+
+
+def test_a_restart_that_leaves_the_positive_definite_region_keeps_its_best_iterate(monkeypatch):
+    """From its 12th evaluation on the objective reports K not positive definite (loss inf, as
+    BatchedNegMLL does when the jitter schedule fails): the run stops there and returns the
+    hyperparameters of the best of the 11 finite evaluations, at exactly that loss."""
+    import torch
+
+    from pipeline.gp import fit_closed_form as cf
+    from pipeline.gp.fit import _band, _initial_lengthscales
+
+    s, y = periodic_targets(20, 4)
+    settings = fit_settings(restarts=1, max_iter=200)
+    x = torch.as_tensor(s)
+    yo = torch.as_tensor((y[:, 0] - y[:, 0].mean()) / y[:, 0].std())
+    seen = []
+
+    class FailsLater:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __call__(self, theta, members):
+            loss, grad = self.inner(theta, members)
+            if len(seen) >= 11:
+                return torch.full_like(loss, float("inf")), torch.full_like(grad, float("nan"))
+            seen.append((float(loss[0]), theta.clone()))
+            return loss, grad
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    real = cf.objective_for
+    monkeypatch.setattr(cf, "objective_for", lambda *a: FailsLater(real(*a)))
+    start = _initial_lengthscales(np.ptp(s, 0), [0], [1, 2], settings, np.random.default_rng([0, 0]))[0]
+    hypers, loss = cf.fit_restart_closed_form(x, yo, [0], [1, 2], settings, start, _band(s, [0], [1, 2], settings),
+                                              None)
+    assert len(seen) == 11
+    best_loss, best_theta = min(seen, key=lambda e: e[0])
+    assert loss == best_loss and loss < seen[0][0]
+    values = real(x, yo[None], [0], [1, 2], settings, _band(s, [0], [1, 2], settings), None).values(best_theta)
+    assert hypers["outputscale"] == float(values["outputscale"][0]) and hypers["noise"] == float(values["noise"][0])
