@@ -98,6 +98,7 @@ model:
   periodic_period: 6.283185307179586
   threads: 1
   workers: 2
+  engine: closed_form
   affine_ridge: 1.0e-06
   mean: constant
   affine_mean_gp: true
