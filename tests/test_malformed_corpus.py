@@ -405,6 +405,7 @@ CONFIG_CASES = {
     "enum_typo_method": ("system.datasets.swingup.method", "system.datasets.swingup.method=uniformm"),
     "enum_typo_kind": ("system.closed_loop.kind", "system.closed_loop.kind=hld"),
     "enum_typo_stage": ("stage.name", "stage.name=colect"),
+    "enum_typo_fit_engine": ("model.engine", "model.engine=closedform"),
     "negative_period": ("system.datasets.phase.period", "system.datasets.phase.period=-0.01"),
     "zero_period": ("system.datasets.swingup.period", "system.datasets.swingup.period=0"),
     "nan_period": ("system.datasets.swingup.period", "system.datasets.swingup.period=nan"),
