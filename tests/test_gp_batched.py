@@ -86,12 +86,16 @@ def test_objective_and_gradient_equal_gpytorch(mean, bounds):
         torch.testing.assert_close(grad[o], ref_grad, rtol=1e-8, atol=1e-10 * float(ref_grad.abs().max()))
 
 
-def _both(problem: str, **kw):
+def fit_with_engines(engines, problem: str, mean: str, bounds, restarts: int, floor: float):
+    """One fit of ``problem`` (an ENGINE_CASES row) per engine: {engine: (−MLL per point per
+    output, posterior mean at 200 held-out points, hypers)}, and the held-out targets."""
     gen, n, P, R = PROBLEMS[problem]
     s, y = gen(n, 0)
     q, truth = gen(200, 1)
+    kw = dict(restarts=restarts, max_iter=200, mean=mean, lengthscale_bounds=bounds, noise_floor=floor,
+              noise_init=max(1e-4, 2 * floor))
     out = {}
-    for engine in ("gpytorch", "batched"):
+    for engine in engines:
         hypers, y_mean, y_std, losses = fit_gps(s, y, P, R, fit_settings(engine=engine, **kw))
         out[engine] = (np.array(losses), GPPosterior(s, y, hypers, y_mean, y_std).mean(q), hypers)
     return out, truth
@@ -112,8 +116,7 @@ def test_batched_fit_reaches_the_per_output_optimum(problem, mean, bounds, resta
     """Per output, the batched fit's best −MLL per point is at most LOSS_TOL above the per-output
     fit's, and within LOSS_TOL of it on every pendulum output and 3 of 5 segway ones; where the two
     agree, the posterior means at 200 held-out points agree to MEAN_TOL of the targets' std."""
-    out, truth = _both(problem, restarts=restarts, max_iter=200, mean=mean, lengthscale_bounds=bounds,
-                       noise_floor=floor, noise_init=max(1e-4, 2 * floor))
+    out, truth = fit_with_engines(("gpytorch", "batched"), problem, mean, bounds, restarts, floor)
     (per_loss, per_mean, _), (bat_loss, bat_mean, hypers) = out["gpytorch"], out["batched"]
     gap = bat_loss - per_loss
     assert np.all(gap <= LOSS_TOL), gap
@@ -136,11 +139,13 @@ def test_the_loss_bound_can_fail():
     assert np.all(np.array(early) - np.array(good) > 100 * LOSS_TOL), (early, good)
 
 
-def test_batched_result_is_independent_of_the_worker_count():
-    """The batch runs in the calling process: workers = 1 and 2 give the same bits."""
+@pytest.mark.parametrize("engine", ["batched", "closed_form"])
+def test_affine_mean_fit_is_independent_of_the_worker_count(engine):
+    """The batch runs in the calling process, the closed-form tasks in forked workers: workers =
+    1 and 2 give the same bits either way."""
     s, y = periodic_targets(20, 2)
     fits = [fit_gps(s, y, [0], [1, 2], fit_settings(restarts=2, max_iter=30, mean="affine",
-                                                    lengthscale_bounds=AFFINE_BAND, engine="batched", workers=w))
+                                                    lengthscale_bounds=AFFINE_BAND, engine=engine, workers=w))
             for w in (1, 2)]
     (h1, m1, s1, l1), (h2, m2, s2, l2) = fits
     assert h1.to_dict() == h2.to_dict() and l1 == l2

@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from conftest import fit_settings, periodic_targets
-from test_gp_batched import AFFINE_BAND, ENGINE_CASES, PROBLEMS
+from test_gp_batched import ENGINE_CASES, fit_with_engines
 
 from pipeline import config as schema
-from pipeline.gp.fit import ENGINES, fit_gps
-from pipeline.gp.posterior import GPPosterior
+from pipeline.gp.fit import ENGINES
 
 # Per point. The two differ only in how the objective is computed (1e-15 apart), so the same
 # L-BFGS path is followed up to rounding: measured gaps 4e-12 to 8e-9 on these five problems
@@ -31,31 +30,13 @@ def test_the_engines_the_config_offers_are_the_fits():
 def test_closed_form_fit_reaches_gpytorchs_optimum(problem, mean, bounds, restarts, floor):
     """Every output's best −MLL per point within LOSS_TOL of the reference's, the posterior means
     within MEAN_TOL, and the fitted affine mean (where there is one) the same."""
-    gen, n, P, R = PROBLEMS[problem]
-    s, y = gen(n, 0)
-    q, truth = gen(200, 1)
-    kw = dict(restarts=restarts, max_iter=200, mean=mean, lengthscale_bounds=bounds, noise_floor=floor,
-              noise_init=max(1e-4, 2 * floor))
-    out = {}
-    for engine in ("gpytorch", "closed_form"):
-        hypers, y_mean, y_std, losses = fit_gps(s, y, P, R, fit_settings(engine=engine, **kw))
-        out[engine] = (np.array(losses), GPPosterior(s, y, hypers, y_mean, y_std).mean(q), hypers)
+    out, truth = fit_with_engines(("gpytorch", "closed_form"), problem, mean, bounds, restarts, floor)
     (ref_loss, ref_mean, ref_h), (cf_loss, cf_mean, cf_h) = out["gpytorch"], out["closed_form"]
     np.testing.assert_allclose(cf_loss, ref_loss, rtol=0, atol=LOSS_TOL)
     assert np.all(np.abs(cf_mean - ref_mean).max(0) / truth.std(0) <= MEAN_TOL)
     assert (cf_h.mean is None) == (ref_h.mean is None) == (mean != "affine")
     if mean == "affine":
         np.testing.assert_allclose(cf_h.mean.weight, ref_h.mean.weight, rtol=1e-3, atol=1e-6)  # measured 3e-4
-
-
-def test_closed_form_fit_is_the_same_for_any_worker_count():
-    s, y = periodic_targets(20, 2)
-    fits = [fit_gps(s, y, [0], [1, 2], fit_settings(restarts=3, max_iter=60, mean="affine",
-                                                    lengthscale_bounds=AFFINE_BAND, workers=w)) for w in (1, 2)]
-    (h1, m1, s1, l1), (h2, m2, s2, l2) = fits
-    assert h1.to_dict() == h2.to_dict() and l1 == l2
-    np.testing.assert_array_equal(m1, m2)
-    np.testing.assert_array_equal(s1, s2)
 
 
 def test_a_restart_that_leaves_the_positive_definite_region_keeps_its_best_iterate(monkeypatch):
