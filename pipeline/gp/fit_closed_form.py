@@ -32,6 +32,7 @@ import math
 
 import torch
 
+from pipeline.gp.fit import lbfgs
 from pipeline.gp.fit_batched import fitted_members, initial_theta, objective_for
 
 
@@ -45,8 +46,7 @@ def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf
     or None (no finite evaluation, or the affine weights' K not positive definite)."""
     objective = objective_for(x, y[None], periodic_dims, rbf_dims, settings, band, affine_kernel)
     theta = initial_theta(objective, [start], settings, band)[0].clone().requires_grad_(True)
-    optimizer = torch.optim.LBFGS([theta], lr=1.0, max_iter=settings.max_iter, line_search_fn="strong_wolfe",
-                                  tolerance_grad=1e-9, tolerance_change=1e-12, history_size=50)
+    optimizer = lbfgs([theta], settings)
     member = torch.zeros(1, dtype=torch.long)
     best = {"loss": math.inf, "theta": None}
 
