@@ -491,6 +491,60 @@ stages:
       - reports/cartpole/headline.json:
           cache: false
 
+  # --- segway simulation with 5x the data through a sparse GP (conf/system/segway_sparse.yaml) ---
+  # The system config builds on segway_sim.yaml (and the ninebot parameters): both are deps.
+  segway_sparse_collect:
+    cmd: python -m pipeline stage=collect system=segway_sparse
+    deps: [pipeline, stages, conf/config.yaml, conf/system/segway_sparse.yaml, conf/system/segway_sim.yaml,
+           conf/segway/ninebot.yaml, conf/mpc/segway_sim.yaml]
+    outs:
+      - data/segway_sparse/collect
+
+  segway_sparse_cluster:
+    cmd: python -m pipeline stage=cluster system=segway_sparse
+    deps: [pipeline, stages, conf/system/segway_sparse.yaml, conf/system/segway_sim.yaml, data/segway_sparse/collect]
+    outs:
+      - data/segway_sparse/cluster
+
+  segway_sparse_fit:
+    cmd: python -m pipeline stage=fit system=segway_sparse
+    deps: [pipeline, stages, conf/config.yaml, conf/model/gp.yaml, conf/system/segway_sparse.yaml,
+           conf/system/segway_sim.yaml, data/segway_sparse/collect, data/segway_sparse/cluster]
+    outs:
+      - data/segway_sparse/fit
+
+  segway_sparse_evaluate:
+    cmd: python -m pipeline stage=evaluate system=segway_sparse
+    deps: [pipeline, stages, conf/system/segway_sparse.yaml, conf/system/segway_sim.yaml, conf/segway/ninebot.yaml,
+           conf/mpc/segway_sim.yaml, data/segway_sparse/fit]
+    outs:
+      - data/segway_sparse/evaluate
+
+  segway_sparse_report:
+    cmd: python -m pipeline stage=report system=segway_sparse
+    deps: [pipeline, stages, conf/config.yaml, conf/model/gp.yaml, conf/system/segway_sparse.yaml,
+           conf/system/segway_sim.yaml, conf/segway/ninebot.yaml, conf/mpc/segway_sim.yaml,
+           data/segway_sparse/collect, data/segway_sparse/cluster, data/segway_sparse/fit,
+           data/segway_sparse/evaluate]
+    outs:
+      - reports/segway_sparse/fig4a_path.png:
+          cache: false
+      - reports/segway_sparse/fig4b_pitch.png:
+          cache: false
+      - reports/segway_sparse/fig4c_one_step_error.png:
+          cache: false
+      - reports/segway_sparse/report.md:
+          cache: false
+      - reports/segway_sparse/config.yaml:
+          cache: false
+      - reports/segway_sparse/metrics.json:
+          cache: false
+      - reports/segway_sparse/one_step_error.csv:
+          cache: false
+    metrics:
+      - reports/segway_sparse/headline.json:
+          cache: false
+
   # --- results over seeds (issue: curves over seeds) ------------------------------------------
   pendulum_curve:
     cmd: python -m pipeline +experiment=pendulum_data_curve '~system.datasets.phase'
@@ -597,6 +651,9 @@ stages:
       - reports/cartpole/report.md
       - reports/cartpole/metrics.json
       - reports/cartpole/config.yaml
+      - reports/segway_sparse/report.md
+      - reports/segway_sparse/metrics.json
+      - reports/segway_sparse/config.yaml
     outs:
       - reports/index.html:
           cache: false

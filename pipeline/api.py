@@ -40,8 +40,10 @@ from omegaconf import OmegaConf
 
 from pipeline import config as schema
 from pipeline.affine import continuous_from_discrete
+from pipeline.clustering import MAX_LINKAGE_ROWS, reduce_transitions
 from pipeline.gp.fit import FitSettings
-from pipeline.gp.training import fit_record
+from pipeline.gp.sparse import SparseSettings
+from pipeline.gp.training import fit_record, sparse_record
 from pipeline.mpc.controller import LTVMPC, MPCSettings, StepResult
 from pipeline.mpc.qp import QPSettings
 from pipeline.records import GPModel
@@ -60,7 +62,8 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
         restarts: int = _M.restarts, max_iter: int = _M.max_iter, noise_floor: float = _M.noise_floor,
         noise_init: float = _M.noise_init, periodic_period: float = _M.periodic_period,
         mean: str = "constant", lengthscale_bounds: tuple[float, float] | None = None, seed: int = 0,
-        workers: int = 1, dataset: str = "api", engine: str = _M.engine.value) -> "LearnedModel":
+        workers: int = 1, dataset: str = "api", engine: str = _M.engine.value, inducing: int | None = None,
+        sparse_hypers: str = _M.sparse_hypers.value, sparse_max_iter: int = _M.sparse_max_iter) -> "LearnedModel":
     """One exact GP per learned state on transitions (x_t, u_t, x_{t+T}), as ``stage=fit`` does.
 
     x, x_next (n, nx) and u (n, nu) (or (n,) for one input) are float arrays of transitions whose
@@ -74,6 +77,12 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
     gpytorch | batched) is how each (output, restart) fit runs (pipeline/gp/fit.py). Torch's thread
     count is left as it is (the stages pin it to ``model.threads``).
 
+    ``inducing`` = m: a sparse GP on all n transitions (pipeline/gp/sparse.py), as ``stage=fit``
+    writes for a dataset with ``sparse_gp``: the exact GP is fitted on the m rows that Ward
+    clustering keeps (pipeline/clustering.py), which are then the inducing points, and its
+    hyperparameters are the start of ``sparse_hypers`` (subset | bound; ``sparse_max_iter``
+    L-BFGS iterations on the bound). Needs ``mean="constant"``.
+
     Raises ValueError for arrays or names that do not fit together, pipeline.errors.ConfigError
     for ``gp_inputs`` / ``gp_outputs`` outside the coordinates.
     """
@@ -86,10 +95,21 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
     settings = FitSettings(restarts=restarts, max_iter=max_iter, noise_floor=noise_floor, noise_init=noise_init,
                            period=periodic_period, seed=seed, workers=workers, mean=mean,
                            lengthscale_bounds=lengthscale_bounds, engine=engine)
-    record = fit_record(x, u, x_next, coords, gp_inputs, gp_outputs, float(period), settings, dataset)
     provenance = {"model": dataclasses.asdict(settings), "seed": seed, "gp_inputs": gp_inputs,
                   "gp_outputs": gp_outputs}
-    return LearnedModel(record, provenance)
+    if inducing is None:
+        return LearnedModel(fit_record(x, u, x_next, coords, gp_inputs, gp_outputs, float(period), settings, dataset),
+                            provenance)
+    if mean != "constant":
+        raise ValueError(f"inducing: a sparse GP needs mean='constant', got {mean!r}")
+    if not 1 <= inducing <= min(len(x), MAX_LINKAGE_ROWS):
+        raise ValueError(f"inducing: need 1 <= m <= {min(len(x), MAX_LINKAGE_ROWS)} (the transitions, the "
+                         f"clustering's row limit), got {inducing}")
+    rows = reduce_transitions(x, u, x_next, "agglomerative", inducing)
+    exact = fit_record(x[rows], u[rows], x_next[rows], coords, gp_inputs, gp_outputs, float(period), settings, dataset)
+    sparse = SparseSettings(hypers=sparse_hypers, max_iter=sparse_max_iter, noise_floor=noise_floor, workers=workers)
+    provenance["sparse"] = dataclasses.asdict(sparse)
+    return LearnedModel(sparse_record(x, u, x_next, rows, exact, sparse), provenance)
 
 
 def _transitions(x, u, x_next) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -59,6 +59,10 @@ class Catalog:
         """GPModel of the analytic model's residual (system.residual_gp) on the same training set."""
         return self.stage_dir("fit") / f"{dataset}.gp_residual.parquet"
 
+    def gp_sparse_model(self, dataset: str) -> Path:
+        """GPModel of the sparse GP on every transition (the dataset's sparse_gp)."""
+        return self.stage_dir("fit") / f"{dataset}.gp_sparse.parquet"
+
     def affine_model(self, dataset: str) -> Path:
         """AffineModel (least squares) fitted on the same training set as the GP."""
         return self.stage_dir("fit") / f"{dataset}.affine.parquet"

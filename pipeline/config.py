@@ -79,6 +79,11 @@ class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them
     affine = "affine"  # affine in the non-angle inputs, first harmonic in the angles; weights integrated out
 
 
+class SparseHypers(StrEnum):  # pipeline.gp.sparse.HYPERS (tests/test_sparse_pipeline.py ties them)
+    subset = "subset"  # the exact GP's fit on the inducing points, restandardised
+    bound = "bound"  # L-BFGS on the collapsed (Titsias) bound from there, inducing points fixed
+
+
 class FitEngine(StrEnum):  # pipeline.gp.fit.ENGINES (tests/test_gp_closed_form.py ties them)
     closed_form = "closed_form"  # torch's L-BFGS on the closed-form marginal likelihood, per (output, restart)
     gpytorch = "gpytorch"  # the same L-BFGS on GPyTorch's model: the reference
@@ -95,10 +100,11 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 # gp: the GP with prior mean model.mean (the paper's: constant); gp_affine: the GP with the affine
 # prior mean and bounded lengthscales (model.affine_mean_gp); affine: the least-squares baseline
 # on the GP's points; gp_residual: the analytic model plus a GP of its residual
-# (system.residual_gp); true / nominal: the analytic model.
-MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_residual", "true", "nominal")
-DATA_ONLY_MODELS = MODEL_NAMES[:3]  # learned from the data alone: the models a "where the GP helps" verdict compares
-LEARNED_MODELS = MODEL_NAMES[:4]  # the models fitted on the data (stage=fit)
+# (system.residual_gp); gp_sparse: a sparse GP on every transition with the clustered rows as
+# inducing points (the dataset's sparse_gp); true / nominal: the analytic model.
+MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual", "true", "nominal")
+DATA_ONLY_MODELS = ("gp", "gp_affine", "affine", "gp_sparse")  # learned from the data alone: what a verdict compares
+LEARNED_MODELS = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual")  # the models stage=fit writes
 
 
 @dataclass
@@ -162,6 +168,10 @@ class DatasetConfig:
     gp_outputs: Optional[list[str]] = None
     cluster: ClusterMethod = ClusterMethod.passthrough
     n_clusters: Optional[int] = None
+    # Also fit a sparse GP (closed-loop model gp_sparse) on all n transitions, with the rows the
+    # clustering kept as its inducing points and the GP's hyperparameters as its start
+    # (pipeline/gp/sparse.py; model.sparse_hypers).
+    sparse_gp: bool = False
 
 
 @dataclass
@@ -307,6 +317,12 @@ class ModelConfig:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
         default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf]})
+    # The sparse GP of a dataset with sparse_gp (pipeline/gp/sparse.py): its hyperparameters,
+    # L-BFGS iterations on the bound, and how many training inputs its mean and Jacobian are
+    # compared at against the exact GP on all points with the same hyperparameters (0: not).
+    sparse_hypers: SparseHypers = SparseHypers.bound
+    sparse_max_iter: int = 50
+    sparse_exact_check: int = 500
 
 
 def lengthscale_bounds(model, mean: str | None = None) -> tuple[float, float] | None:
@@ -446,11 +462,15 @@ def check(cfg: DictConfig) -> None:
     datasets = sc["datasets"]
     for name, ds in datasets.items():
         _dataset(f"system.datasets.{name}", name, ds, sc, shape)
+        if ds["sparse_gp"] and c["model"]["mean"] != GPMean.constant:
+            _fail(f"system.datasets.{name}.sparse_gp", "needs model.mean: constant (the sparse GP starts from "
+                                                       "the constant-mean GP's hyperparameters)")
     if sc["phase"] is not None:
         _phase(sc["phase"], datasets, shape)
     if sc["closed_loop"] is not None:
         _closed_loop(sc["closed_loop"], datasets, shape)
-        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model, c["model"], sc)
+        _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model, c["model"], sc,
+                    sc["closed_loop"]["dataset"])
     if sc["logs"] is not None:
         _logs(sc["logs"], shape)
     if sc["offline"] is not None:
@@ -461,7 +481,8 @@ def check(cfg: DictConfig) -> None:
         _robustness(sc["robustness"], datasets)
         if sc["plant"] in (None, ANALYTIC_PLANT):
             _fail("system.robustness", f"pushes need a plant class with push(), not '{sc['plant']}'")
-        _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"], sc)
+        _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"], sc,
+                    sc["robustness"]["dataset"])
     if sc["residual_gp"] and model is None:
         _fail("system.residual_gp", "a residual GP corrects the analytic model, and system.model is null")
     _model(c["model"])
@@ -590,6 +611,8 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
     _names(f"{key}.gp_inputs", ds["gp_inputs"], shape.states + shape.inputs)
     if ds["gp_outputs"] is not None:
         _names(f"{key}.gp_outputs", ds["gp_outputs"], shape.states)
+    if ds["sparse_gp"] and ds["cluster"] != ClusterMethod.agglomerative:
+        _fail(f"{key}.sparse_gp", "needs cluster: agglomerative (the rows it keeps are the inducing points)")
     if ds["cluster"] == ClusterMethod.agglomerative:
         k = ds["n_clusters"]
         if k is None:
@@ -722,9 +745,10 @@ def _plant(sc: dict, model, shape: _Shape) -> None:
         _fail(f"{k}.plant", f"'{plant}' is neither '{ANALYTIC_PLANT}' nor an import path (package.module.Class)")
 
 
-def _need_model(key: str, models, model, fit: dict, sc: dict) -> None:
+def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str) -> None:
     """The analytic model names (true, nominal) need system.model; gp_affine needs
-    model.affine_mean_gp and gp_residual system.residual_gp (the fit stage writes them only then)."""
+    model.affine_mean_gp, gp_residual system.residual_gp and gp_sparse the dataset's sparse_gp
+    (the fit stage writes them only then)."""
     names = [str(m).lower() for m in models]
     analytic = [m for m in names if m in ("true", "nominal")]
     if analytic and model is None:
@@ -733,6 +757,8 @@ def _need_model(key: str, models, model, fit: dict, sc: dict) -> None:
         _fail(key, "gp_affine needs model.affine_mean_gp=true (the fit stage fits it only then)")
     if "gp_residual" in names and not sc["residual_gp"]:
         _fail(key, "gp_residual needs system.residual_gp=true (the fit stage fits it only then)")
+    if "gp_sparse" in names and not sc["datasets"][dataset]["sparse_gp"]:
+        _fail(key, f"gp_sparse needs system.datasets.{dataset}.sparse_gp=true (the fit stage fits it only then)")
 
 
 def _twin(tw: dict, shape: _Shape) -> None:
@@ -762,8 +788,9 @@ def _robustness(rb: dict, datasets: dict) -> None:
 
 
 def _model(m: dict) -> None:
-    for key in ("restarts", "max_iter", "threads", "workers"):
+    for key in ("restarts", "max_iter", "threads", "workers", "sparse_max_iter"):
         _count(f"model.{key}", m[key])
+    _count("model.sparse_exact_check", m["sparse_exact_check"], 0)
     for key in ("noise_floor", "noise_init", "periodic_period"):
         _positive(f"model.{key}", m[key])
     _nonneg("model.affine_ridge", m["affine_ridge"])

@@ -118,13 +118,21 @@ class GPModel(_FittedModel):
     SCHEMA: ClassVar[artifacts.Schema] = artifacts.GP_MODEL
 
     def posterior(self):
-        """The exact GP posterior of this training set and these hyperparameters."""
+        """The GP posterior of this training set and these hyperparameters: exact, or with meta
+        ``inducing_index`` the sparse posterior on those rows of s (pipeline.gp.sparse)."""
         from pipeline.gp.kernel import KernelHypers
         from pipeline.gp.posterior import GPPosterior
 
         m = self.meta
-        return GPPosterior(self.s, self.y, KernelHypers.from_dict(m["hypers"]), np.array(m["y_mean"]),
-                           np.array(m["y_std"]))
+        hypers, y_mean, y_std = KernelHypers.from_dict(m["hypers"]), np.array(m["y_mean"]), np.array(m["y_std"])
+        if "inducing_index" in m:
+            from pipeline.gp.sparse import SparseGPPosterior
+
+            rows = np.asarray(m["inducing_index"], dtype=np.int64)
+            if rows.size == 0 or rows.min() < 0 or rows.max() >= len(self.s):
+                raise ArtifactError(f"sparse GP: inducing_index must name rows of its {len(self.s)} training points")
+            return SparseGPPosterior(self.s, self.y, self.s[rows], hypers, y_mean, y_std)
+        return GPPosterior(self.s, self.y, hypers, y_mean, y_std)
 
     def dynamics(self):
         """x⁺ = x + h(x, u) with h the posterior mean (pipeline.dynamics.GPDynamics); for a fit of

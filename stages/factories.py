@@ -128,22 +128,26 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
         return read_gp_model(cfg, catalog(cfg).gp_affine_model(dataset)).dynamics()
     if name == "gp_residual":
         return read_gp_model(cfg, catalog(cfg).gp_residual_model(dataset)).dynamics()
+    if name == "gp_sparse":
+        return read_gp_model(cfg, catalog(cfg).gp_sparse_model(dataset)).dynamics()
     if name == "affine":
         return AffineModel.read(catalog(cfg).affine_model(dataset), coordinates(cfg),
                                 f"system '{cfg.system.name}'").dynamics()
     if name in ANALYTIC_NAMES:
         return analytic_dynamics(cfg, period)
-    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | gp_residual | affine | "
+    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | gp_residual | gp_sparse | affine | "
                       f"{' | '.join(ANALYTIC_NAMES)})")
 
 
-GP_MODELS = ("gp", "gp_affine", "gp_residual")  # the MPC models that are a GPModel record
+GP_MODELS = ("gp", "gp_affine", "gp_sparse", "gp_residual")  # the MPC models that are a GPModel record
+ALL_ROWS_MODELS = ("gp_sparse",)  # fitted on every transition: no row is held out from them
 
 
 def fitted_models(cfg: DictConfig) -> list[str]:
     """The models stage=fit writes under this config, in LEARNED_MODELS order: gp, gp_affine
-    (model.affine_mean_gp), affine, gp_residual (system.residual_gp)."""
+    (model.affine_mean_gp), affine, gp_sparse (a dataset's sparse_gp), gp_residual (system.residual_gp)."""
     on = {"gp": True, "gp_affine": bool(cfg.model.affine_mean_gp), "affine": True,
+          "gp_sparse": any(bool(ds.sparse_gp) for ds in cfg.system.datasets.values()),
           "gp_residual": bool(cfg.system.residual_gp)}
     return [m for m in LEARNED_MODELS if on[m]]
 
@@ -151,7 +155,8 @@ def fitted_models(cfg: DictConfig) -> list[str]:
 def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
     fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
-              "gp_residual": catalog(cfg).gp_residual_model, "affine": catalog(cfg).affine_model}
+              "gp_residual": catalog(cfg).gp_residual_model, "gp_sparse": catalog(cfg).gp_sparse_model,
+              "affine": catalog(cfg).affine_model}
     return [fitted[name](dataset)] if name in fitted else []
 
 

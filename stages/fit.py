@@ -1,7 +1,9 @@
 """fit: one exact GP per state dimension on s = [x; u][gp_inputs], targets Δx = x_next − x.
 
 With ``model.affine_mean_gp``, a second GP with the affine prior mean and lengthscales bounded
-relative to the data's spread (closed-loop model ``gp_affine``). With ``system.residual_gp``, a GP
+relative to the data's spread (closed-loop model ``gp_affine``). For a dataset with ``sparse_gp``,
+a sparse GP on every collected transition with the clustered rows as inducing points, started
+from the GP's hyperparameters (``gp_sparse``; ``model.sparse_hypers``, pipeline/gp/sparse.py). With ``system.residual_gp``, a GP
 of the analytic model's residual x_next − F(x, u) (``gp_residual``; prior mean ``model.residual_mean``). Beside them, the affine
 least-squares baseline Δx ≈ W s + b on the same points and layout
 (``model.affine_ridge``), so every experiment can say what a line already does.
@@ -10,12 +12,15 @@ least-squares baseline Δx ≈ W s + b on the same points and layout
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 
 from pipeline.config import GPMean, lengthscale_bounds
 from pipeline.gp.fit import FitSettings
-from pipeline.gp.training import fit_record
+from pipeline.errors import ArtifactError
+from pipeline.gp.sparse import SparseSettings
+from pipeline.gp.training import LAYOUT_KEYS, fit_record, sparse_exact_check, sparse_record
 from pipeline.linear_model import fit_affine
 from pipeline.records import AffineModel
 from stages import factories
@@ -62,12 +67,49 @@ def run(cfg) -> None:
             what = f"{mean} mean" + ("" if residual_of is None else f", residual of {residual_of['model']}")
             log.info(f"fit: {name}: {len(record.s)} points, {what}, "
                      f"-mll/pt {np.round(record.meta['neg_mll_per_point'], 3).tolist()} -> {out}")
-            if residual_of is None:
-                s, y, meta = record.s, record.y, record.meta
-        layout = {k: meta[k] for k in ("gp_inputs", "input_index", "output_index", "kinematics", "state_names",
-                                       "input_names", "angle_states", "period", "dataset")}
+            if residual_of is None and mean == str(cfg.model.mean):
+                s, y, meta, exact = record.s, record.y, record.meta, record
+        layout = {k: meta[k] for k in LAYOUT_KEYS}
         affine = fit_affine(s, y, cfg.model.affine_ridge)
         out = catalog.affine_model(name)
         AffineModel(s, y, {**layout, "fit": affine.to_dict(), "ridge": cfg.model.affine_ridge}).write(
             out, config={"affine_ridge": cfg.model.affine_ridge, **config}, inputs=[src])
         log.info(f"fit: {name}: affine least squares (ridge {cfg.model.affine_ridge:g}) -> {out}")
+        if ds.sparse_gp:
+            _fit_sparse(cfg, catalog, name, data, exact, config)
+
+
+def _inducing_rows(collected, kept, path) -> np.ndarray:
+    """The positions in the collected set of the rows the clustering kept (by source_row)."""
+    position = {int(r): i for i, r in enumerate(collected.source_row)}
+    missing = [int(r) for r in kept.source_row if int(r) not in position]
+    if missing:
+        raise ArtifactError(f"{path}: source rows {missing[:5]} are not in the collected transitions")
+    return np.array([position[int(r)] for r in kept.source_row], dtype=np.int64)
+
+
+def _fit_sparse(cfg, catalog, name: str, kept, exact, config: dict) -> None:
+    """The sparse GP of dataset ``name``: every collected transition, inducing points the kept rows."""
+    m = cfg.model
+    src = catalog.transitions(name, reading=True)
+    collected = factories.read_transitions(cfg, src)
+    settings = SparseSettings(hypers=str(m.sparse_hypers), max_iter=m.sparse_max_iter, noise_floor=m.noise_floor,
+                              workers=m.workers)
+    started = time.perf_counter()
+    record = sparse_record(collected.x, collected.u, collected.x_next, _inducing_rows(collected, kept, src), exact,
+                           settings)
+    seconds = time.perf_counter() - started
+    if m.sparse_exact_check > 0:
+        checked = time.perf_counter()
+        record.meta["sparse"]["exact_check"] = sparse_exact_check(record, m.sparse_exact_check, m.workers)
+        seconds_check = time.perf_counter() - checked
+    out = catalog.gp_sparse_model(name)
+    record.write(out, config={"model": factories.plain(m), **config}, inputs=[src, catalog.clustered(name)])
+    sp = record.meta["sparse"]
+    check = sp.get("exact_check")
+    against = ("" if check is None else f"; against the exact GP at {check['points']} inputs ({seconds_check:.1f} s): "
+               f"mean RMS/std {max(check['mean_rmse_over_std']):.2e}, Jacobian {max(check['jacobian_relative']):.2e} "
+               "(worst output)")
+    log.info(f"fit: {name}: sparse GP on {sp['n_train']} transitions, {sp['n_inducing']} inducing points, "
+             f"hyperparameters {sp['hypers']} in {seconds:.1f} s, -bound/pt "
+             f"{np.round(sp['neg_bound_per_point'], 3).tolist()}{against} -> {out}")

@@ -25,7 +25,7 @@ from stages.report_common import fmt
 
 LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
 LINE = "affine"
-GPS = ("gp", "gp_affine")
+GPS = ("gp", "gp_affine", "gp_sparse")
 
 MARGIN = 0.1  # a GP's score must beat the line's by this fraction to count as better
 
@@ -45,6 +45,9 @@ def model_legend(cfg, models) -> list[str]:
                      "(`model.affine_mean_gp`)",
         "affine": f"`affine`: Δx ≈ W s + b by ridge least squares (λ = {m.affine_ridge:g}) on the GP's training "
                   "points, in its layout",
+        "gp_sparse": "`gp_sparse`: a sparse GP (constant mean) conditioned on every collected transition, with "
+                     "the rows the clustering kept as its inducing points and `gp`'s hyperparameters as its start "
+                     f"(`model.sparse_hypers = {m.sparse_hypers}`; the dataset's `sparse_gp`)",
         "gp_residual": f"`gp_residual`: the nominal analytic model plus a GP (prior mean {m.residual_mean}) of its "
                        "residual x_{t+T} − F(x_t, u_t) on the same points (`system.residual_gp`; not in a verdict: "
                        "it rests on the analytic model too)",

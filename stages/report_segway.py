@@ -55,7 +55,7 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     out = {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
            "n_near_equilibrium": int(near.sum()), "n_held_out": int(len(held_out))}
     spread = np.std(x_next[held_out] - x[held_out], axis=0)
-    learned = factories.fitted_models(cfg)
+    learned = [m for m in factories.fitted_models(cfg) if m not in factories.ALL_ROWS_MODELS]  # no held-out rows
     for name in [*learned, "nominal"]:
         dyn = factories.dynamics_for(cfg, name, dataset, period, "report")
         err = dyn.predict(x[held_out], u[held_out]) - x_next[held_out]
@@ -143,6 +143,12 @@ def build(cfg) -> None:
         metrics["offline"], lines = report_offline.section(cfg, out, dpi)
         sections.append(lines)
         rows += report_offline.comparison_rows(metrics["offline"])
+    if cfg.system.datasets[task.dataset].sparse_gp:
+        from stages import report_sparse
+
+        metrics["sparse_gp"], lines = report_sparse.section(
+            cfg, task.dataset, {name: metrics[name]["mean_one_step_error"] for name in models})
+        sections.append(lines)
     metrics["where_gp_helps"], comparison = comparison_section(
         rows, [*models, *(cfg.system.robustness.models if cfg.system.robustness is not None else [])], cfg)
     markdown = render_markdown(cfg, metrics, system.psi_eq, comparison)

@@ -26,8 +26,16 @@ def _groups() -> dict[str, list[str]]:
 
 
 def _defaults_keys(path: Path) -> list[str]:
+    """The keys of ``path``'s defaults list; a plain entry naming a config of the same group (a
+    system config built on another, ``- segway_sim``) contributes that config's keys."""
     entries = (yaml.safe_load(path.read_text()) or {}).get("defaults", []) or []
-    return [next(iter(e)) if isinstance(e, dict) else e for e in entries]
+    keys = []
+    for e in entries:
+        if isinstance(e, str) and e != "_self_" and (path.parent / f"{e}.yaml").is_file():
+            keys += _defaults_keys(path.parent / f"{e}.yaml")
+        else:
+            keys.append(next(iter(e)) if isinstance(e, dict) else e)
+    return keys
 
 
 def _default_groups() -> set[str]:

@@ -11,6 +11,9 @@ affine_ridge: 1.0e-6  # the affine least-squares baseline fitted beside each GP 
 mean: constant        # prior mean per output: constant (the targets' mean) | affine (w's + c; angles by sin, cos; weights integrated out)
 residual_mean: affine # prior mean of the nominal model's residual GP (system.residual_gp: closed-loop model gp_residual)
 affine_mean_gp: true  # also fit the affine-mean GP (bounded lengthscales) beside each GP: closed-loop model gp_affine
+sparse_hypers: bound  # a dataset's sparse GP (its sparse_gp): subset (the GP's fit on the inducing points) | bound (L-BFGS on the collapsed bound from there)
+sparse_max_iter: 50   # L-BFGS iterations on the bound, per output
+sparse_exact_check: 500  # training inputs where the sparse GP's mean and Jacobian are compared with the exact GP's (0: not)
 lengthscale_bounds:   # per mean: [lo, hi] x each input's training std (periodic: p sqrt(lambda)/2pi); null: unbounded
   constant: null      # off: the constant-mean fits stay bit-identical
   affine: [0.1, .inf]

@@ -23,6 +23,7 @@ _MODEL_STYLE = {"gp": dict(color="C0", ls="-", lw=2.6, alpha=0.75),
                 "gp_affine": dict(color="C2", ls="--", lw=1.8),
                 "affine": dict(color="C1", ls=":", lw=1.8),
                 "gp_residual": dict(color="C4", ls=(0, (5, 1, 1, 1)), lw=1.6),
+                "gp_sparse": dict(color="C3", ls=(0, (3, 1)), lw=1.6),
                 "true": dict(color="k", ls="-.", lw=1.1),
                 "nominal": dict(color="k", ls="-.", lw=1.1)}
 

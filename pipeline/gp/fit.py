@@ -185,11 +185,11 @@ def _affine_kernel(x: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettin
     return AffineMeanKernel(features, settings.mean_prior_std)
 
 
-def lbfgs(params, settings: FitSettings) -> torch.optim.LBFGS:
+def lbfgs(params, max_iter: int) -> torch.optim.LBFGS:
     """The optimiser of one (output, restart) fit, for both per-task engines (so that they follow
-    the same path): torch's L-BFGS, strong-Wolfe line search, history 50, ``max_iter``
-    iterations, stopping at max |gradient| ≤ 1e-9 or a loss or step change < 1e-12."""
-    return torch.optim.LBFGS(params, lr=1.0, max_iter=settings.max_iter, line_search_fn="strong_wolfe",
+    the same path) and the sparse GP's bound: torch's L-BFGS, strong-Wolfe line search, history
+    50, ``max_iter`` iterations, stopping at max |gradient| ≤ 1e-9 or a loss or step change < 1e-12."""
+    return torch.optim.LBFGS(params, lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe",
                              tolerance_grad=1e-9, tolerance_change=1e-12, history_size=50)
 
 
@@ -211,7 +211,7 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
         if rbf_dims:
             kernel.rbf_lengthscale = _inside(start[1], band.rbf)
     params = [p for p in model.parameters() if p.requires_grad]
-    optimizer = lbfgs(params, settings)
+    optimizer = lbfgs(params, settings.max_iter)
     mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
     model.train(); likelihood.train()
 

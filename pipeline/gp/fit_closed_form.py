@@ -46,7 +46,7 @@ def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf
     or None (no finite evaluation, or the affine weights' K not positive definite)."""
     objective = objective_for(x, y[None], periodic_dims, rbf_dims, settings, band, affine_kernel)
     theta = initial_theta(objective, [start], settings, band)[0].clone().requires_grad_(True)
-    optimizer = lbfgs([theta], settings)
+    optimizer = lbfgs([theta], settings.max_iter)
     member = torch.zeros(1, dtype=torch.long)
     best = {"loss": math.inf, "theta": None}
 

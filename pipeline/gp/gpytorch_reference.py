@@ -38,6 +38,10 @@ class StockExactGP(gpytorch.models.ExactGP):
 
 def gpytorch_models(posterior: GPPosterior) -> list:
     """One GPyTorch ExactGP per output, in eval mode, with the posterior's hyperparameters."""
+    from pipeline.gp.sparse import SparseGPPosterior
+
+    if isinstance(posterior, SparseGPPosterior):
+        raise TypeError("the GPyTorch reference rebuilds an exact GP; a sparse posterior has no exact K⁻¹")
     h = posterior.hypers
     x = posterior.inputs
     models = []

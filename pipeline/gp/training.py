@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.gp.fit import FitSettings, fit_gps
-from pipeline.gp.kernel import lengthscales_in_spread
+from pipeline.gp.kernel import KernelHypers, lengthscales_in_spread
 from pipeline.gp.layout import input_index, output_layout
+from pipeline.gp.sparse import SparseSettings
 from pipeline.records import GPModel
 from pipeline.systems.base import Coordinates
 
@@ -46,6 +47,57 @@ def fit_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, coords: Coordin
     if residual_of is not None:
         meta["residual_of"] = dict(residual_of)
     return GPModel(s, y, meta)
+
+
+LAYOUT_KEYS = ("gp_inputs", "input_index", "output_index", "kinematics", "state_names", "input_names",
+               "angle_states", "period", "dataset")
+
+
+def sparse_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, inducing_rows: np.ndarray, exact: GPModel,
+                  settings: SparseSettings) -> GPModel:
+    """The sparse GP record of all these transitions in ``exact``'s layout (a constant-mean GP
+    fitted on the rows ``inducing_rows`` of them): inducing points Z = s[inducing_rows], its
+    hyperparameters as the start (restandardised to all the targets), then
+    :func:`pipeline.gp.sparse.fit_sparse_hypers`. The meta holds ``inducing_index`` and the
+    negative bound per point."""
+    from pipeline.gp.sparse import fit_sparse_hypers, restandardised
+
+    m = exact.meta
+    if m.get("mean", "constant") != "constant" or "residual_of" in m:
+        raise ValueError("a sparse GP starts from a constant-mean GP of the increments")
+    s = np.ascontiguousarray(np.concatenate([x, u], axis=1)[:, m["input_index"]])
+    y = np.ascontiguousarray((x_next - x)[:, m["output_index"]])
+    y_mean, y_std = y.mean(0), y.std(0)
+    y_std = np.where(y_std > 0, y_std, 1.0)
+    start = restandardised(KernelHypers.from_dict(m["hypers"]), np.asarray(m["y_std"]), y_std)
+    rows = np.asarray(inducing_rows, dtype=np.int64)
+    hypers, bound = fit_sparse_hypers(s, y, s[rows], start, y_mean, y_std, settings)
+    meta = {**{k: m[k] for k in LAYOUT_KEYS}, "hypers": hypers.to_dict(), "y_mean": y_mean.tolist(),
+            "y_std": y_std.tolist(), "mean": "constant", "inducing_index": rows.tolist(),
+            "sparse": {"hypers": settings.hypers, "n_inducing": int(len(rows)), "n_train": int(len(s)),
+                       "neg_bound_per_point": bound, "max_iter": settings.max_iter},
+            "lengthscales_in_spread": lengthscales_in_spread(hypers, s)}
+    return GPModel(s, y, meta)
+
+
+def sparse_exact_check(record: GPModel, points: int, workers: int = 1) -> dict:
+    """How far a sparse record's mean and Jacobian (through the fast path, as the controller
+    evaluates them) are from the exact GP's on all its N points with the same hyperparameters,
+    at ``points`` evenly spaced training inputs: per output the RMS mean error over the std of y,
+    and ‖J_sparse − J_exact‖_F / ‖J_exact‖_F."""
+    from pipeline.gp.fast import FastMeanJacobian
+    from pipeline.gp.sparse import exact_mean_and_jacobian
+
+    s, y, m = record.s, record.y, record.meta
+    y_mean, y_std = np.asarray(m["y_mean"]), np.asarray(m["y_std"])
+    query = s[np.unique(np.round(np.linspace(0, len(s) - 1, min(points, len(s)))).astype(np.int64))]
+    ref_m, ref_j = exact_mean_and_jacobian(s, y, KernelHypers.from_dict(m["hypers"]), y_mean, y_std, query,
+                                           workers=workers)
+    fast_m, fast_j = FastMeanJacobian(record.posterior())(query)
+    return {"points": int(len(query)),
+            "mean_rmse_over_std": (np.sqrt(np.mean((fast_m - ref_m) ** 2, axis=0)) / y_std).tolist(),
+            "jacobian_relative": (np.linalg.norm(fast_j - ref_j, axis=(0, 2))
+                                  / np.linalg.norm(ref_j, axis=(0, 2))).tolist()}
 
 
 def nominal_dynamics(residual_of: dict, period: float):

@@ -1,0 +1,209 @@
+"""The sparse GP (pipeline/gp/sparse.py): its bound against GPyTorch's SGPR, its posterior against
+the exact GP's (Z = X) and GPyTorch's SGPR prediction, its mean and Jacobian through the fast path,
+and its bound fit."""
+
+from __future__ import annotations
+
+import gpytorch
+import numpy as np
+import pytest
+import torch
+
+from conftest import central_jacobian, fit_settings, periodic_targets
+
+from pipeline.gp.fast import FastMeanJacobian
+from pipeline.gp.fit import fit_gps
+from pipeline.gp.posterior import GPPosterior
+from pipeline.gp.sparse import (SparseGPPosterior, SparseSettings, exact_mean_and_jacobian, fit_sparse_hypers,
+                                neg_bound_per_point, one_output, restandardised)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """400 noisy points of the two periodic targets, the exact GP's hyperparameters fitted on 60
+    of them (the inducing points), standardisation by all 400. (With less noise K_ZZ gets nearly
+    singular, and the bound depends on the jitter at 1e-4: see the module's docstring.)"""
+    s, y = periodic_targets(400, 3)
+    y = y + 0.05 * np.random.default_rng(4).standard_normal(y.shape)
+    rows = np.arange(0, 400, 400 // 60)[:60]
+    hypers, _, y_std_sub, _ = fit_gps(s[rows], y[rows], [0], [1, 2], fit_settings(restarts=2))
+    y_mean, y_std = y.mean(0), y.std(0)
+    return s, y, rows, restandardised(hypers, y_std_sub, y_std), y_mean, y_std
+
+
+def _sgpr(h, o, X, r, Z):
+    """GPyTorch's SGPR for output o: InducingPointKernel over ScaleKernel(Periodic × RBF), train mode."""
+    likelihood = gpytorch.likelihoods.GaussianLikelihood(
+        noise_constraint=gpytorch.constraints.GreaterThan(torch.tensor(0.0, dtype=torch.float64))).double()
+    periodic = gpytorch.kernels.PeriodicKernel(active_dims=(0,), ard_num_dims=1)
+    rbf = gpytorch.kernels.RBFKernel(active_dims=(1, 2), ard_num_dims=2)
+    base = gpytorch.kernels.ScaleKernel(gpytorch.kernels.ProductKernel(periodic, rbf)).double()
+    with torch.no_grad():
+        likelihood.noise = h.noise[o]
+        base.outputscale = h.outputscale[o]
+        periodic.period_length = h.period[o][None]
+        periodic.lengthscale = h.periodic_lengthscale[o][None]
+        rbf.lengthscale = h.rbf_lengthscale[o][None]
+
+    class SGPR(gpytorch.models.ExactGP):
+        def __init__(self):
+            super().__init__(X, r, likelihood)
+            self.mean_module = gpytorch.means.ZeroMean()
+            self.covar_module = gpytorch.kernels.InducingPointKernel(base, Z.clone(), likelihood)
+
+        def forward(self, x):
+            return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
+
+    return SGPR().double(), likelihood
+
+
+def test_the_bound_is_gpytorchs_sgpr_objective(problem):
+    """−F/N equals −ExactMarginalLogLikelihood of GPyTorch's InducingPointKernel model (its added
+    trace term included) per output, to 1e-7 (neither adds a jitter where K_ZZ's factor succeeds)."""
+    s, y, rows, h, y_mean, y_std = problem
+    X, Z = torch.as_tensor(s), torch.as_tensor(s[rows])
+    r = torch.as_tensor((y - y_mean) / y_std)
+    ours = neg_bound_per_point(h, Z, X, r)
+    for o in range(2):
+        model, likelihood = _sgpr(h, o, X, r[:, o], Z)
+        model.train(); likelihood.train()
+        mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+        with gpytorch.settings.max_cholesky_size(10**6), torch.no_grad():
+            ref = -float(mll(model(X), r[:, o]))
+        assert abs(float(ours[o]) - ref) <= 1e-7, (o, float(ours[o]), ref)
+
+
+def test_the_posterior_mean_is_gpytorchs_sgpr_prediction(problem):
+    """GPyTorch's SGPR prediction without its diagonal correction (with it, prediction adds
+    diag(K − Q) to the training covariance: FITC's mean, not the bound's q(f))."""
+    s, y, rows, h, y_mean, y_std = problem
+    X, Z = torch.as_tensor(s), torch.as_tensor(s[rows])
+    r = torch.as_tensor((y - y_mean) / y_std)
+    post = SparseGPPosterior(s, y, s[rows], h, y_mean, y_std)
+    query = periodic_targets(50, 9)[0]
+    ours = post.mean(query)
+    for o in range(2):
+        model, likelihood = _sgpr(h, o, X, r[:, o], Z)
+        model.eval(); likelihood.eval()
+        with (gpytorch.settings.max_cholesky_size(10**6), gpytorch.settings.sgpr_diagonal_correction(False),
+              torch.no_grad()):
+            ref = y_mean[o] + y_std[o] * model(torch.as_tensor(query)).mean.numpy()
+        np.testing.assert_allclose(ours[:, o], ref, rtol=0, atol=1e-6 * y_std[o])
+
+
+def test_with_every_point_inducing_it_is_the_exact_gp(problem):
+    """Z = X: the collapsed posterior's mean and variance are the exact GP's."""
+    s, y, _, h, y_mean, y_std = problem
+    s, y = s[:150], y[:150]
+    sparse, exact = SparseGPPosterior(s, y, s, h, y_mean, y_std), GPPosterior(s, y, h, y_mean, y_std)
+    query = periodic_targets(40, 11)[0]
+    np.testing.assert_allclose(sparse.mean(query), exact.mean(query), rtol=0, atol=1e-6 * y_std.max())
+    np.testing.assert_allclose(sparse.variance(query), exact.variance(query), rtol=1e-4, atol=1e-9 * y_std.max() ** 2)
+
+
+def test_more_inducing_points_bring_mean_jacobian_and_variance_to_the_exact_gp(problem):
+    """15, 60, 200 inducing points on the 400: the mean, Jacobian and variance errors against
+    the exact GP on all 400 points (same hyperparameters) fall as m grows."""
+    s, y, _, h, y_mean, y_std = problem
+    query = periodic_targets(60, 12)[0]
+    exact_m, exact_j = exact_mean_and_jacobian(s, y, h, y_mean, y_std, query)
+    exact_var = GPPosterior(s, y, h, y_mean, y_std).variance(query)
+    errors = []
+    for m in (15, 60, 200):
+        post = SparseGPPosterior(s, y, s[np.linspace(0, len(s) - 1, m).astype(int)], h, y_mean, y_std)
+        mean, jac = FastMeanJacobian(post)(query)
+        errors.append((np.abs(mean - exact_m).max(), np.abs(jac - exact_j).max(),
+                       np.abs(post.variance(query) - exact_var).max()))
+    for kind in range(3):
+        assert errors[0][kind] > errors[1][kind] > errors[2][kind], (kind, errors)
+
+
+def test_the_fast_path_gives_the_sparse_mean_and_jacobian(problem):
+    """FastMeanJacobian on the sparse posterior: its mean and the closed-form Jacobian, against
+    central differences of that mean and autograd of the torch expression."""
+    s, y, rows, h, y_mean, y_std = problem
+    post = SparseGPPosterior(s, y, s[rows], h, y_mean, y_std)
+    fast = FastMeanJacobian(post)
+    query = periodic_targets(30, 13)[0]
+    m, jac = fast(query)
+    np.testing.assert_allclose(m, post.mean(query), rtol=0, atol=1e-9 * y_std.max())  # measured 3e-11
+    np.testing.assert_allclose(jac, central_jacobian(post.mean, query, 1e-4), rtol=0, atol=1e-6 * y_std.max())
+    _, closed = post.mean_and_jacobian(query)
+    np.testing.assert_allclose(jac, closed, rtol=0, atol=1e-9 * y_std.max())
+
+
+def test_exact_reference_matches_the_exact_posterior(problem):
+    """The chunked O(N²)-memory reference is GPPosterior's mean and Jacobian."""
+    s, y, _, h, y_mean, y_std = problem
+    s, y = s[:120], y[:120]
+    query = periodic_targets(20, 14)[0]
+    m, jac = exact_mean_and_jacobian(s, y, h, y_mean, y_std, query, rows=37)
+    ref_m, ref_j = GPPosterior(s, y, h, y_mean, y_std).mean_and_jacobian(query)
+    np.testing.assert_allclose(m, ref_m, rtol=0, atol=1e-9 * y_std.max())
+    np.testing.assert_allclose(jac, ref_j, rtol=0, atol=1e-8 * y_std.max())
+
+
+def test_the_bound_fit_raises_the_bound_and_does_not_depend_on_the_workers(problem):
+    s, y, rows, h, y_mean, y_std = problem
+    start = neg_bound_per_point(h, torch.as_tensor(s[rows]), torch.as_tensor(s),
+                                torch.as_tensor((y - y_mean) / y_std)).tolist()
+    kept, kept_loss = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(hypers="subset"))
+    assert kept is h and kept_loss == pytest.approx(start, abs=0)
+    one, loss1 = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(max_iter=30, workers=1))
+    two, loss2 = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(max_iter=30, workers=2))
+    assert loss1 == loss2 and torch.equal(one.rbf_lengthscale, two.rbf_lengthscale)
+    assert all(a < b - 1e-4 for a, b in zip(loss1, start)), (loss1, start)
+    # the reported value is the bound at the returned hyperparameters
+    again = neg_bound_per_point(one, torch.as_tensor(s[rows]), torch.as_tensor(s),
+                                torch.as_tensor((y - y_mean) / y_std)).tolist()
+    np.testing.assert_allclose(again, loss1, rtol=0, atol=1e-12)
+
+
+def test_restandardising_keeps_the_raw_kernel(problem):
+    _, _, _, h, _, y_std = problem
+    other = restandardised(h, y_std, 2 * y_std)
+    np.testing.assert_allclose(other.outputscale * (2 * y_std) ** 2, h.outputscale * y_std**2, rtol=1e-14)
+    assert torch.equal(one_output(other, 1).rbf_lengthscale, h.rbf_lengthscale[1:2])
+
+
+def test_an_affine_prior_mean_is_refused(problem):
+    from pipeline.gp.kernel import KernelHypers
+
+    s, y, rows, _, y_mean, y_std = problem
+    hypers, ym, ys, _ = fit_gps(s[rows], y[rows], [0], [1, 2], fit_settings(mean="affine"))
+    assert isinstance(hypers, KernelHypers) and hypers.mean is not None
+    with pytest.raises(ValueError, match="constant prior mean"):
+        SparseGPPosterior(s, y, s[rows], hypers, ym, ys)
+
+
+def test_the_api_fits_a_sparse_gp_whose_inducing_points_are_its_clustered_rows():
+    """pipeline.fit(..., inducing=m): the exact GP on the m rows clustering keeps, then the sparse
+    GP on all rows; a non-constant mean or an m out of range is refused."""
+    import pipeline
+
+    s, y = periodic_targets(150, 21)
+    x = s[:, :2]
+    u = s[:, 2:]
+    x_next = x + np.column_stack([0.05 * y[:, 0], 0.05 * (y[:, 1] - 3.0)])
+    model = pipeline.fit(x, u, x_next, period=0.05, angle_states=["x0"], restarts=1, max_iter=40, inducing=25,
+                         sparse_max_iter=10)
+    meta = model.record.meta
+    assert len(model.record.s) == 150 and meta["sparse"]["n_inducing"] == 25
+    assert len(set(meta["inducing_index"])) == 25
+    with pytest.raises(ValueError, match="mean='constant'"):
+        pipeline.fit(x, u, x_next, period=0.05, inducing=25, mean="affine")
+    with pytest.raises(ValueError, match="inducing"):
+        pipeline.fit(x, u, x_next, period=0.05, inducing=0)
+
+
+def test_a_saved_sparse_model_predicts_the_same(tmp_path):
+    import pipeline
+
+    s, y = periodic_targets(100, 22)
+    x, u = s[:, :2], s[:, 2:]
+    x_next = x + 0.05 * y
+    model = pipeline.fit(x, u, x_next, period=0.05, angle_states=["x0"], restarts=1, max_iter=30, inducing=20,
+                         sparse_hypers="subset")
+    again = pipeline.load_model(model.save(tmp_path / "sparse.parquet"))
+    np.testing.assert_array_equal(again.predict(x[:7], u[:7]), model.predict(x[:7], u[:7]))
+    np.testing.assert_array_equal(again.variance(x[:7], u[:7]), model.variance(x[:7], u[:7]))
