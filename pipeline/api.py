@@ -64,7 +64,8 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
         mean: str = "constant", lengthscale_bounds: tuple[float, float] | None = None, seed: int = 0,
         workers: int = 1, dataset: str = "api", engine: str = _M.engine.value, inducing: int | None = None,
         sparse_hypers: str = _M.sparse_hypers.value, sparse_max_iter: int = _M.sparse_max_iter) -> "LearnedModel":
-    """One exact GP per learned state on transitions (x_t, u_t, x_{t+T}), as ``stage=fit`` does.
+    """One GP per learned state on transitions (x_t, u_t, x_{t+T}), as ``stage=fit`` does: exact,
+    or sparse with ``inducing``.
 
     x, x_next (n, nx) and u (n, nu) (or (n,) for one input) are float arrays of transitions whose
     input was held for ``period`` seconds. Names default to ``x0, x1, …`` and ``u0, …``;
@@ -102,12 +103,13 @@ def fit(x, u, x_next, period: float, *, state_names: Sequence[str] | None = None
                             provenance)
     if mean != "constant":
         raise ValueError(f"inducing: a sparse GP needs mean='constant', got {mean!r}")
+    sparse = SparseSettings(hypers=sparse_hypers, max_iter=sparse_max_iter, noise_floor=noise_floor, workers=workers,
+                            lengthscale_bounds=lengthscale_bounds)
     if not 1 <= inducing <= min(len(x), MAX_LINKAGE_ROWS):
         raise ValueError(f"inducing: need 1 <= m <= {min(len(x), MAX_LINKAGE_ROWS)} (the transitions, the "
                          f"clustering's row limit), got {inducing}")
     rows = reduce_transitions(x, u, x_next, "agglomerative", inducing)
     exact = fit_record(x[rows], u[rows], x_next[rows], coords, gp_inputs, gp_outputs, float(period), settings, dataset)
-    sparse = SparseSettings(hypers=sparse_hypers, max_iter=sparse_max_iter, noise_floor=noise_floor, workers=workers)
     provenance["sparse"] = dataclasses.asdict(sparse)
     return LearnedModel(sparse_record(x, u, x_next, rows, exact, sparse), provenance)
 
@@ -195,7 +197,8 @@ class LearnedModel(NamedCoordinates):
 
         With x taken as exact, Var x⁺_i = Var m_i(s): the GP's posterior variance of the latent
         increment at s = [x; u][gp_inputs],
-        σ_i² (k_i(s, s) − k_i(s, S)(K_i + σ_{n,i}² I)⁻¹ k_i(S, s)) with σ_i the target scale.
+        σ_i² (k_i(s, s) − k_i(s, S)(K_i + σ_{n,i}² I)⁻¹ k_i(S, s)) with σ_i the target scale (for a
+        sparse model, its collapsed posterior's: :class:`pipeline.gp.sparse.SparseGPPosterior`).
         Included with ``noise=True``: the observation noise σ_i² σ_{n,i}² (the variance of a new
         measurement of x⁺ rather than of its mean). Never included: the uncertainty of x or u
         themselves, of the hyperparameters or of the fitted prior mean (point estimates), the

@@ -103,7 +103,9 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 # (system.residual_gp); gp_sparse: a sparse GP on every transition with the clustered rows as
 # inducing points (the dataset's sparse_gp); true / nominal: the analytic model.
 MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual", "true", "nominal")
-DATA_ONLY_MODELS = ("gp", "gp_affine", "affine", "gp_sparse")  # learned from the data alone: what a verdict compares
+# learned from the same training points alone: what a verdict compares (gp_sparse has seen more
+# rows, gp_residual rests on the analytic model too: both are shown, never in a verdict)
+DATA_ONLY_MODELS = ("gp", "gp_affine", "affine")
 LEARNED_MODELS = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual")  # the models stage=fit writes
 
 

@@ -131,7 +131,7 @@ class GPModel(_FittedModel):
             rows = np.asarray(m["inducing_index"], dtype=np.int64)
             if rows.size == 0 or rows.min() < 0 or rows.max() >= len(self.s):
                 raise ArtifactError(f"sparse GP: inducing_index must name rows of its {len(self.s)} training points")
-            return SparseGPPosterior(self.s, self.y, self.s[rows], hypers, y_mean, y_std)
+            return SparseGPPosterior(self.s, self.y, self.s[rows], hypers, y_mean, y_std, m["sparse"]["jitter"])
         return GPPosterior(self.s, self.y, hypers, y_mean, y_std)
 
     def dynamics(self):

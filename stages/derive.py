@@ -33,7 +33,7 @@ def run(cfg) -> None:
     x = phase_grid(phase.low, phase.high, phase.grid)
     u = np.tile(np.asarray(phase.input, dtype=np.float64), (len(x), 1))
     xdot_true = factories.system_model(cfg, "the phase plot (true ẋ)").f_numpy(x, u)
-    for model in factories.fitted_models(cfg):
+    for model in factories.fitted_models(cfg, phase.dataset):
         summary = _derive_grid(cfg, catalog, model, x, u, xdot_true)
         log.info(f"derive: {model}: phase grid {phase.grid}x{phase.grid}: rel RMS error {summary['rel_rms_error']:.2e}")
 

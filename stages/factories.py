@@ -143,12 +143,12 @@ GP_MODELS = ("gp", "gp_affine", "gp_sparse", "gp_residual")  # the MPC models th
 ALL_ROWS_MODELS = ("gp_sparse",)  # fitted on every transition: no row is held out from them
 
 
-def fitted_models(cfg: DictConfig) -> list[str]:
-    """The models stage=fit writes under this config, in LEARNED_MODELS order: gp, gp_affine
-    (model.affine_mean_gp), affine, gp_sparse (a dataset's sparse_gp), gp_residual (system.residual_gp)."""
+def fitted_models(cfg: DictConfig, dataset: str) -> list[str]:
+    """The models stage=fit writes for ``dataset`` under this config, in LEARNED_MODELS order: gp,
+    gp_affine (model.affine_mean_gp), affine, gp_sparse (the dataset's sparse_gp), gp_residual
+    (system.residual_gp)."""
     on = {"gp": True, "gp_affine": bool(cfg.model.affine_mean_gp), "affine": True,
-          "gp_sparse": any(bool(ds.sparse_gp) for ds in cfg.system.datasets.values()),
-          "gp_residual": bool(cfg.system.residual_gp)}
+          "gp_sparse": bool(dataset_config(cfg, dataset).sparse_gp), "gp_residual": bool(cfg.system.residual_gp)}
     return [m for m in LEARNED_MODELS if on[m]]
 
 

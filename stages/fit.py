@@ -94,7 +94,7 @@ def _fit_sparse(cfg, catalog, name: str, kept, exact, config: dict) -> None:
     src = catalog.transitions(name, reading=True)
     collected = factories.read_transitions(cfg, src)
     settings = SparseSettings(hypers=str(m.sparse_hypers), max_iter=m.sparse_max_iter, noise_floor=m.noise_floor,
-                              workers=m.workers)
+                              workers=m.workers, lengthscale_bounds=lengthscale_bounds(m, GPMean.constant.value))
     started = time.perf_counter()
     record = sparse_record(collected.x, collected.u, collected.x_next, _inducing_rows(collected, kept, src), exact,
                            settings)

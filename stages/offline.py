@@ -68,7 +68,7 @@ def run(cfg) -> None:
         if not np.isclose(gp.meta["period"], ds.period, rtol=0, atol=1e-12):
             raise ArtifactError(f"{gp_path}: fitted at a period of {gp.meta['period']} s, dataset '{name}' has "
                                 f"{ds.period} s: run stage=fit again")
-        fitted = [m for m in factories.fitted_models(cfg) if m != "gp"]
+        fitted = [m for m in factories.fitted_models(cfg, name) if m != "gp"]
         models = {"gp": gp.dynamics(),
                   **{m: factories.dynamics_for(cfg, m, name, ds.period, "offline") for m in fitted}}
         if sc.model is not None:

@@ -105,6 +105,17 @@ def build(cfg) -> None:
         sections.append(closed)
         rows.append(_closed_loop_row(task, metrics["closed_loop"],
                                      metrics["datasets"].get(task.dataset, {}).get("n_train")))
+    sparse = [name for name in cfg.system.datasets if factories.dataset_config(cfg, name).sparse_gp
+              and catalog.gp_sparse_model(name).exists()]
+    if sparse:
+        from stages import report_sparse
+
+        one_step = {name: m["mean_one_step_error"] for name, m in metrics.get("closed_loop", {}).items()}
+        metrics["sparse_gp"] = {}
+        for name in sparse:
+            metrics["sparse_gp"][name], part = report_sparse.section(
+                cfg, name, one_step if task is not None and task.dataset == name else {})
+            sections.append(part)
     if cfg.system.offline is not None:
         from stages import report_offline
 

@@ -11,8 +11,10 @@ learned model the result needs:
   better: an error below (1 − MARGIN) × the line's, a margin above (1 + MARGIN) × the line's);
 - ``no learned model does this``: none of them succeeds.
 
-The analytic model (``true`` / ``nominal``) and the GP of its residual (``gp_residual``, which
-rests on that model as well as on the data) are shown for reference and never enter a verdict.
+The analytic model (``true`` / ``nominal``), the GP of its residual (``gp_residual``, which
+rests on that model as well as on the data) and the sparse GP (``gp_sparse``, fitted on every
+collected transition, not only the training points) are shown for reference and never enter a
+verdict.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from stages.report_common import fmt
 
 LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
 LINE = "affine"
-GPS = ("gp", "gp_affine", "gp_sparse")
+GPS = ("gp", "gp_affine")
 
 MARGIN = 0.1  # a GP's score must beat the line's by this fraction to count as better
 
@@ -47,7 +49,8 @@ def model_legend(cfg, models) -> list[str]:
                   "points, in its layout",
         "gp_sparse": "`gp_sparse`: a sparse GP (constant mean) conditioned on every collected transition, with "
                      "the rows the clustering kept as its inducing points and `gp`'s hyperparameters as its start "
-                     f"(`model.sparse_hypers = {m.sparse_hypers}`; the dataset's `sparse_gp`)",
+                     f"(`model.sparse_hypers = {m.sparse_hypers}`; the dataset's `sparse_gp`; not in a verdict: "
+                     "it has seen more rows than the others)",
         "gp_residual": f"`gp_residual`: the nominal analytic model plus a GP (prior mean {m.residual_mean}) of its "
                        "residual x_{t+T} − F(x_t, u_t) on the same points (`system.residual_gp`; not in a verdict: "
                        "it rests on the analytic model too)",
@@ -123,7 +126,9 @@ def comparison_section(rows: list[TaskRow], models, cfg) -> tuple[dict, list[str
     ``{task key: {task, verdict, earned_by, success | score, runs}}``."""
     models = list(dict.fromkeys(models))
     lines = ["## Where the GP helps", "",
-             "Every model below is fitted on the same training points (or is the analytic reference). "
+             "Every model below is fitted on the same training points (or is the analytic reference"
+             + ("; `gp_sparse` on every collected transition, through those points" if "gp_sparse" in models else "")
+             + "). "
              "Verdict: whether the learned result needs a GP or a line fitted to the same data already gives it "
              f"(the analytic model is not counted; on a score, a GP counts as better only when it beats the line by "
              f"more than {MARGIN:.0%}).", "",

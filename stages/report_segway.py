@@ -55,7 +55,7 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     out = {"nominal_all": rms(nominal - x_next), "nominal_near_equilibrium": rms((nominal - x_next)[near]),
            "n_near_equilibrium": int(near.sum()), "n_held_out": int(len(held_out))}
     spread = np.std(x_next[held_out] - x[held_out], axis=0)
-    learned = [m for m in factories.fitted_models(cfg) if m not in factories.ALL_ROWS_MODELS]  # no held-out rows
+    learned = [m for m in factories.fitted_models(cfg, dataset) if m not in factories.ALL_ROWS_MODELS]  # no held-out rows
     for name in [*learned, "nominal"]:
         dyn = factories.dynamics_for(cfg, name, dataset, period, "report")
         err = dyn.predict(x[held_out], u[held_out]) - x_next[held_out]
@@ -188,7 +188,7 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
     held = TaskRow("held_out_one_step_error",
                    f"one-step error on the {p['n_held_out']} transitions clustering left out (RMS / std Δx)",
                    cells={}, score={}, better="lower", runs="one fit (seed 0)")
-    for name in (*factories.fitted_models(cfg), "nominal"):
+    for name in (*factories.fitted_models(cfg, task.dataset), "nominal"):
         v = p.get(f"{name}_held_out_normalised")
         if v is not None:
             held.cells[name], held.score[name] = fmt(v), v
@@ -284,7 +284,7 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
     rows = [("nominal_all", "nominal, all"),
             ("nominal_near_equilibrium", f"nominal, near eq. (n={p['n_near_equilibrium']})"),
             *((f"{m}_held_out", f"{m}, held out (n={p['n_held_out']})")
-              for m in (*factories.fitted_models(cfg), "nominal"))]
+              for m in (*factories.fitted_models(cfg, cfg.system.closed_loop.dataset), "nominal"))]
     for key, label in rows:
         if p.get(key) is not None:
             lines.append(f"| {label} | " + " | ".join(fmt(p[key][n]) for n in names) + " |")

@@ -20,7 +20,7 @@ def section(cfg, dataset: str, one_step: dict[str, float]) -> tuple[dict, list[s
            if sp["hypers"] == "subset" else
            f"L-BFGS (at most {sp['max_iter']} iterations per output) on the collapsed bound (Titsias 2009; "
            "GPyTorch's SGPR objective), the inducing points fixed, started from the exact GP's hyperparameters")
-    lines = ["## Sparse GP (not in the paper)", "",
+    lines = [f"## Sparse GP on dataset `{dataset}` (not in the paper)", "",
              f"`gp_sparse` conditions on all {sp['n_train']} transitions of dataset `{dataset}` through "
              f"{sp['n_inducing']} inducing points: the real rows the clustering kept, the same points `gp` is "
              f"fitted on, so both controllers evaluate a GP of {sp['n_inducing']} points per step. "

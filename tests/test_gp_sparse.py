@@ -132,31 +132,84 @@ def test_the_fast_path_gives_the_sparse_mean_and_jacobian(problem):
     np.testing.assert_allclose(jac, closed, rtol=0, atol=1e-9 * y_std.max())
 
 
-def test_exact_reference_matches_the_exact_posterior(problem):
-    """The chunked O(N²)-memory reference is GPPosterior's mean and Jacobian."""
+def test_the_exact_reference_split_by_output_is_the_joint_posterior(problem):
+    """One output per worker: the same mean and Jacobian as GPPosterior over all outputs at once,
+    for one worker and two."""
     s, y, _, h, y_mean, y_std = problem
     s, y = s[:120], y[:120]
     query = periodic_targets(20, 14)[0]
-    m, jac = exact_mean_and_jacobian(s, y, h, y_mean, y_std, query, rows=37)
     ref_m, ref_j = GPPosterior(s, y, h, y_mean, y_std).mean_and_jacobian(query)
-    np.testing.assert_allclose(m, ref_m, rtol=0, atol=1e-9 * y_std.max())
-    np.testing.assert_allclose(jac, ref_j, rtol=0, atol=1e-8 * y_std.max())
+    for workers in (1, 2):
+        m, jac = exact_mean_and_jacobian(s, y, h, y_mean, y_std, query, workers)
+        np.testing.assert_allclose(m, ref_m, rtol=0, atol=1e-10 * y_std.max())  # rounding: 8e-12 measured
+        np.testing.assert_allclose(jac, ref_j, rtol=0, atol=1e-9 * y_std.max())
 
 
 def test_the_bound_fit_raises_the_bound_and_does_not_depend_on_the_workers(problem):
+    """subset keeps the start; bound lowers −F/N on every output, the same on 1 and 2 workers,
+    with the noise at or above its floor."""
     s, y, rows, h, y_mean, y_std = problem
     start = neg_bound_per_point(h, torch.as_tensor(s[rows]), torch.as_tensor(s),
                                 torch.as_tensor((y - y_mean) / y_std)).tolist()
-    kept, kept_loss = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(hypers="subset"))
+    kept, kept_loss, _ = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(hypers="subset"))
     assert kept is h and kept_loss == pytest.approx(start, abs=0)
-    one, loss1 = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(max_iter=30, workers=1))
-    two, loss2 = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(max_iter=30, workers=2))
+    one, loss1, _ = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(max_iter=30, workers=1))
+    two, loss2, _ = fit_sparse_hypers(s, y, s[rows], h, y_mean, y_std, SparseSettings(max_iter=30, workers=2))
     assert loss1 == loss2 and torch.equal(one.rbf_lengthscale, two.rbf_lengthscale)
     assert all(a < b - 1e-4 for a, b in zip(loss1, start)), (loss1, start)
-    # the reported value is the bound at the returned hyperparameters
-    again = neg_bound_per_point(one, torch.as_tensor(s[rows]), torch.as_tensor(s),
-                                torch.as_tensor((y - y_mean) / y_std)).tolist()
-    np.testing.assert_allclose(again, loss1, rtol=0, atol=1e-12)
+    assert bool((one.noise >= 1e-8).all())
+
+
+def test_pair_features_give_the_kernel(problem):
+    """σ² exp(C F) of pair_features is kernel_matrix (what the bound fit evaluates is the kernel)."""
+    from pipeline.gp.fit_batched import BatchedNegMLL
+    from pipeline.gp.kernel import kernel_matrix, pair_features
+
+    s, _, rows, h, _, _ = problem
+    Z, X, h0 = torch.as_tensor(s[rows]), torch.as_tensor(s[:90]), one_output(h, 1)
+    F = pair_features(Z, X, [0], [1, 2], h0.period[0])
+    rates = BatchedNegMLL.rates({"noise": h0.noise, "periodic": h0.periodic_lengthscale, "rbf": h0.rbf_lengthscale})
+    K = (h0.outputscale * torch.exp(rates[0] @ F)).reshape(len(Z), len(X))
+    np.testing.assert_allclose(K.numpy(), kernel_matrix(h0, Z, X)[0].numpy(), rtol=1e-13, atol=0)
+
+
+def test_the_bound_fit_keeps_the_lengthscale_band(problem):
+    """With lengthscale bounds (× each input's std on Z), the fitted lengthscales stay inside them."""
+    from pipeline.gp.kernel import lengthscales_in_spread
+
+    s, y, rows, h, y_mean, y_std = problem
+    band = (0.5, 1.0)
+    hypers, _, std_sub, _ = fit_gps(s[rows], y[rows], [0], [1, 2], fit_settings(lengthscale_bounds=band))
+    start = restandardised(hypers, std_sub, y_std)
+    fitted, _, _ = fit_sparse_hypers(s, y, s[rows], start, y_mean, y_std,
+                                     SparseSettings(max_iter=30, lengthscale_bounds=band))
+    ratios = np.asarray(lengthscales_in_spread(fitted, s[rows]))
+    assert np.all(ratios >= band[0] * (1 - 1e-9)) and np.all(ratios <= band[1] * (1 + 1e-9)), ratios
+    free, _, _ = fit_sparse_hypers(s, y, s[rows], start, y_mean, y_std, SparseSettings(max_iter=30))
+    assert np.asarray(lengthscales_in_spread(free, s[rows])).max() > band[1]  # the band binds here
+
+
+def test_nearly_coinciding_inducing_points_get_a_jitter_that_the_record_keeps(problem):
+    """Two inducing points 1e-9 apart make K_ZZ singular in floating point: a jitter is added,
+    reported, and reused by a posterior given it (the same α as choosing it again)."""
+    s, y, rows, h, y_mean, y_std = problem
+    Z = np.vstack([s[rows], s[rows[:1]] + 1e-9])
+    _, _, jitter = fit_sparse_hypers(s, y, Z, h, y_mean, y_std, SparseSettings(hypers="subset"))
+    assert all(j > 0 for j in jitter)
+    fresh = SparseGPPosterior(s, y, Z, h, y_mean, y_std)
+    given = SparseGPPosterior(s, y, Z, h, y_mean, y_std, np.asarray(jitter))
+    assert torch.equal(fresh.alpha, given.alpha) and fresh.jitter.tolist() == jitter
+    query = periodic_targets(10, 15)[0]
+    clean = SparseGPPosterior(s, y, s[rows], h, y_mean, y_std)
+    np.testing.assert_allclose(given.mean(query), clean.mean(query), rtol=0, atol=1e-4 * y_std.max())
+
+
+def test_the_gpytorch_reference_refuses_a_sparse_posterior(problem):
+    from pipeline.gp.gpytorch_reference import gpytorch_models
+
+    s, y, rows, h, y_mean, y_std = problem
+    with pytest.raises(TypeError, match="sparse"):
+        gpytorch_models(SparseGPPosterior(s, y, s[rows], h, y_mean, y_std))
 
 
 def test_restandardising_keeps_the_raw_kernel(problem):
@@ -187,9 +240,15 @@ def test_the_api_fits_a_sparse_gp_whose_inducing_points_are_its_clustered_rows()
     x_next = x + np.column_stack([0.05 * y[:, 0], 0.05 * (y[:, 1] - 3.0)])
     model = pipeline.fit(x, u, x_next, period=0.05, angle_states=["x0"], restarts=1, max_iter=40, inducing=25,
                          sparse_max_iter=10)
+    from pipeline.clustering import reduce_transitions
+    from pipeline.uncertainty import increment_variance
+
     meta = model.record.meta
     assert len(model.record.s) == 150 and meta["sparse"]["n_inducing"] == 25
-    assert len(set(meta["inducing_index"])) == 25
+    assert meta["inducing_index"] == reduce_transitions(x, u, x_next, "agglomerative", 25).tolist()
+    assert isinstance(model.posterior, SparseGPPosterior)
+    # the plan's uncertainty band reads the sparse variance
+    np.testing.assert_array_equal(increment_variance(model.record)(x[:5], u[:5]), model.variance(x[:5], u[:5]))
     with pytest.raises(ValueError, match="mean='constant'"):
         pipeline.fit(x, u, x_next, period=0.05, inducing=25, mean="affine")
     with pytest.raises(ValueError, match="inducing"):

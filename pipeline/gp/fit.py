@@ -99,14 +99,20 @@ class _Band:
 
 
 def _band(inputs: np.ndarray, periodic_dims, rbf_dims, settings: FitSettings) -> _Band:
-    """[lo, hi] × std_i as λ bounds (from ℓ = p √λ / (2π)) and ℓ bounds; unbounded if unset."""
-    if settings.lengthscale_bounds is None:
+    """The band of ``settings.lengthscale_bounds`` on these inputs (:func:`lengthscale_band`)."""
+    return lengthscale_band(inputs, periodic_dims, rbf_dims, settings.lengthscale_bounds, settings.period)
+
+
+def lengthscale_band(inputs: np.ndarray, periodic_dims, rbf_dims, bounds: tuple[float, float] | None,
+                     period: float) -> _Band:
+    """[lo, hi] × std_i as λ bounds (from ℓ = p √λ / (2π)) and ℓ bounds; unbounded if ``bounds`` is None."""
+    if bounds is None:
         return _Band(None, None)
     std = input_spread(inputs).numpy()
-    lo, hi = settings.lengthscale_bounds
+    lo, hi = bounds
     per = rbf = None
     if periodic_dims:
-        unit = (2 * math.pi * std[list(periodic_dims)] / settings.period) ** 2  # λ per (ℓ/std)²
+        unit = (2 * math.pi * std[list(periodic_dims)] / period) ** 2  # λ per (ℓ/std)²
         per = (lo**2 * unit, hi**2 * unit)
     if rbf_dims:
         rbf = (lo * std[list(rbf_dims)], hi * std[list(rbf_dims)])
@@ -191,6 +197,36 @@ def lbfgs(params, max_iter: int) -> torch.optim.LBFGS:
     50, ``max_iter`` iterations, stopping at max |gradient| ≤ 1e-9 or a loss or step change < 1e-12."""
     return torch.optim.LBFGS(params, lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe",
                              tolerance_grad=1e-9, tolerance_change=1e-12, history_size=50)
+
+
+class NotFinite(RuntimeError):
+    """An objective left its finite region (K not positive definite: GPyTorch raises NotPSDError)."""
+
+
+def lbfgs_best_iterate(theta0: torch.Tensor, evaluate, max_iter: int, stops=(RuntimeError, ValueError)):
+    """:func:`lbfgs` from θ0 on ``evaluate(θ) -> (loss (0-d), ∂loss/∂θ)``: the best finite iterate
+    (None if no evaluation was finite) and its loss. An evaluation that is not finite raises
+    :class:`NotFinite`; that, or any of ``stops`` (a line search into NaN parameters), ends the
+    run, as the reference's NotPSDError does."""
+    theta = theta0.detach().clone().requires_grad_(True)
+    optimizer = lbfgs([theta], max_iter)
+    best = {"loss": math.inf, "theta": None}
+
+    def closure():
+        loss, grad = evaluate(theta.detach())
+        value = float(loss)
+        if not math.isfinite(value):
+            raise NotFinite
+        if value < best["loss"]:
+            best.update(loss=value, theta=theta.detach().clone())
+        theta.grad = grad.clone()
+        return loss
+
+    try:
+        optimizer.step(closure)
+    except (NotFinite, *stops):
+        pass
+    return best["theta"], best["loss"]
 
 
 def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettings,

@@ -41,6 +41,8 @@ import gpytorch
 import numpy as np
 import torch
 
+from pipeline.gp.kernel import pair_features
+
 JITTERS = (1e-10, 1e-9, 1e-8)  # cumulative diagonal jitter, as GPyTorch's psd_safe_cholesky (float64)
 TOL_GRAD, TOL_CHANGE, ARMIJO, MAX_BACKTRACKS = 1e-9, 1e-12, 1e-4, 25
 WOLFE, MAX_EXPANSIONS = 0.9, 10  # curvature constant c₂ (torch's strong-Wolfe default); doublings per iteration
@@ -58,31 +60,18 @@ class BatchedNegMLL:
         M = x.shape[0]
         self.y, self.M = y, M
         self.nP, self.nR = len(periodic_dims), len(rbf_dims)
-        diff = x[:, None, :] - x[None, :, :]  # (M, M, d)
-        sin2 = -2 * torch.sin(math.pi * diff[..., list(periodic_dims)] / period) ** 2
-        sq = -0.5 * diff[..., list(rbf_dims)] ** 2
-        self.features = torch.cat([sin2, sq], -1).reshape(M * M, -1).T.contiguous()  # F (|P| + |R|, M²)
+        self.features = pair_features(x, x, periodic_dims, rbf_dims, period)  # F (|P| + |R|, M²)
         self.constraints = constraints
         self.affine_covar = affine_covar
         self.eye = torch.eye(M, dtype=x.dtype)
 
     def values(self, theta: torch.Tensor) -> dict:
         """θ's constrained values: outputscale (B,), noise (B,), periodic (B, |P|), rbf (B, |R|)."""
-        c, nP = self.constraints, self.nP
-        return {"outputscale": c["outputscale"].transform(theta[:, 0]),
-                "noise": c["noise"].transform(theta[:, 1]),
-                "periodic": c["periodic"].transform(theta[:, 2:2 + nP]) if nP else None,
-                "rbf": c["rbf"].transform(theta[:, 2 + nP:]) if self.nR else None}
+        return constrained_values(self.constraints, self.nP, self.nR, theta)
 
     def raw(self, outputscale, noise, periodic, rbf) -> torch.Tensor:
         """The raw θ (B, ·) of these values (each (B,) or (B, ·)); the inverse of :meth:`values`."""
-        c = self.constraints
-        cols = [c["outputscale"].inverse_transform(outputscale)[:, None], c["noise"].inverse_transform(noise)[:, None]]
-        if self.nP:
-            cols.append(c["periodic"].inverse_transform(periodic))
-        if self.nR:
-            cols.append(c["rbf"].inverse_transform(rbf))
-        return torch.cat(cols, dim=1)
+        return raw_parameters(self.constraints, outputscale, noise, periodic, rbf)
 
     @staticmethod
     def rates(v: dict) -> torch.Tensor:
@@ -268,19 +257,44 @@ def fit_batched(x: torch.Tensor, ys: list[torch.Tensor], periodic_dims, rbf_dims
     return fitted_members(objective, theta, loss, periodic_dims, rbf_dims, settings, affine_kernel, x)
 
 
+def fit_constraints(noise_floor: float, band) -> dict:
+    """The per-output fit's GPyTorch constraints of each hyperparameter: softplus (outputscale),
+    the noise floor, the lengthscale band (``Interval`` / ``GreaterThan``; softplus where unbounded)."""
+    from pipeline.gp.fit import _interval
+
+    positive = gpytorch.constraints.Positive
+    return {"outputscale": positive(),
+            "noise": gpytorch.constraints.GreaterThan(torch.tensor(noise_floor, dtype=torch.float64)),
+            "periodic": _interval(band.periodic) or positive(),
+            "rbf": _interval(band.rbf) or positive()}
+
+
+def constrained_values(constraints: dict, nP: int, nR: int, theta: torch.Tensor) -> dict:
+    """Raw θ (B, 2 + |P| + |R|) = [outputscale, noise, periodic λ, RBF ℓ] to their values (None: no such inputs)."""
+    c = constraints
+    return {"outputscale": c["outputscale"].transform(theta[:, 0]),
+            "noise": c["noise"].transform(theta[:, 1]),
+            "periodic": c["periodic"].transform(theta[:, 2:2 + nP]) if nP else None,
+            "rbf": c["rbf"].transform(theta[:, 2 + nP:]) if nR else None}
+
+
+def raw_parameters(constraints: dict, outputscale, noise, periodic, rbf) -> torch.Tensor:
+    """The raw θ (B, ·) of these values (each (B,) or (B, ·); None: no such inputs); the inverse of
+    :func:`constrained_values`."""
+    c = constraints
+    cols = [c["outputscale"].inverse_transform(outputscale)[:, None], c["noise"].inverse_transform(noise)[:, None]]
+    if periodic is not None:
+        cols.append(c["periodic"].inverse_transform(periodic))
+    if rbf is not None:
+        cols.append(c["rbf"].inverse_transform(rbf))
+    return torch.cat(cols, dim=1)
+
+
 def objective_for(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings, band,
                   affine_kernel) -> BatchedNegMLL:
     """The batch objective of targets ``y`` (B, M) with the per-output fit's constraints (softplus,
     the noise floor, the lengthscale band) and, with an affine mean, its b² Φ Φᵀ term."""
-    from pipeline.gp.fit import _interval
-
-    positive = gpytorch.constraints.Positive
-    constraints = {
-        "outputscale": positive(),
-        "noise": gpytorch.constraints.GreaterThan(torch.tensor(settings.noise_floor, dtype=torch.float64)),
-        "periodic": _interval(band.periodic) or positive(),
-        "rbf": _interval(band.rbf) or positive(),
-    }
+    constraints = fit_constraints(settings.noise_floor, band)
     affine_covar = None
     if affine_kernel is not None:  # b² Φ Φᵀ, as AffineMeanKernel
         with torch.no_grad():

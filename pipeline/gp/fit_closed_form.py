@@ -28,16 +28,10 @@ run, as GPyTorch's NotPSDError does in the reference; the best finite iterate is
 
 from __future__ import annotations
 
-import math
-
 import torch
 
-from pipeline.gp.fit import lbfgs
+from pipeline.gp.fit import lbfgs_best_iterate
 from pipeline.gp.fit_batched import fitted_members, initial_theta, objective_for
-
-
-class _NotFinite(RuntimeError):
-    """The objective left the positive-definite region (the reference raises NotPSDError)."""
 
 
 def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings, start,
@@ -45,27 +39,16 @@ def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf
     """One L-BFGS run from ``start`` = (λ, ℓ): (hyperparameters, loss) at its best finite iterate,
     or None (no finite evaluation, or the affine weights' K not positive definite)."""
     objective = objective_for(x, y[None], periodic_dims, rbf_dims, settings, band, affine_kernel)
-    theta = initial_theta(objective, [start], settings, band)[0].clone().requires_grad_(True)
-    optimizer = lbfgs([theta], settings.max_iter)
     member = torch.zeros(1, dtype=torch.long)
-    best = {"loss": math.inf, "theta": None}
 
-    def closure():
-        loss, grad = objective(theta.detach()[None], member)
-        value = float(loss[0])
-        if not math.isfinite(value):
-            raise _NotFinite
-        if value < best["loss"]:
-            best.update(loss=value, theta=theta.detach().clone())
-        theta.grad = grad[0].clone()
-        return loss[0]
+    def evaluate(theta):
+        loss, grad = objective(theta[None], member)
+        return loss[0], grad[0]
 
-    try:
-        optimizer.step(closure)
-    except (RuntimeError, ValueError):  # _NotFinite included
-        pass  # stepped out of the positive-definite region: fall back to the best iterate
-    if best["theta"] is None:
+    # out of the positive-definite region: the best iterate so far
+    theta, loss = lbfgs_best_iterate(initial_theta(objective, [start], settings, band)[0], evaluate, settings.max_iter)
+    if theta is None:
         return None
-    (result,) = fitted_members(objective, best["theta"][None], torch.tensor([best["loss"]], dtype=torch.float64),
+    (result,) = fitted_members(objective, theta[None], torch.tensor([loss], dtype=torch.float64),
                                periodic_dims, rbf_dims, settings, affine_kernel, x)
     return result

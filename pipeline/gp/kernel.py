@@ -173,6 +173,27 @@ def kernel_matrix(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor) -> torch.
     return h.outputscale[:, None, None] * torch.exp(exponent)
 
 
+BLOCK = 1000  # columns per block of blocked_kernel_matrix
+
+
+def blocked_kernel_matrix(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor, columns: int = BLOCK) -> torch.Tensor:
+    """:func:`kernel_matrix` built ``columns`` columns (points of s2) at a time: the same numbers,
+    with the (n_out, Q, columns, d) temporaries bounded (one block when s2 has ≤ ``columns`` points)."""
+    if s2.shape[0] <= columns:
+        return kernel_matrix(h, s1, s2)
+    return torch.cat([kernel_matrix(h, s1, s2[i:i + columns]) for i in range(0, s2.shape[0], columns)], dim=-1)
+
+
+def pair_features(a: torch.Tensor, b: torch.Tensor, periodic_dims, rbf_dims, period) -> torch.Tensor:
+    """F = [−2 sin²(πΔ_P/p), −½ Δ_R²] (|P| + |R|, len(a) · len(b)) of every pair (a_i, b_j), Δ = a_i − b_j,
+    row-major over (i, j): one output's kernel is σ² exp(C F) with rates C = [1/λ, 1/ℓ²], one product
+    per evaluation where the hyperparameters change and the inputs do not (the fits)."""
+    diff = a[:, None, :] - b[None, :, :]  # (len a, len b, d)
+    sin2 = -2 * torch.sin(math.pi * diff[..., list(periodic_dims)] / period) ** 2
+    sq = -0.5 * diff[..., list(rbf_dims)] ** 2
+    return torch.cat([sin2, sq], -1).reshape(a.shape[0] * b.shape[0], -1).T.contiguous()
+
+
 def kernel_and_grad(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor):
     """k (n_out, Q, M) and ∂k/∂s1 (n_out, Q, M, d), by the closed form above."""
     arg, dr = _exponent_parts(h, s1, s2)

@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from pipeline.gp.kernel import KernelHypers, affine_mean, affine_mean_grad, kernel_and_grad, kernel_matrix
+from pipeline.gp.kernel import (KernelHypers, affine_mean, affine_mean_grad, blocked_kernel_matrix, kernel_and_grad,
+                                kernel_matrix)
 
 
 class GPPosterior:
@@ -36,7 +37,7 @@ class GPPosterior:
         self.y_std = torch.as_tensor(np.asarray(y_std, dtype=np.float64))
         targets = torch.as_tensor(np.array(targets, dtype=np.float64, order="C"))
         ystd = (targets - self.prior_mean(self.inputs)) / self.y_std
-        K = kernel_matrix(hypers, self.inputs, self.inputs)
+        K = blocked_kernel_matrix(hypers, self.inputs, self.inputs)
         K = K + hypers.noise[:, None, None] * torch.eye(self.inputs.shape[0], dtype=torch.float64)
         self.cholesky = torch.linalg.cholesky(K)  # (n_out, M, M)
         self.alpha = torch.cholesky_solve(ystd.T[..., None], self.cholesky)[..., 0]  # (n_out, M)

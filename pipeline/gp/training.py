@@ -69,13 +69,13 @@ def sparse_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, inducing_row
     y = np.ascontiguousarray((x_next - x)[:, m["output_index"]])
     y_mean, y_std = y.mean(0), y.std(0)
     y_std = np.where(y_std > 0, y_std, 1.0)
-    start = restandardised(KernelHypers.from_dict(m["hypers"]), np.asarray(m["y_std"]), y_std)
+    start = restandardised(KernelHypers.from_dict(m["hypers"]), np.asarray(m["y_std"]), y_std, settings.noise_floor)
     rows = np.asarray(inducing_rows, dtype=np.int64)
-    hypers, bound = fit_sparse_hypers(s, y, s[rows], start, y_mean, y_std, settings)
+    hypers, bound, jitter = fit_sparse_hypers(s, y, s[rows], start, y_mean, y_std, settings)
     meta = {**{k: m[k] for k in LAYOUT_KEYS}, "hypers": hypers.to_dict(), "y_mean": y_mean.tolist(),
             "y_std": y_std.tolist(), "mean": "constant", "inducing_index": rows.tolist(),
             "sparse": {"hypers": settings.hypers, "n_inducing": int(len(rows)), "n_train": int(len(s)),
-                       "neg_bound_per_point": bound, "max_iter": settings.max_iter},
+                       "neg_bound_per_point": bound, "max_iter": settings.max_iter, "jitter": jitter},
             "lengthscales_in_spread": lengthscales_in_spread(hypers, s)}
     return GPModel(s, y, meta)
 
@@ -91,8 +91,7 @@ def sparse_exact_check(record: GPModel, points: int, workers: int = 1) -> dict:
     s, y, m = record.s, record.y, record.meta
     y_mean, y_std = np.asarray(m["y_mean"]), np.asarray(m["y_std"])
     query = s[np.unique(np.round(np.linspace(0, len(s) - 1, min(points, len(s)))).astype(np.int64))]
-    ref_m, ref_j = exact_mean_and_jacobian(s, y, KernelHypers.from_dict(m["hypers"]), y_mean, y_std, query,
-                                           workers=workers)
+    ref_m, ref_j = exact_mean_and_jacobian(s, y, KernelHypers.from_dict(m["hypers"]), y_mean, y_std, query, workers)
     fast_m, fast_j = FastMeanJacobian(record.posterior())(query)
     return {"points": int(len(query)),
             "mean_rmse_over_std": (np.sqrt(np.mean((fast_m - ref_m) ** 2, axis=0)) / y_std).tolist(),
