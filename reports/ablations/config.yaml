@@ -42,6 +42,7 @@ system:
       gp_outputs: null
       cluster: passthrough
       n_clusters: null
+      sparse_gp: false
     swingup:
       'n': 34
       period: 0.05
@@ -65,6 +66,7 @@ system:
       gp_outputs: null
       cluster: passthrough
       n_clusters: null
+      sparse_gp: false
   phase:
     dataset: phase
     grid: 100
@@ -127,6 +129,9 @@ model:
     affine:
     - 0.1
     - .inf
+  sparse_hypers: bound
+  sparse_max_iter: 50
+  sparse_exact_check: 500
 mpc:
   horizon: 30
   Q:

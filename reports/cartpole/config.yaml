@@ -50,6 +50,7 @@ system:
       gp_outputs: null
       cluster: passthrough
       n_clusters: null
+      sparse_gp: false
   phase: null
   closed_loop:
     dataset: swingup
@@ -108,6 +109,9 @@ model:
     affine:
     - 0.1
     - .inf
+  sparse_hypers: bound
+  sparse_max_iter: 50
+  sparse_exact_check: 500
 mpc:
   horizon: 20
   Q:

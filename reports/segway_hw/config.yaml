@@ -71,6 +71,7 @@ system:
       - psi_dot
       cluster: agglomerative
       n_clusters: 130
+      sparse_gp: false
     robustness:
       'n': 100000
       period: 0.05
@@ -97,6 +98,7 @@ system:
       - psi_dot
       cluster: agglomerative
       n_clusters: 100
+      sparse_gp: false
   phase: null
   closed_loop:
     dataset: move_forward
@@ -309,6 +311,9 @@ model:
     affine:
     - 0.1
     - .inf
+  sparse_hypers: bound
+  sparse_max_iter: 50
+  sparse_exact_check: 500
 mpc:
   horizon: 40
   Q:

@@ -58,6 +58,7 @@ system:
       - psi_dot
       cluster: agglomerative
       n_clusters: 180
+      sparse_gp: false
   phase: null
   closed_loop:
     dataset: goals
@@ -128,6 +129,9 @@ model:
     affine:
     - 0.1
     - .inf
+  sparse_hypers: bound
+  sparse_max_iter: 50
+  sparse_exact_check: 500
 mpc:
   horizon: 40
   Q:
