@@ -212,7 +212,9 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
         source = (f"{m['n_transitions']} transitions ({m['data_seconds']:.0f} s at T = {m['control_period_s']} s) "
                   f"ingested from the logs {list(cfg.system.logs.files)}" + _twin_text(cfg) + "; ")
     else:
-        title = "# Segway simulation: reproduction of the paper's Fig. 4"
+        title = ("# Segway simulation: reproduction of the paper's Fig. 4" if cfg.system.name == "segway_sim" else
+                 f"# Segway simulation (`{cfg.system.name}`): the paper's Fig. 4 task, {m['n_transitions']} "
+                 "transitions")
         source = (f"{m['n_transitions']} transitions ({m['data_seconds']:.0f} s at T = {m['control_period_s']} s) of "
                   f"the nominal-model MPC driving the goal sequence in PyBullet, with Gaussian input noise "
                   f"(std {list(ds.exploration_std)}) for exploration; ")

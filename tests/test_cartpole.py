@@ -5,12 +5,15 @@ Facts: shared/reference/cartpole.md (M = m = 0.5 kg, l = 0.5 m, b = 0.1 N·s/m, 
 
 from __future__ import annotations
 
+import json
 import math
 import os
 
 import numpy as np
 import pytest
 import torch
+
+from conftest import run_cli
 
 from pipeline.plants.analytic import AnalyticPlant
 from pipeline.plants.pybullet_cartpole import PyBulletCartPole, cartpole_urdf
@@ -242,3 +245,19 @@ def test_the_fast_path_solves_the_swingup_qps_exactly_at_n40():
     theta = (roll.x_next[-20:, 2] + np.pi) % (2 * np.pi) - np.pi
     assert np.abs(theta).max() < 0.05  # swung up and balanced: the near-upright QPs are covered
 
+
+def test_the_generic_report_carries_a_datasets_sparse_gp(tmp_path):
+    """The generic report (the cart-pole's): a dataset with sparse_gp gets its section and metrics,
+    with gp_sparse in the closed loop beside the GP."""
+    args = ["system=cartpole", f"paths.data={tmp_path}/data", f"paths.reports={tmp_path}/reports",
+            "system.datasets.swingup.n=60", "system.datasets.swingup.cluster=agglomerative",
+            "system.datasets.swingup.n_clusters=20", "system.datasets.swingup.sparse_gp=true", "model.restarts=1",
+            "model.max_iter=20", "model.sparse_max_iter=3", "model.sparse_exact_check=30",
+            "system.closed_loop.duration_s=0.5", "system.closed_loop.models=[gp_sparse,gp]"]
+    for stage in ("collect", "cluster", "fit", "evaluate", "report"):
+        run_cli(f"stage={stage}", *args, check=True, timeout=600)
+    metrics = json.loads((tmp_path / "reports" / "cartpole" / "metrics.json").read_text())
+    sparse = metrics["sparse_gp"]["swingup"]
+    assert sparse["n_train"] == 60 and sparse["n_inducing"] == 20 and sparse["exact_check"]["points"] == 30
+    assert set(sparse["closed_loop_one_step_error"]) == {"gp_sparse", "gp"}
+    assert "## Sparse GP on dataset `swingup`" in (tmp_path / "reports" / "cartpole" / "report.md").read_text()

@@ -81,6 +81,7 @@ def test_the_closed_loop_and_report_carry_the_sparse_gp(chain):
     assert "gp_sparse_held_out_normalised" not in metrics["prediction_rms"]
     report = (chain / "reports" / "segway_sparse" / "report.md").read_text()
     assert "## Sparse GP" in report and "`gp_sparse`" in report
+    assert report.startswith("# Segway simulation (`segway_sparse`): the paper's Fig. 4 task, 120 transitions")
 
 
 def test_a_record_with_a_bad_inducing_index_is_refused(chain, tmp_path):
@@ -90,19 +91,3 @@ def test_a_record_with_a_bad_inducing_index_is_refused(chain, tmp_path):
     with pytest.raises(ArtifactError, match="inducing_index"):
         bad.posterior()
 
-
-def test_any_robots_report_carries_the_sparse_gp_of_each_dataset(tmp_path):
-    """The generic report (the cart-pole's): a dataset with sparse_gp gets its section and metrics,
-    with gp_sparse in the closed loop beside the GP."""
-    args = ["system=cartpole", f"paths.data={tmp_path}/data", f"paths.reports={tmp_path}/reports",
-            "system.datasets.swingup.n=60", "system.datasets.swingup.cluster=agglomerative",
-            "system.datasets.swingup.n_clusters=20", "system.datasets.swingup.sparse_gp=true", "model.restarts=1",
-            "model.max_iter=20", "model.sparse_max_iter=3", "model.sparse_exact_check=30",
-            "system.closed_loop.duration_s=0.5", "system.closed_loop.models=[gp_sparse,gp]"]
-    for stage in ("collect", "cluster", "fit", "evaluate", "report"):
-        run_cli(f"stage={stage}", *args, check=True, timeout=600)
-    metrics = json.loads((tmp_path / "reports" / "cartpole" / "metrics.json").read_text())
-    sparse = metrics["sparse_gp"]["swingup"]
-    assert sparse["n_train"] == 60 and sparse["n_inducing"] == 20 and sparse["exact_check"]["points"] == 30
-    assert set(sparse["closed_loop_one_step_error"]) == {"gp_sparse", "gp"}
-    assert "## Sparse GP on dataset `swingup`" in (tmp_path / "reports" / "cartpole" / "report.md").read_text()
