@@ -311,6 +311,12 @@ def _read_hypers(model: _TrainingGP, likelihood) -> dict:
     return out
 
 
+def target_standardisation(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The fit's target scaling: each column's mean and std (1 where a column is constant)."""
+    y_std = y.std(0)
+    return y.mean(0), np.where(y_std > 0, y_std, 1.0)
+
+
 def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], rbf_dims: list[int],
             settings: FitSettings):
     """Fit one GP per column of ``targets`` (M, n_out) on ``inputs`` (M, d).
@@ -320,9 +326,7 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
     """
     x = torch.as_tensor(np.asarray(inputs, dtype=np.float64))
     y_all = np.asarray(targets, dtype=np.float64)
-    y_mean = y_all.mean(0)
-    y_std = y_all.std(0)
-    y_std = np.where(y_std > 0, y_std, 1.0)
+    y_mean, y_std = target_standardisation(y_all)
     spread = (x.max(0).values - x.min(0).values).clamp_min(1e-3).numpy()
     band = _band(x.numpy(), periodic_dims, rbf_dims, settings)
     tasks = []

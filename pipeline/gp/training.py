@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.gp.fit import FitSettings, fit_gps
+from pipeline.gp.fit import FitSettings, fit_gps, target_standardisation
 from pipeline.gp.kernel import KernelHypers, lengthscales_in_spread
 from pipeline.gp.layout import input_index, output_layout
 from pipeline.gp.sparse import SparseSettings
 from pipeline.records import GPModel
 from pipeline.systems.base import Coordinates
+
+
+def training_arrays(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, base: np.ndarray, index: list[int],
+                    outputs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """s = [x; u][:, index] and y = (x_next − base)[:, outputs] (base: x, or a nominal model's
+    prediction), C-ordered: the layout a saved record reads back with."""
+    s = np.concatenate([x, u], axis=1)[:, index]
+    return np.ascontiguousarray(s), np.ascontiguousarray((x_next - base)[:, outputs])
 
 
 def fit_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, coords: Coordinates, gp_inputs: list[str],
@@ -28,13 +36,11 @@ def fit_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, coords: Coordin
     """
     index = input_index(coords, gp_inputs)
     outputs, kinematics = output_layout(coords, gp_outputs)
-    s = np.concatenate([x, u], axis=1)[:, index]
     if residual_of is None:
-        y = (x_next - x)[:, outputs]
+        s, y = training_arrays(x, u, x_next, x, index, outputs)
     else:
-        y = (x_next - nominal_dynamics(residual_of, period).predict(x, u))[:, outputs]
+        s, y = training_arrays(x, u, x_next, nominal_dynamics(residual_of, period).predict(x, u), index, outputs)
         kinematics = None
-    s, y = np.ascontiguousarray(s), np.ascontiguousarray(y)  # the layout a saved record reads back with
     periodic = [i for i, n in enumerate(gp_inputs) if n in coords.angle_states]
     rbf = [i for i, n in enumerate(gp_inputs) if n not in coords.angle_states]
     hypers, y_mean, y_std, losses = fit_gps(s, y, periodic, rbf, settings)
@@ -65,10 +71,8 @@ def sparse_record(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, inducing_row
     m = exact.meta
     if m.get("mean", "constant") != "constant" or "residual_of" in m:
         raise ValueError("a sparse GP starts from a constant-mean GP of the increments")
-    s = np.ascontiguousarray(np.concatenate([x, u], axis=1)[:, m["input_index"]])
-    y = np.ascontiguousarray((x_next - x)[:, m["output_index"]])
-    y_mean, y_std = y.mean(0), y.std(0)
-    y_std = np.where(y_std > 0, y_std, 1.0)
+    s, y = training_arrays(x, u, x_next, x, m["input_index"], m["output_index"])
+    y_mean, y_std = target_standardisation(y)
     start = restandardised(KernelHypers.from_dict(m["hypers"]), np.asarray(m["y_std"]), y_std, settings.noise_floor)
     rows = np.asarray(inducing_rows, dtype=np.int64)
     hypers, bound, jitter = fit_sparse_hypers(s, y, s[rows], start, y_mean, y_std, settings)
