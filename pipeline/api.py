@@ -44,11 +44,11 @@ from pipeline.clustering import MAX_LINKAGE_ROWS, reduce_transitions
 from pipeline.gp.fit import FitSettings
 from pipeline.gp.sparse import SparseSettings
 from pipeline.gp.training import fit_record, sparse_record
-from pipeline.mpc.controller import LTVMPC, MPCSettings, StepResult
-from pipeline.mpc.qp import QPSettings
+from pipeline.mpc.controller import LTVMPC, MPCSettings, StepResult, settings_from_config
 from pipeline.records import GPModel
 from pipeline.resources import conf_dir
 from pipeline.systems.base import Coordinates, NamedCoordinates
+from pipeline.uncertainty import increment_variance
 
 __all__ = ["fit", "fit_record", "LearnedModel", "load_model", "Controller", "mpc_settings", "read_mpc_yaml"]
 
@@ -285,17 +285,16 @@ def _mpc_mapping(mpc: Mapping | str | os.PathLike) -> dict:
     return read_mpc_yaml(shipped / f"{mpc}.yaml")
 
 
-def mpc_settings(mpc: Mapping | str | os.PathLike, target, coords: Coordinates) -> MPCSettings:
+def mpc_settings(mpc: Mapping | str | os.PathLike, target, coords: Coordinates, tightened: bool = False) -> MPCSettings:
     """MPCSettings from conf/mpc/*.yaml-style settings, checked as ``python -m pipeline`` checks them:
     the schema (:class:`pipeline.config.MPCConfig`: unknown keys, types, choices, missing values)
     and the ranges and lengths against ``coords`` (:func:`pipeline.config.check`'s MPC part).
-    ``target`` (nx,) is the reference x_ref."""
+    ``target`` (nx,) is the reference x_ref; ``tightened``: the uncertainty-aware variant's
+    settings (``mpc.tightened``)."""
     node = OmegaConf.merge(OmegaConf.structured(schema.MPCConfig), _mpc_mapping(mpc))
     m = OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
     schema._mpc(m, schema._Shape(coords))
-    target = _target(target, coords.nx)
-    qp = QPSettings(**m.pop("qp"))
-    return MPCSettings(x_ref=target.tolist(), qp=qp, **m)
+    return settings_from_config(m, _target(target, coords.nx).tolist(), tightened)
 
 
 def _target(x_ref, nx: int) -> np.ndarray:
@@ -320,7 +319,7 @@ class Controller:
     """
 
     def __init__(self, model, mpc: Mapping | str | os.PathLike, target, *,
-                 angle_indices: Sequence[int] | None = None):
+                 angle_indices: Sequence[int] | None = None, tightened: bool = False):
         if isinstance(model, LearnedModel):
             coords = Coordinates(model.state_names, model.input_names, model.angle_states)
             dynamics = model.dynamics
@@ -329,8 +328,15 @@ class Controller:
             coords = Coordinates(tuple(f"x{i}" for i in range(model.nx)), tuple(f"u{j}" for j in range(model.nu)))
             dynamics, angles = model, list(angle_indices or ())
         self.model, self.nx, self.nu = model, coords.nx, coords.nu
-        self.settings = mpc_settings(mpc, target, coords)
-        self.mpc = LTVMPC(dynamics, self.settings, angles)
+        self.settings = mpc_settings(mpc, target, coords, tightened)
+        variance = None
+        if tightened:
+            if not isinstance(model, LearnedModel):
+                raise ValueError("tightened=True needs a LearnedModel (its GP's variance tightens the bounds)")
+            if self.settings.x_lo is None and self.settings.x_hi is None:
+                raise ValueError("tightened=True needs mpc.tightened.x_lo or x_hi (the state bounds it tightens)")
+            variance = increment_variance(model.record)
+        self.mpc = LTVMPC(dynamics, self.settings, angles, variance=variance)
         self.last: StepResult | None = None
 
     @classmethod

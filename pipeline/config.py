@@ -102,7 +102,12 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 # on the GP's points; gp_residual: the analytic model plus a GP of its residual
 # (system.residual_gp); gp_sparse: a sparse GP on every transition with the clustered rows as
 # inducing points (the dataset's sparse_gp); true / nominal: the analytic model.
-MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual", "true", "nominal")
+# <gp model>_tight: that GP's uncertainty-aware MPC (mpc.tightened: state bounds tightened by the
+# GP's propagated σ along each plan); it reads the GP's own record.
+GP_MODEL_NAMES = ("gp", "gp_affine", "gp_sparse", "gp_residual")  # the models that are a GP record
+TIGHT_SUFFIX = "_tight"
+MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual", "true", "nominal",
+               *(f"{m}{TIGHT_SUFFIX}" for m in GP_MODEL_NAMES))
 # learned from the same training points alone: what a verdict compares (gp_sparse has seen more
 # rows, gp_residual rests on the analytic model too: both are shown, never in a verdict)
 DATA_ONLY_MODELS = ("gp", "gp_affine", "affine")
@@ -346,6 +351,19 @@ class QPConfig:
 
 
 @dataclass
+class TightenedConfig:
+    """The uncertainty-aware GP-MPC (the ``<gp model>_tight`` controllers): these state bounds, in
+    place of mpc.x_lo / x_hi, tightened at step k of each plan by ``sigmas`` times the GP's
+    propagated std σ_k (pipeline/uncertainty.py), soft with ``bound_weight`` (null: hard)."""
+
+    sigmas: float = 2.0
+    feedback: bool = True  # σ_k through the plan closed by its LQR gains (false: open loop, as the recording's band)
+    x_lo: Optional[list[float]] = None
+    x_hi: Optional[list[float]] = None
+    bound_weight: Optional[float] = 1000.0
+
+
+@dataclass
 class MPCConfig:
     horizon: int = MISSING
     Q: list[float] = MISSING
@@ -361,6 +379,8 @@ class MPCConfig:
     candidate: Candidate = Candidate.rollout
     qp_form: QPForm = QPForm.sparse  # sparse: states as variables | condensed: states eliminated
     qp: QPConfig = field(default_factory=QPConfig)
+    state_bound_weight: Optional[float] = None  # soft x_lo / x_hi: cost per unit² of violation (null: hard)
+    tightened: TightenedConfig = field(default_factory=TightenedConfig)
 
 
 @dataclass
@@ -472,7 +492,7 @@ def check(cfg: DictConfig) -> None:
     if sc["closed_loop"] is not None:
         _closed_loop(sc["closed_loop"], datasets, shape)
         _need_model("system.closed_loop.models", sc["closed_loop"]["models"], model, c["model"], sc,
-                    sc["closed_loop"]["dataset"])
+                    sc["closed_loop"]["dataset"], c["mpc"])
     if sc["logs"] is not None:
         _logs(sc["logs"], shape)
     if sc["offline"] is not None:
@@ -484,7 +504,7 @@ def check(cfg: DictConfig) -> None:
         if sc["plant"] in (None, ANALYTIC_PLANT):
             _fail("system.robustness", f"pushes need a plant class with push(), not '{sc['plant']}'")
         _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"], sc,
-                    sc["robustness"]["dataset"])
+                    sc["robustness"]["dataset"], c["mpc"])
     if sc["residual_gp"] and model is None:
         _fail("system.residual_gp", "a residual GP corrects the analytic model, and system.model is null")
     _model(c["model"])
@@ -747,11 +767,19 @@ def _plant(sc: dict, model, shape: _Shape) -> None:
         _fail(f"{k}.plant", f"'{plant}' is neither '{ANALYTIC_PLANT}' nor an import path (package.module.Class)")
 
 
-def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str) -> None:
+def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str, mpc: dict) -> None:
     """The analytic model names (true, nominal) need system.model; gp_affine needs
     model.affine_mean_gp, gp_residual system.residual_gp and gp_sparse the dataset's sparse_gp
-    (the fit stage writes them only then)."""
+    (the fit stage writes them only then); a ``_tight`` name needs mpc.tightened's bounds and what
+    its base name needs."""
     names = [str(m).lower() for m in models]
+    tight = [m for m in names if m.endswith(TIGHT_SUFFIX)]
+    if tight:
+        if mpc["tightened"]["x_lo"] is None and mpc["tightened"]["x_hi"] is None:
+            _fail(key, f"{tight} need mpc.tightened.x_lo or x_hi (the state bounds they tighten)")
+        if mpc["tightened"]["bound_weight"] is not None and mpc["qp_form"] != QPForm.condensed:
+            _fail(key, f"{tight}: soft bounds (mpc.tightened.bound_weight) need mpc.qp_form: condensed")
+    names = [m.removesuffix(TIGHT_SUFFIX) for m in names]
     analytic = [m for m in names if m in ("true", "nominal")]
     if analytic and model is None:
         _fail(key, f"{analytic} need system.model (the analytic model), which is null")
@@ -827,6 +855,17 @@ def _mpc(m: dict, shape: _Shape) -> None:
     for key in ("eps_abs", "eps_rel", "polish_refine_iter", "check_termination", "adaptive_rho_interval"):
         _nonneg(f"mpc.qp.{key}", qp[key])
     _count("mpc.qp.max_iter", qp["max_iter"])
+    _optional(_positive, "mpc.state_bound_weight", m["state_bound_weight"], False)
+    t = m["tightened"]
+    _nonneg("mpc.tightened.sigmas", t["sigmas"])
+    for side in ("lo", "hi"):
+        _optional(shape.x, f"mpc.tightened.x_{side}", t[f"x_{side}"])
+    if t["x_lo"] is not None and t["x_hi"] is not None:
+        _ordered("mpc.tightened.x_lo", t["x_lo"], "mpc.tightened.x_hi", t["x_hi"])
+    _optional(_positive, "mpc.tightened.bound_weight", t["bound_weight"], False)
+    soft = m["state_bound_weight"] is not None
+    if soft and m["qp_form"] != QPForm.condensed:
+        _fail("mpc.state_bound_weight", "soft state bounds need mpc.qp_form: condensed")
 
 
 def _bench(b: dict) -> None:

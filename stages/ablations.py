@@ -102,6 +102,22 @@ def curve_rows(outcomes: dict, key: str = "n", timed: bool = True) -> list[dict]
     return rows
 
 
+def flat_success_rows(curves: dict, design: str) -> list[dict]:
+    """``curves`` ({model: rows of :func:`curve_rows`} by data count) as the flat records of
+    ``metrics.json``'s ``curves.pendulum_swingup``: one ``{design, model, count, seeds,
+    success_rate, ci95, median_time_s}`` per (model, n)."""
+    return [{"design": design, "model": m, "count": r["n"], "seeds": r["trials"], "success_rate": r["rate"],
+             "ci95": r["wilson_95"], "median_time_s": r.get("median_time_s")} for m, rows in curves.items()
+            for r in rows]
+
+
+def flat_survival_rows(curves: dict) -> list[dict]:
+    """Push curves ({controller: rows by impulse}) as ``curves.push_survival``'s records:
+    ``{controller, impulse, seeds, survival, ci95}``."""
+    return [{"controller": m, "impulse": r["impulse"], "seeds": r["trials"], "survival": r["rate"],
+             "ci95": r["wilson_95"]} for m, rows in curves.items() for r in rows]
+
+
 def _reliable_edge(rows, key: str, target: float):
     """The ``key`` of the last row of the leading run of rows with a rate ≥ ``target`` (None: no such run)."""
     edge = None
@@ -157,15 +173,19 @@ def run(cfg) -> None:
                                                                   "smallest_reliable_n": least}}, []
     dpi = cfg.report.dpi
     design_lines = []
+    flat = {"pendulum_swingup": flat_success_rows(curves, "uniform")}  # one list per curve, for scripts
     if ab.pendulum_designs is not None:
         by_design, design_lines = design_section(cfg, curves, Path(ab.pendulum_designs), target, out, dpi)
         metrics["pendulum_swingup_by_design"] = by_design
         metrics[f"min_count_{round(100 * target)}"] = {"pendulum": {d: v["smallest_reliable_n"]
                                                                     for d, v in by_design.items()}}
+        flat["pendulum_swingup"] = [r for d, v in by_design.items() for r in flat_success_rows(v["curves"], d)]
     if ab.push_sweep is not None:
         pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
         metrics["segway_hw_push_margin"] = pushes
+        flat["push_survival"] = flat_survival_rows(pushes["curves"])
         rows.append(push_row)
+    metrics["curves"] = flat
     comparison, section = comparison_section(rows, list(dict.fromkeys(m for r in rows for m in r.cells)), cfg)
     metrics["where_gp_helps"] = comparison
     success_curve_figure(out / "pendulum_data_curve.png", curves, target, "random actuated samples n",

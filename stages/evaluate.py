@@ -42,8 +42,7 @@ def _closed_loop_job(job) -> Rollout:
     """The task's closed loop with the MPC on model ``name`` (one plant, one controller of its own)."""
     cfg, name, period, steps = job
     task = cfg.system.closed_loop
-    dynamics = factories.dynamics_for(cfg, name, task.dataset, period, "closed_loop.models")
-    controller = factories.make_controller(cfg, dynamics)
+    controller = factories.controller_for(cfg, name, task.dataset, period, "closed_loop.models")
     with factories.make_plant(cfg) as plant:
         return run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,
                                task=factories.make_task(cfg),

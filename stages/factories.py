@@ -15,17 +15,17 @@ from omegaconf import DictConfig, OmegaConf
 
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.config import ANALYTIC_PLANT, LEARNED_MODELS
+from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TIGHT_SUFFIX
 from pipeline.dynamics import SystemDynamics
 from pipeline.errors import ConfigError, PipelineError
-from pipeline.mpc.controller import LTVMPC, MPCSettings
-from pipeline.mpc.qp import QPSettings
+from pipeline.mpc.controller import LTVMPC, MPCSettings, settings_from_config
 from pipeline.plants.analytic import AnalyticPlant
 from pipeline.plants.base import Plant
 from pipeline.plugins import locate
 from pipeline.records import AffineModel, GPModel, Transitions
 from pipeline.systems import ControlSystem, Coordinates, system_coordinates
 from pipeline.tasks import GoalSequence, HoldTask
+from pipeline.uncertainty import increment_variance
 
 
 def plain(node) -> object:
@@ -117,11 +117,22 @@ def analytic_dynamics(cfg: DictConfig, period: float) -> SystemDynamics:
 ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each paper figure uses
 
 
+def base_model(name: str) -> str:
+    """The model a controller name runs on: ``gp_tight`` (uncertainty-aware) runs on ``gp``."""
+    return name.removesuffix(TIGHT_SUFFIX)
+
+
+def is_tightened(name: str) -> bool:
+    """Whether ``name`` is an uncertainty-aware controller (``<gp model>_tight``)."""
+    return name.endswith(TIGHT_SUFFIX) and base_model(name) in GP_MODEL_NAMES
+
+
 def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str):
     """The MPC model called ``name``: the GP (prior mean model.mean), the affine-mean GP, the GP
     of the analytic model's residual or the affine least-squares model fitted on ``dataset``, or
-    the analytic model. ``key`` names the
+    the analytic model (a ``_tight`` name: its base model's). ``key`` names the
     config list the name came from."""
+    name = base_model(name)
     if name == "gp":
         return read_gp_model(cfg, catalog(cfg).gp_model(dataset)).dynamics()
     if name == "gp_affine":
@@ -139,7 +150,7 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
                       f"{' | '.join(ANALYTIC_NAMES)})")
 
 
-GP_MODELS = ("gp", "gp_affine", "gp_sparse", "gp_residual")  # the MPC models that are a GPModel record
+GP_MODELS = GP_MODEL_NAMES  # the MPC models that are a GPModel record
 ALL_ROWS_MODELS = ("gp_sparse",)  # fitted on every transition: no row is held out from them
 
 
@@ -154,6 +165,7 @@ def fitted_models(cfg: DictConfig, dataset: str) -> list[str]:
 
 def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
+    name = base_model(name)
     fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
               "gp_residual": catalog(cfg).gp_residual_model, "gp_sparse": catalog(cfg).gp_sparse_model,
               "affine": catalog(cfg).affine_model}
@@ -184,14 +196,23 @@ def make_task(cfg: DictConfig, cycle: bool = False, goals=None):
     raise ConfigError(f"closed_loop.kind: unknown task '{task.kind}' (hold | goals)")
 
 
-def mpc_settings(cfg: DictConfig) -> MPCSettings:
-    m = plain(cfg.mpc)
-    qp = QPSettings(**m.pop("qp"))
-    return MPCSettings(x_ref=list(cfg.system.closed_loop.target), qp=qp, **m)
+def mpc_settings(cfg: DictConfig, tightened: bool = False) -> MPCSettings:
+    """The MPC settings (``tightened``: the uncertainty-aware variant's, mpc.tightened)."""
+    return settings_from_config(plain(cfg.mpc), cfg.system.closed_loop.target, tightened)
 
 
-def make_controller(cfg: DictConfig, dynamics) -> LTVMPC:
-    return LTVMPC(dynamics, mpc_settings(cfg), coordinates(cfg).angle_indices)
+def make_controller(cfg: DictConfig, dynamics, tightened: bool = False, variance=None) -> LTVMPC:
+    return LTVMPC(dynamics, mpc_settings(cfg, tightened), coordinates(cfg).angle_indices, variance=variance)
+
+
+def controller_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str) -> LTVMPC:
+    """The MPC of controller ``name`` (a model name of :func:`dynamics_for`); a ``_tight`` name's
+    tightens mpc.tightened's state bounds by its GP's propagated uncertainty."""
+    dynamics = dynamics_for(cfg, name, dataset, period, key)
+    if not is_tightened(name):
+        return make_controller(cfg, dynamics)
+    (path,) = model_inputs(cfg, name, dataset)
+    return make_controller(cfg, dynamics, tightened=True, variance=increment_variance(read_gp_model(cfg, path)))
 
 
 def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,

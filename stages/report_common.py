@@ -111,6 +111,9 @@ def plan_bands(cfg, runs: dict, dataset: str) -> dict:
 
     out = {}
     for model, run in runs.items():
+        if run.plan_std is not None:  # the uncertainty-aware MPC recorded the σ_k it tightened by
+            out[model] = run.plan_std
+            continue
         if model not in factories.GP_MODELS or run.plan_x is None or not run.plan_x.size:
             continue
         path = factories.model_inputs(cfg, model, dataset)[0]

@@ -65,6 +65,9 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     return out
 
 
+SWEPT = (*LEARNED, "gp_tight")  # the K sweep's controllers: the learned models and gp's uncertainty-aware MPC
+
+
 def _points_sweep(cfg, sweep_dir: Path, main_rows: list[dict]) -> list[dict]:
     """Outcome per training-set size and learned model from a multirun under ``sweep_dir``/k_*
     (one run each), plus the main run's rows; sorted by K, then model."""
@@ -72,12 +75,12 @@ def _points_sweep(cfg, sweep_dir: Path, main_rows: list[dict]) -> list[dict]:
     for k_dir in sweep_dir.glob("k_*"):
         job = factories.catalog(cfg).at(k_dir)
         n_train = len(Transitions.read(job.clustered(cfg.system.closed_loop.dataset)))
-        for model in LEARNED:
+        for model in SWEPT:
             if job.rollout(model).exists():
                 meta = Rollout.read(job.rollout(model)).meta
                 rows.append({"n_train": n_train, "model": model, "goals_reached": meta["goals_reached"],
                              "fell": meta["fell"], "success": meta["success"]})
-    return sorted(rows, key=lambda r: (r["n_train"], LEARNED.index(r["model"])))
+    return sorted(rows, key=lambda r: (r["n_train"], SWEPT.index(r["model"])))
 
 
 def min_points(rows: list[dict]) -> dict[str, int | None]:
@@ -120,7 +123,7 @@ def build(cfg) -> None:
                "prediction_rms": _prediction_errors(cfg, task.dataset)}
     if "gp" in runs and cfg.report.sweep:
         main_rows = [{"n_train": len(train), "model": m, "goals_reached": metrics[m]["goals_reached"],
-                      "fell": metrics[m]["fell"], "success": metrics[m]["success"]} for m in LEARNED if m in runs]
+                      "fell": metrics[m]["fell"], "success": metrics[m]["success"]} for m in SWEPT if m in runs]
         rows = _points_sweep(cfg, Path(cfg.report.sweep), main_rows)
         metrics["points_sweep"] = rows
         metrics["min_points_all_goals"] = min_points(rows)

@@ -33,8 +33,8 @@ def push_run(cfg, name: str, impulse: float):
                         pitch_index=pitch, pitch_limit=task.fall_pitch_limit)
     pushes = PushSchedule(rb.push_times, impulse, rb.push_duration)
     with factories.make_plant(cfg, plant_args=factories.plain(rb.plant_args)) as plant:
-        dynamics = factories.dynamics_for(cfg, name, rb.dataset, period, "robustness.models")
-        roll = run_closed_loop(plant, factories.make_controller(cfg, dynamics), np.asarray(task.x0, dtype=np.float64),
+        controller = factories.controller_for(cfg, name, rb.dataset, period, "robustness.models")
+        roll = run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64),
                                period, int(round(rb.duration_s / period)), task=hold, events=pushes)
     return roll, pushes, pushes.survived(roll.fell, len(roll.t) * period)
 

@@ -138,6 +138,31 @@ def test_the_push_margin_counts_the_seeds_that_survive_every_push(tmp_path):
     assert (reports / "ablations" / "segway_hw_push_margin.png").stat().st_size > 10_000
     md = (reports / "ablations" / "report.md").read_text()
     assert "| 40 | 2/3 (" in md and "## Segway twin: the push margin over seeds" in md
+    flat = metrics["curves"]["push_survival"]  # the flat records downstream scripts read
+    assert {"controller": "gp", "impulse": 40.0, "seeds": 3, "survival": pytest.approx(2 / 3),
+            "ci95": pytest.approx(list(wilson_interval(2, 3)))} in flat
+    assert len(flat) == 4 and {r["controller"] for r in flat} == {"gp", "nominal"}
+    tight = metrics["where_gp_helps"]["segway_hw_push_margin"]
+    assert "gp_tight_vs_gp" not in tight  # no gp_tight in this sweep
+
+
+def test_the_uncertainty_aware_mpc_is_compared_with_gp_on_the_push_margin(tmp_path):
+    """gp_tight beside gp in the push sweep: its column, and 'hurts' when its margin is smaller."""
+    pend = _sweep(tmp_path / "pendulum")
+    pushes = tmp_path / "pushes"
+    for seed in (0, 1):
+        rows = [{"impulse": i, "model": m, "pushes": 5, "pushes_survived": k, "fell": k < 5, "stop_reason": "x"}
+                for m, by in {"gp": {30.0: 5, 40.0: 5}, "gp_tight": {30.0: 5, 40.0: 2}}.items() for i, k in by.items()]
+        PushSweep(rows, {}).write(Catalog(pushes / f"seed_{seed}", tmp_path, "segway_hw").push_sweep(), config={})
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+                      f"ablations.push_sweep={pushes}", f"paths.reports={reports}", "ablations.pendulum_designs=null")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    row = metrics["where_gp_helps"]["segway_hw_push_margin"]
+    assert row["score"] == {"gp": 40.0, "gp_tight": 30.0} and row["gp_tight_vs_gp"] == "hurts"
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "**Uncertainty-aware MPC (`gp_tight` against `gp`, the same fit):**" in md and ": hurts." in md
 
 
 # A space-filling design's sweep: gp swings up at n = 6 on every seed (uniform: 1 of 3).
@@ -161,6 +186,12 @@ def test_each_sampling_design_gets_its_curve_and_smallest_reliable_n(tmp_path):
     assert [(r["n"], r["successes"]) for r in by["uniform"]["curves"]["gp"]] == [(6, 1), (20, 3)]
     assert metrics["min_count_90"]["pendulum"] == {"uniform": {"gp": 20, "affine": None},
                                                    "sobol": {"gp": 6, "affine": None}}
+    flat = metrics["curves"]["pendulum_swingup"]
+    assert {(r["design"], r["model"], r["count"]) for r in flat} == {
+        (d, m, n) for d in ("uniform", "sobol") for m in ("gp", "affine") for n in (6, 20)}
+    sobol_gp6 = next(r for r in flat if (r["design"], r["model"], r["count"]) == ("sobol", "gp", 6))
+    assert sobol_gp6["success_rate"] == 1.0 and sobol_gp6["seeds"] == 3
+    assert sobol_gp6["median_time_s"] == pytest.approx(2.2)
     csv = (reports / "ablations" / "pendulum_designs.csv").read_text().splitlines()
     assert csv[0] == "n,gp_uniform,affine_uniform,gp_sobol,affine_sobol"
     assert [float(v) for v in csv[1].split(",")] == pytest.approx([6, 1 / 3, 0, 1, 1 / 3])

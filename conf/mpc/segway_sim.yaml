@@ -18,3 +18,9 @@ qp:
   polish_refine_iter: 10
   check_termination: 10
   adaptive_rho_interval: 25
+tightened:                   # the uncertainty-aware GP-MPC (gp_tight): a soft pitch envelope |psi - psi_eq| <= 0.3 rad
+  sigmas: 2.0                # tightened by 2 sigma_k of the GP's uncertainty propagated along each plan
+  feedback: true             # through the plan closed by its LQR gains (open loop, sigma_N reaches 0.5 rad)
+  x_lo: [-.inf, -.inf, -.inf, -.inf, -.inf, -0.161675576385, -.inf]
+  x_hi: [.inf, .inf, .inf, .inf, .inf, 0.438324423615, .inf]
+  bound_weight: 1000.0       # cost per rad^2 of violation (the QP stays feasible after a push)

@@ -24,6 +24,7 @@ _MODEL_STYLE = {"gp": dict(color="C0", ls="-", lw=2.6, alpha=0.75),
                 "affine": dict(color="C1", ls=":", lw=1.8),
                 "gp_residual": dict(color="C4", ls=(0, (5, 1, 1, 1)), lw=1.6),
                 "gp_sparse": dict(color="C3", ls=(0, (3, 1)), lw=1.6),
+                "gp_tight": dict(color="C5", ls=(0, (1, 1)), lw=2.0),
                 "true": dict(color="k", ls="-.", lw=1.1),
                 "nominal": dict(color="k", ls="-.", lw=1.1)}
 

@@ -6,6 +6,10 @@ The QP of :mod:`pipeline.mpc.qp` over z = [x_0, …, x_N, u_0, …, u_{N−1}]:
     s.t. x_0 = x̂,  x_{k+1} − A_k x_k − B_k u_k = C_k                      (zero cone)
          z_i ≤ hi_i,  −z_i ≤ −lo_i   for every finite bound, k ≥ 1 for the states (x_0 is fixed)
 
+With ``soft_weight`` ρ the state bounds are soft (quadratic penalty, as in
+:mod:`pipeline.mpc.condensed`): one slack e_i per bounded state row, lo_i ≤ x_i − e_i ≤ hi_i, and
+ρ Σ e_i² added to the cost (z grows by the slacks; the input bounds stay hard).
+
 Built from scratch at every call (no state carried between solves, no shared code with the
 forms), so it is the yardstick the fast forms are checked against step by step. The interior
 point stops just inside the bounds (2e-7 off an active input bound at 1e-12 tolerances, and 1e-12
@@ -27,11 +31,12 @@ MULTIPLIER = 1e-7  # and its multipliers' allowed wrong sign (relative to the la
 SOLVED = ("solved", "solved (interior point)")  # statuses with a usable reference solution
 
 
-def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi):
+def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi, soft_weight=None):
     """Solve the QP above; returns (x (N+1, nx), u (N, nu), objective, status).
 
     ``status`` is "solved" (polished), "solved (interior point)" (the polish was refused) or
-    Clarabel's own status; ``objective`` includes the constant Σ rᵀQr + rᵀQ_f r (the stated cost).
+    Clarabel's own status; ``objective`` includes the constant Σ rᵀQr + rᵀQ_f r (the stated cost)
+    and, with ``soft_weight``, the slacks' penalty.
     """
     A, B, C = (np.asarray(m, dtype=np.float64) for m in (A, B, C))
     N, nx, nu = A.shape[0], A.shape[1], B.shape[2]
@@ -52,8 +57,16 @@ def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi)
                          np.asarray(u_lo, dtype=np.float64).reshape(-1)])
     hi = np.concatenate([np.full(nx, np.inf), np.asarray(x_hi, dtype=np.float64)[1:].reshape(-1),
                          np.asarray(u_hi, dtype=np.float64).reshape(-1)])
-    upper, lower = np.flatnonzero(np.isfinite(hi)), np.flatnonzero(np.isfinite(lo))
     eye = sp.eye(n, format="csr")
+    if soft_weight is not None:  # slacks e (one per bounded state row): bound x − e, cost ρ e²
+        soft = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))[:n_x])
+        n_e = soft.size
+        P = sp.block_diag([P, sp.eye(n_e) * (2.0 * float(soft_weight))], format="csc")
+        q = np.concatenate([q, np.zeros(n_e)])
+        eq = sp.hstack([eq, sp.csc_matrix((eq.shape[0], n_e))])
+        minus_e = sp.csr_matrix((-np.ones(n_e), (soft, np.arange(n_e))), shape=(n, n_e))
+        eye = sp.hstack([eye, minus_e], format="csr")  # the bound rows read x − e (u unchanged)
+    upper, lower = np.flatnonzero(np.isfinite(hi)), np.flatnonzero(np.isfinite(lo))
     ineq = sp.vstack([eye[upper], -eye[lower]])
     b_ineq = np.concatenate([hi[upper], -lo[lower]])
     cones = [clarabel.ZeroConeT(eq.shape[0])]
@@ -74,7 +87,7 @@ def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi)
         z, status = (polished, "solved") if polished is not None else (z, "solved (interior point)")
     constant = N * float(r @ Q @ r) + float(r @ Q_f @ r)
     objective = 0.5 * float(z @ (P @ z)) + float(q @ z) + constant
-    return z[:n_x].reshape(N + 1, nx), z[n_x:].reshape(N, nu), objective, status
+    return z[:n_x].reshape(N + 1, nx), z[n_x:n].reshape(N, nu), objective, status
 
 
 def _polish(P, q, eq, b_eq, ineq, b_ineq, z):

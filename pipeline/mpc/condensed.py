@@ -24,6 +24,13 @@ Householder QR (backward stable in Y, no squaring): Y = Q [R_uu r_u; 0 ρ], so
 
 with t_u = −R_uu⁻¹ r_u and Γ_F, s_F the rows of Γ, s with a finite state bound: a least-distance
 problem (DAQP's own internal form, Hessian I, here handed the factor).
+
+Soft state bounds (``soft_weight`` ρ): each bounded state row gets a slack e, lo ≤ x − e ≤ hi, and
+ρ Σ e² joins the cost. With v = √(2ρ) e the problem stays a least-distance one, in [w; v]:
+
+    min ½ ‖w‖² + ½ ‖v‖²   s.t.   [R_uu⁻¹ 0; Γ_F R_uu⁻¹ −I/√(2ρ)] [w; v] within lo − t, hi − t,
+
+so it is always feasible when the input box is (a push far past a bound is paid for, not refused).
 At N = 40 the first input then agrees with the Clarabel reference to 8e-7 on every step of that
 swing-up (3e-9 at N = 20, as before), for 1.16× the old solve time at N = 20 (1.13× at 40).
 
@@ -64,9 +71,12 @@ class CondensedLTVQP:
     """
 
     def __init__(self, nx: int, nu: int, horizon: int, Q: np.ndarray, R: np.ndarray, Q_f: np.ndarray,
-                 settings: QPSettings = QPSettings()):
+                 settings: QPSettings = QPSettings(), soft_weight: float | None = None):
         self.nx, self.nu, self.N = nx, nu, horizon
         self.settings = settings
+        if soft_weight is not None and not soft_weight > 0:
+            raise ValueError(f"soft_weight must be positive (or None: hard state bounds), got {soft_weight}")
+        self.soft_weight = soft_weight
         self.Q, self.R, self.Q_f = (np.asarray(m, dtype=np.float64) for m in (Q, R, Q_f))
         if not (np.allclose(self.Q, np.diag(np.diag(self.Q))) and np.allclose(self.Q_f, np.diag(np.diag(self.Q_f)))):
             raise ValueError("CondensedLTVQP needs diagonal state weights")
@@ -77,7 +87,6 @@ class CondensedLTVQP:
         self._Y = np.zeros((n_x + n_u, n_u + 1), order="F")  # Y of the module docstring (LAPACK's order)
         e, V = np.linalg.eigh(self.R)  # √R = diag(√e) Vᵀ: a square root of a semi-definite R too
         self._Y[n_x:, :-1] = np.kron(np.eye(horizon), np.sqrt(2.0 * np.clip(e, 0.0, None))[:, None] * V.T)
-        self._eye, self._zeros = np.eye(n_u), np.zeros(n_u)  # the LDP's Hessian and linear term
         self._upper = np.triu(np.ones((n_u, n_u)))
         self._bounds_seen: tuple | None = None
         self._model: daqp.Model | None = None
@@ -127,6 +136,10 @@ class CondensedLTVQP:
         if finite.size:
             G_F = G_all[finite]
             G, t = np.vstack([R_inv, G_F @ R_inv]), np.concatenate([t_u, s_flat[finite] + G_F @ t_u])
+            if self.soft_weight is not None:  # the slacks' columns [0; −I/√(2ρ)]
+                slack = np.zeros((G.shape[0], finite.size))
+                slack[n_u:] = -np.eye(finite.size) / np.sqrt(2.0 * self.soft_weight)
+                G = np.hstack([G, slack])
         else:
             G, t = np.ascontiguousarray(R_inv), t_u
         lo = np.concatenate([u_lo.reshape(-1), x_lo.reshape(-1)[finite]]) - t
@@ -146,12 +159,17 @@ class CondensedLTVQP:
         if w is not None and self.kkt_residual(G, lo, hi, w, lam) > KKT_TOL:
             self._rows = None  # DAQP's active set is suspect: set up afresh on the next solve
             return self._fallback(x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, iterations)
-        w = w if w is not None else np.full(N * nu, np.nan)
+        slack_cost = 0.0
+        if w is None:
+            w = np.full(N * nu, np.nan)
+        elif w.size > N * nu:  # soft bounds: [w; v], ½‖v‖² the slacks' penalty ρ Σ e²
+            w, v = w[:N * nu], w[N * nu:]
+            slack_cost = 0.5 * float(v @ v)
         # Clipped: an active input bound comes back as bound ± 1e-13 through R_uu⁻¹ (the KKT check
         # has bounded the violation); the plant gets the bound itself, as from DAQP's simple bounds.
         U = np.clip(R_inv @ w + t_u, u_lo.reshape(-1), u_hi.reshape(-1))
         X = (s_flat + G_all @ U).reshape(N + 1, nx)
-        objective = 0.5 * float(w @ w) + 0.5 * rho * rho
+        objective = 0.5 * float(w @ w) + 0.5 * rho * rho + slack_cost
         return QPSolution(x=X, u=U.reshape(N, nu), status=status, iterations=iterations, objective=objective)
 
     @staticmethod
@@ -171,7 +189,7 @@ class CondensedLTVQP:
         """The Clarabel reference's solve of the sparse form (pipeline.mpc.clarabel_reference), with
         the status :data:`FALLBACK`; a NaN plan with a failed status if the reference has none."""
         X, U, objective, status = solve_ltv_qp_clarabel(x0, A, B, C, x_ref, self.Q, self.R, self.Q_f, x_lo, x_hi,
-                                                        u_lo, u_hi)
+                                                        u_lo, u_hi, soft_weight=self.soft_weight)
         if status not in REFERENCE_SOLVED:
             return QPSolution(x=np.full_like(X, np.nan), u=np.full_like(U, np.nan),
                               status=f"DAQP failed its KKT check, the reference: {status}", iterations=iterations,
@@ -184,10 +202,11 @@ class CondensedLTVQP:
         # Contiguous (condense builds them afresh at every solve, so DAQP may keep these buffers).
         G = np.ascontiguousarray(G, dtype=np.float64)
         lo, hi = contiguous("l", lo, m), contiguous("u", hi, m)
-        check_qp_data(self._zeros, lo, hi, ("G", G))
+        n = G.shape[1]  # N·nu, plus a slack per bounded state row when they are soft
+        check_qp_data(np.zeros(n), lo, hi, ("G", G))
         if self._model is None or self._rows is None or not np.array_equal(finite, self._rows):
             self._model = daqp.Model()
-            flag, _ = self._model.setup(self._eye.copy(), self._zeros.copy(), G, hi, lo)
+            flag, _ = self._model.setup(np.eye(n), np.zeros(n), G, hi, lo)
             if flag < 0:
                 return None, None, f"DAQP setup failed ({_daqp_status(flag)})", 0
             self._model.settings = {"iter_limit": int(self.settings.max_iter)}

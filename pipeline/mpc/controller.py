@@ -13,6 +13,12 @@ of 2π that puts its next node nearest x̂ (a measurement crossing the ±π seam
 reports unwrapped angles, keeps its plan), and the reference r takes the goal's copy nearest the
 plan's last node (a swing through the seam does not flip which upright the plan aims for); at
 the first step, the copy nearest x̂.
+Uncertainty-aware (``tighten_sigmas`` c > 0, with the GP's increment variance): the state bounds
+of step k are tightened to x_lo + c σ_k ≤ x_k ≤ x_hi − c σ_k, σ_k the GP's uncertainty propagated
+along the candidate by its linearisation closed by its LQR gains (:mod:`pipeline.uncertainty`;
+zero-order robust GP-MPC: σ_k is held fixed in the QP), before the trust region; ``state_bound_weight`` makes the state
+bounds soft (a quadratic penalty on their violation: a push past a bound is paid for, the QP stays
+feasible).
 With ``candidate = "rollout"`` the candidate states are the model's rollout of the shifted
 inputs from x̂ (dynamically consistent, as in real-time-iteration SQP); a state trust
 region |x_k − x̄_k| ≤ δ_x keeps the plan where its linearisation holds.
@@ -29,6 +35,7 @@ import numpy as np
 from pipeline.dynamics import DynamicsModel
 from pipeline.mpc.condensed import FALLBACK, CondensedLTVQP
 from pipeline.mpc.qp import LTVQP, QPSettings, QPSolution, nan_solution
+from pipeline.uncertainty import IncrementVariance, lqr_gains, propagated_std, tightened_bounds
 
 # condensed: the inputs alone, by DAQP's dual active set (exact; the fast path, used everywhere);
 # sparse: states and inputs, by OSQP (ADMM; the reference form, can stop at its iteration limit).
@@ -56,6 +63,21 @@ class MPCSettings:
     candidate: str = "rollout"  # "rollout": re-simulate the shifted inputs from x̂; "shifted": shifted plan
     qp_form: str = "condensed"  # a key of QP_FORMS
     qp: QPSettings = field(default_factory=QPSettings)
+    state_bound_weight: float | None = None  # soft state bounds: cost per unit² of violation (None: hard)
+    tighten_sigmas: float = 0.0  # c: state bounds tightened by c σ_k of the GP's propagated uncertainty
+    tighten_feedback: bool = True  # σ_k propagated through the plan closed by its LQR gains (False: open loop)
+
+
+def settings_from_config(mpc: dict, x_ref, uncertainty_aware: bool = False) -> MPCSettings:
+    """MPCSettings from a plain conf/mpc/*.yaml mapping (checked by :mod:`pipeline.config`);
+    ``uncertainty_aware``: the tightened variant, its state bounds, weight, σ multiple and
+    feedback from ``mpc.tightened`` in place of x_lo, x_hi and state_bound_weight."""
+    m = dict(mpc)
+    qp, tightened = QPSettings(**m.pop("qp")), m.pop("tightened", None)
+    if uncertainty_aware:
+        m.update(x_lo=tightened["x_lo"], x_hi=tightened["x_hi"], state_bound_weight=tightened["bound_weight"],
+                 tighten_sigmas=float(tightened["sigmas"]), tighten_feedback=bool(tightened["feedback"]))
+    return MPCSettings(x_ref=list(x_ref), qp=qp, **m)
 
 
 @dataclass
@@ -69,13 +91,20 @@ class StepResult:
     linearize_s: float
     solve_s: float
     step_s: float  # the whole step: candidate, linearisation, QP
+    plan_std: np.ndarray | None = None  # (N+1, nx) σ_k the bounds were tightened by (tightening only)
 
 
 class LTVMPC:
     """Algorithm 1 around any :class:`pipeline.dynamics.DynamicsModel`."""
 
-    def __init__(self, model: DynamicsModel, settings: MPCSettings, angle_indices: list[int] = (), qp_class=None):
+    def __init__(self, model: DynamicsModel, settings: MPCSettings, angle_indices: list[int] = (), qp_class=None,
+                 variance: IncrementVariance | None = None):
         self.model, self.s = model, settings
+        if settings.tighten_sigmas < 0:
+            raise ValueError(f"tighten_sigmas must be ≥ 0, got {settings.tighten_sigmas}")
+        if settings.tighten_sigmas > 0 and variance is None:
+            raise ValueError("tighten_sigmas > 0 needs the model's increment variance (a GP model)")
+        self.variance = variance
         nx, nu, N = model.nx, model.nu, settings.horizon
         self.nx, self.nu, self.N = nx, nu, N
         self.angles = list(angle_indices)
@@ -83,7 +112,10 @@ class LTVMPC:
             if settings.qp_form not in QP_FORMS:
                 raise ValueError(f"unknown qp_form '{settings.qp_form}' ({' | '.join(QP_FORMS)})")
             qp_class = QP_FORMS[settings.qp_form]
-        self.qp = qp_class(nx, nu, N, np.diag(settings.Q), np.diag(settings.R), np.diag(settings.Q_f), settings.qp)
+        self._Q, self._R, self._Q_f = np.diag(settings.Q), np.diag(settings.R), np.diag(settings.Q_f)
+        # soft_weight only for soft bounds: a QP form of one's own need not know the keyword
+        soft = {} if settings.state_bound_weight is None else {"soft_weight": settings.state_bound_weight}
+        self.qp = qp_class(nx, nu, N, self._Q, self._R, self._Q_f, settings.qp, **soft)
         self.x_ref = np.asarray(settings.x_ref, dtype=np.float64)
         inf = np.full(nx, np.inf)
         self._x_lo = np.asarray(settings.x_lo, dtype=np.float64) if settings.x_lo is not None else -inf
@@ -152,13 +184,20 @@ class LTVMPC:
             ref[i] += 2 * math.pi * np.round((end[i] - ref[i]) / (2 * math.pi))
         return ref
 
-    def _solve_once(self, x0, x_bar, u_bar, ref) -> tuple[QPSolution, float, float]:
+    def _solve_once(self, x0, x_bar, u_bar, ref) -> tuple[QPSolution, float, float, np.ndarray | None]:
         t0 = time.perf_counter()
         A, B, C = self.model.affine(x_bar[:-1], u_bar)
         t1 = time.perf_counter()
         if not (np.isfinite(x_bar).all() and np.isfinite(A).all() and np.isfinite(B).all() and np.isfinite(C).all()):
-            return nan_solution(NONFINITE_MODEL, self.N, self.nx, self.nu), t1 - t0, 0.0
+            return nan_solution(NONFINITE_MODEL, self.N, self.nx, self.nu), t1 - t0, 0.0, None
         (x_lo, x_hi), (u_lo, u_hi) = self._x_box, self._u_box
+        std = None
+        if self.s.tighten_sigmas > 0:  # σ_k along the candidate, closed by its LQR gains
+            A_cl = A
+            if self.s.tighten_feedback:
+                A_cl = A + B @ lqr_gains(A, B, self._Q, self._R, self._Q_f)
+            std = propagated_std(A_cl[None], self.variance(x_bar[:-1], u_bar)[None])[0]
+            x_lo, x_hi = tightened_bounds(x_lo, x_hi, self.s.tighten_sigmas * std)
         if self.s.trust_x is not None:
             dx = np.asarray(self.s.trust_x, dtype=np.float64)
             x_lo, x_hi = x_lo.copy(), x_hi.copy()
@@ -171,7 +210,7 @@ class LTVMPC:
             u_lo = np.maximum(u_lo, centre - self.s.trust_u)
             u_hi = np.minimum(u_hi, centre + self.s.trust_u)
         sol = self.qp.solve(x0, A, B, C, ref, x_lo, x_hi, u_lo, u_hi, warm=(x_bar, u_bar))
-        return sol, t1 - t0, time.perf_counter() - t1
+        return sol, t1 - t0, time.perf_counter() - t1, std
 
     def step(self, x_measured: np.ndarray) -> StepResult:
         """One control step from the measured state (nx,)."""
@@ -183,7 +222,7 @@ class LTVMPC:
         iterations = self.s.first_step_iterations if self._plan is None else 1
         lin_s = solve_s = 0.0
         for _ in range(iterations):
-            sol, lin, slv = self._solve_once(x0, x_bar, u_bar, ref)
+            sol, lin, slv, std = self._solve_once(x0, x_bar, u_bar, ref)
             lin_s, solve_s = lin_s + lin, solve_s + slv
             if sol.status not in SOLVED:
                 break
@@ -200,4 +239,4 @@ class LTVMPC:
                              objective=float("nan"))
         return StepResult(u=u, plan_x=sol.x.copy(), plan_u=sol.u.copy(), x_pred_next=sol.x[1] - offset,
                           status=sol.status, iterations=sol.iterations, linearize_s=lin_s, solve_s=solve_s,
-                          step_s=time.perf_counter() - t_start)
+                          step_s=time.perf_counter() - t_start, plan_std=std)

@@ -121,7 +121,10 @@ class LTVQP:
     """The QP above for horizon N; call :meth:`solve` with this step's numbers."""
 
     def __init__(self, nx: int, nu: int, horizon: int, Q: np.ndarray, R: np.ndarray, Q_f: np.ndarray,
-                 settings: QPSettings = QPSettings()):
+                 settings: QPSettings = QPSettings(), soft_weight: float | None = None):
+        if soft_weight is not None:
+            raise ValueError("the sparse OSQP form takes hard state bounds only: soft ones need qp_form=condensed")
+        self.soft_weight = None
         self.nx, self.nu, self.N = nx, nu, horizon
         N = horizon
         self.n_x_vars, self.n_vars = (N + 1) * nx, (N + 1) * nx + N * nu

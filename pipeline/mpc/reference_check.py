@@ -27,12 +27,12 @@ class ReferenceCheckedQP:
     @classmethod
     def of(cls, form):
         """A ``qp_class`` for :class:`pipeline.mpc.controller.LTVMPC`: ``form`` wrapped."""
-        return lambda *args: cls(form(*args))
+        return lambda *args, **kwargs: cls(form(*args, **kwargs))
 
     def solve(self, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=None):
         sol = self.inner.solve(x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=warm)
         _, u_ref, _, status = solve_ltv_qp_clarabel(x0, A, B, C, x_ref, self.inner.Q, self.inner.R, self.inner.Q_f,
-                                                    x_lo, x_hi, u_lo, u_hi)
+                                                    x_lo, x_hi, u_lo, u_hi, soft_weight=getattr(self.inner, "soft_weight", None))
         solved = sol.status in ("solved", "solved inaccurate", FALLBACK)
         ref_solved = status in REFERENCE_SOLVED
         if solved and ref_solved:
