@@ -226,6 +226,23 @@ stages:
     outs:
       - data/segway_points
 
+  segway_goal_curve:
+    cmd: python -m pipeline +experiment=segway_goal_data && python -m pipeline +experiment=segway_goal_curve
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/segway_sim.yaml
+      - conf/segway/ninebot.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/segway_sim.yaml
+      - conf/hydra/launcher/local.yaml
+      - conf/experiment/segway_goal_data.yaml
+      - conf/experiment/segway_goal_curve.yaml
+    outs:
+      - data/segway_curve
+
   segway_report:
     cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_points
     deps:
@@ -602,6 +619,7 @@ stages:
       - data/pendulum_curve
       - data/pendulum_designs
       - data/segway_hw_pushes
+      - data/segway_curve
     params:
       - conf/config.yaml:
           - ablations
@@ -624,6 +642,10 @@ stages:
       - reports/ablations/segway_hw_push_margin.png:
           cache: false
       - reports/ablations/segway_hw_push_margin.csv:
+          cache: false
+      - reports/ablations/segway_goal_curve.png:
+          cache: false
+      - reports/ablations/segway_goal_curve.csv:
           cache: false
     metrics:
       - reports/ablations/headline.json:
@@ -664,10 +686,16 @@ stages:
 plots:
   - reports/ablations/segway_hw_push_margin.csv:
       x: impulse_Ns
-      y: [gp, gp_affine, affine, gp_residual, nominal]
+      y: [gp, gp_affine, affine, gp_residual, gp_tight, nominal]
       title: "Segway twin: fraction of seeds surviving every push against push impulse"
       x_label: push impulse [N·s]
       y_label: fraction of seeds
+  - reports/ablations/segway_goal_curve.csv:
+      x: K
+      y: [gp, gp_affine, affine]
+      title: "Segway sim: success rate over seeds on the five goals against training points K"
+      x_label: training points K
+      y_label: success rate
   - reports/ablations/pendulum_data_curve.csv:
       x: n
       y: [gp, gp_affine, affine]

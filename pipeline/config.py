@@ -200,13 +200,17 @@ class ClosedLoopConfig:
     ``kind: goals``: the reference is ``target`` with the ``position`` states replaced by the
     current goal; the next goal once within ``goal_radius`` of it; a fall (|x_pitch − target_pitch|
     > ``fall_pitch_limit`` for the ``pitch`` state, or the plant's body touching the ground) ends the run.
+    ``kind: package.module.Class``: a :class:`pipeline.tasks.Task` of one's own, built with
+    ``target`` and ``task_args``; it decides references, falls and success (``stop_at_last_goal``:
+    the run stops once it is ``finished``).
     """
 
     dataset: str = MISSING
     x0: list[float] = MISSING
     duration_s: float = MISSING
     target: list[float] = MISSING
-    kind: TaskKind = TaskKind.hold
+    kind: str = TaskKind.hold.value  # hold | goals | the import path of a pipeline.tasks.Task subclass
+    task_args: dict[str, Any] = field(default_factory=dict)  # a plug-in task's keyword arguments (besides target)
     tolerance: Optional[list[float]] = None
     goals: Optional[list[list[float]]] = None
     goal_radius: float = 1.0
@@ -407,6 +411,8 @@ class AblationsConfig:
     pendulum_curve: str = "data/pendulum_curve"  # the multirun of +experiment=pendulum_data_curve
     pendulum_designs: Optional[str] = "data/pendulum_designs"  # +experiment=pendulum_design_curve; null: left out
     push_sweep: Optional[str] = "data/segway_hw_pushes"  # +experiment=segway_hw_push_seeds; null: left out
+    segway_curve: Optional[str] = "data/segway_curve"  # +experiment=segway_goal_curve (k_<K>/seed_<s>); null: left out
+    push_system: str = "segway_hw"  # the system whose push sweep that is (its config's name; any robot with pushes)
     success_target: float = 0.9  # the rate the "smallest reliable n" (and the reliable impulse) must reach
 
 
@@ -678,6 +684,11 @@ def _closed_loop(cl: dict, datasets: dict, shape: _Shape) -> None:
     shape.x(f"{k}.target", cl["target"])
     _positive(f"{k}.duration_s", cl["duration_s"])
     _optional(shape.x, f"{k}.tolerance", cl["tolerance"], 0)
+    if cl["kind"] not in set(TaskKind) and "." not in cl["kind"].strip(". "):
+        _fail(f"{k}.kind", f"'{cl['kind']}' is neither {' | '.join(TaskKind)} nor the import path of a "
+                           "pipeline.tasks.Task subclass (package.module.Class)")
+    if cl["task_args"] and cl["kind"] in set(TaskKind):
+        _fail(f"{k}.task_args", f"{sorted(cl['task_args'])}: kind {cl['kind']} takes none (a plug-in task does)")
     if cl["kind"] == TaskKind.hold and cl["tolerance"] is None:
         _fail(f"{k}.tolerance", "is needed by kind: hold")
     if cl["kind"] == TaskKind.goals:

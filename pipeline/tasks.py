@@ -1,11 +1,44 @@
-"""Closed-loop tasks: what the reference is at each step and when a run ends."""
+"""Closed-loop tasks: what the reference is at each step and when a run ends.
+
+A task of one's own is a :class:`Task` subclass named by its import path in
+``system.closed_loop.kind`` (``kind: my_robot.tasks.Slalom``), built as
+``cls(target=closed_loop.target, **closed_loop.task_args)``; the evaluate stage runs it and
+stores :meth:`Task.outcome` in the rollout's meta (its ``success`` is what every report counts).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 
-class HoldTask:
+class Task:
+    """The interface :func:`pipeline.closed_loop.run_closed_loop` drives.
+
+    - ``reference(x)``: the MPC's reference x_ref (nx,) for the step from measured state x;
+    - ``fell(x, plant)``: whether the run ends as a fall after reaching x;
+    - ``finished``: whether the task is done (the run stops there with ``stop_at_last_goal``);
+    - ``goals_reached``: an int the rollout records per step (0 for tasks without goals);
+    - ``outcome(rollout, period)``: the run's result for the reports, a dict with a bool
+      ``success`` and, optionally, ``time_to_target_s``, ``goals_reached``, ``goals_total``.
+    """
+
+    goals_reached: int = 0
+
+    def reference(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def fell(self, x: np.ndarray, plant) -> bool:
+        return False
+
+    @property
+    def finished(self) -> bool:
+        return False
+
+    def outcome(self, rollout, period: float) -> dict:
+        raise NotImplementedError(f"{type(self).__name__}.outcome: a plug-in task says what success is")
+
+
+class HoldTask(Task):
     """A fixed reference for the whole run (the pendulum's upright)."""
 
     def __init__(self, target):
@@ -23,7 +56,7 @@ class HoldTask:
         return False
 
 
-class GoalSequence:
+class GoalSequence(Task):
     """Drive (X, Y) through ``goals`` in order; the next goal once within ``radius``.
 
     The reference is ``base`` with its position coordinates replaced by the current goal, or,

@@ -12,8 +12,9 @@ Two curves:
 - the same curve with the samples placed by a space-filling design (``ablations.pendulum_designs``:
   ``<design>/n_<n>/seed_<seed>/`` of ``+experiment=pendulum_design_curve``; null: left out), each
   design's rates and smallest reliable n beside the uniform draws';
-- the segway twin's push margin over seeds (``ablations.push_sweep``: the multirun of
-  ``+experiment=segway_hw_push_seeds``, ``seed_<seed>/``; null: left out). Per controller and
+- a robot's push margin over seeds (``ablations.push_sweep``: the multirun of, e.g.,
+  ``+experiment=segway_hw_push_seeds``, ``seed_<seed>/``, of system ``ablations.push_system``;
+  null: left out). Per controller and
   impulse: the seeds whose run survived all its pushes, with the Wilson interval; per
   controller, the largest impulse up to which every impulse of the sweep is survived at least
   ``ablations.success_target`` of the time.
@@ -46,13 +47,15 @@ def _numbered(folder: Path, prefix: str) -> list[tuple[int, Path]]:
     return sorted((int(m.group(1)), p) for m, p in found if m)
 
 
-def sweep_outcomes(sweep: Path, system: str) -> dict[str, dict[int, list[tuple[int, bool, float | None]]]]:
-    """``{model: {n: [(seed, success, time to target), ...]}}`` of every finished job under
-    ``sweep`` (``n_<n>/seed_<seed>/``); a job whose rollouts are missing is an error naming it."""
+def sweep_outcomes(sweep: Path, system: str, prefix: str = "n_",
+                   experiment: str = "pendulum_data_curve") -> dict[str, dict[int, list[tuple[int, bool, float | None]]]]:
+    """``{model: {n: [(seed, success, time), ...]}}`` of every finished job under ``sweep``
+    (``<prefix><n>/seed_<seed>/``); time: the time to target (a hold task) or to the last goal (a
+    goal task that succeeded). A job whose rollouts are missing is an error naming it."""
     out: dict[str, dict[int, list]] = {}
-    n_dirs = _numbered(sweep, "n_")
+    n_dirs = _numbered(sweep, prefix)
     if not n_dirs:
-        raise ArtifactError(f"{sweep}: no n_<n>/ job folders (run `python -m pipeline +experiment=pendulum_data_curve`)")
+        raise ArtifactError(f"{sweep}: no {prefix}<n>/ job folders (run `python -m pipeline +experiment={experiment}`)")
     for n, n_dir in n_dirs:
         for seed, seed_dir in _numbered(n_dir, "seed_"):
             job = Catalog(seed_dir, Path("."), system)
@@ -63,8 +66,10 @@ def sweep_outcomes(sweep: Path, system: str) -> dict[str, dict[int, list[tuple[i
                 meta = Rollout.read(job.rollout(model)).meta
                 if "success" not in meta:
                     raise ArtifactError(f"{job.rollout(model)}: the rollout records no task outcome ('success')")
-                out.setdefault(model, {}).setdefault(n, []).append(
-                    (seed, bool(meta["success"]), meta.get("time_to_target_s")))
+                time = meta.get("time_to_target_s")
+                if time is None and meta["success"] and "goals_total" in meta:
+                    time = meta.get("duration_s")  # the run stopped at its last goal
+                out.setdefault(model, {}).setdefault(n, []).append((seed, bool(meta["success"]), time))
     return out
 
 
@@ -102,11 +107,11 @@ def curve_rows(outcomes: dict, key: str = "n", timed: bool = True) -> list[dict]
     return rows
 
 
-def flat_success_rows(curves: dict, design: str) -> list[dict]:
-    """``curves`` ({model: rows of :func:`curve_rows`} by data count) as the flat records of
-    ``metrics.json``'s ``curves.pendulum_swingup``: one ``{design, model, count, seeds,
-    success_rate, ci95, median_time_s}`` per (model, n)."""
-    return [{"design": design, "model": m, "count": r["n"], "seeds": r["trials"], "success_rate": r["rate"],
+def flat_success_rows(curves: dict, design: str, key: str = "n") -> list[dict]:
+    """``curves`` ({model: rows of :func:`curve_rows`} by data count ``key``) as the flat records
+    of ``metrics.json``'s ``curves.pendulum_swingup`` / ``curves.segway_goals``: one ``{design,
+    model, count, seeds, success_rate, ci95, median_time_s}`` per (model, count)."""
+    return [{"design": design, "model": m, "count": r[key], "seeds": r["trials"], "success_rate": r["rate"],
              "ci95": r["wilson_95"], "median_time_s": r.get("median_time_s")} for m, rows in curves.items()
             for r in rows]
 
@@ -180,9 +185,17 @@ def run(cfg) -> None:
         metrics[f"min_count_{round(100 * target)}"] = {"pendulum": {d: v["smallest_reliable_n"]
                                                                     for d, v in by_design.items()}}
         flat["pendulum_swingup"] = [r for d, v in by_design.items() for r in flat_success_rows(v["curves"], d)]
+    segway_lines = []
+    if ab.segway_curve is not None:
+        segway, segway_row, segway_lines = segway_curve_section(cfg, Path(ab.segway_curve), target, out, dpi)
+        metrics["segway_goals_vs_k"] = segway
+        metrics.setdefault(f"min_count_{round(100 * target)}", {})["segway_sim"] = {
+            "nominal_mpc_drive": segway["smallest_reliable_K"]}
+        flat["segway_goals"] = flat_success_rows(segway["curves"], "nominal_mpc_drive", "K")
+        rows.append(segway_row)
     if ab.push_sweep is not None:
         pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
-        metrics["segway_hw_push_margin"] = pushes
+        metrics[f"{ab.push_system}_push_margin"] = pushes
         flat["push_survival"] = flat_survival_rows(pushes["curves"])
         rows.append(push_row)
     metrics["curves"] = flat
@@ -195,7 +208,7 @@ def run(cfg) -> None:
     artifacts.write_json_atomic(out / "headline.json", headline(rows))
     artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg, "ablations").encode())
     artifacts.write_bytes_atomic(out / "report.md", (render_markdown(curves, least, grid, seeds, target, section)
-                                                     + "\n".join(design_lines + push_lines)).encode())
+                                                     + "\n".join(design_lines + segway_lines + push_lines)).encode())
     log.info(f"ablations: pendulum swing-up vs n over {len(seeds)} seeds: smallest reliable n "
              + ", ".join(f"{m}: {least[m]}" for m in curves) + f" -> {out}")
 
@@ -288,38 +301,78 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
     return metrics, lines
 
 
+def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:
+    """The segway goal task against the training points K over seeds: metrics, the
+    where-the-GP-helps row, the Markdown section (figure and CSV ``segway_goal_curve``)."""
+    curves = {m: curve_rows(o, "K") for m, o in sweep_outcomes(sweep, "segway_sim", "k_", "segway_goal_curve").items()}
+    least = {m: _reliable_edge(reversed(rows), "K", target) for m, rows in curves.items()}
+    grid = sorted({r["K"] for rows in curves.values() for r in rows})
+    seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
+    row = TaskRow("segway_smallest_k", f"segway sim, five goals: smallest K with ≥ {target:.0%} success at it and "
+                  "every larger K of the grid", cells={m: fmt(least[m]) for m in curves},
+                  score={m: (math.inf if least[m] is None else float(least[m])) for m in curves},
+                  better="lower", runs=f"{len(seeds)} seeds per K (data, clustering, fit and closed loop each)")
+    success_curve_figure(out / "segway_goal_curve.png", curves, target, "training points K",
+                         "Segway sim: the five goals from K clustered points", dpi, x_key="K")
+    write_plot_csv(out / "segway_goal_curve.csv", "K", grid, _rates(curves, "K", grid))
+    models = list(curves)
+    lines = ["## Segway simulation: the goal task against the number of training points", "",
+             f"For each K in {grid} and each of {len(seeds)} seeds ({seeds[0]}–{seeds[-1]}): that seed's 1000 "
+             "transitions (the nominal MPC driving the goals with its own exploration noise, "
+             "`+experiment=segway_goal_data`), clustered to K points, the fits (restarts seeded by the seed) and "
+             "the five goals of Fig. 4 (success: every goal reached without a fall; `+experiment=segway_goal_curve`). "
+             "The segway report's K sweep is one run per K (seed 0); this is its spread over seeds.", "",
+             "| K | " + " | ".join(f"{m}: success (95 % CI)" for m in models) + " | median time to the last goal [s] |",
+             "|---|" + "---|" * (len(models) + 1)]
+    for k in grid:
+        times = ", ".join(f"{m} {fmt((_at(curves[m], 'K', k) or {}).get('median_time_s'))}" for m in models)
+        lines.append(f"| {k} | " + " | ".join(_rate_cell(_at(curves[m], "K", k)) for m in models) + f" | {times} |")
+    lines += figure_lines([("segway_goal_curve.png", "success against K")],
+                          "Fig. 4 and its text: 180 points from 1000 transitions, one run.",
+                          "the smallest K from which every larger K of the grid succeeds on ≥ "
+                          f"{target:.0%} of the seeds — " + outcome_list({m: fmt(least[m]) for m in models})
+                          + " (left: success rate with its 95 % Wilson interval; right: median time to the last goal "
+                          "among the seeds that succeeded)")
+    metrics = {"grid_K": grid, "seeds": seeds, "success_target": target, "curves": curves,
+               "smallest_reliable_K": least}
+    return metrics, row, lines
+
+
 def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:
-    """The push margin over seeds: metrics, the where-the-GP-helps row, the Markdown section."""
-    curves = {m: curve_rows(o, "impulse", timed=False) for m, o in push_outcomes(sweep, "segway_hw").items()}
+    """The push margin over seeds of system ``ablations.push_system``: metrics, the
+    where-the-GP-helps row, the Markdown section (figure and CSV named ``<system>_push_margin``)."""
+    system = cfg.ablations.push_system
+    curves = {m: curve_rows(o, "impulse", timed=False) for m, o in push_outcomes(sweep, system).items()}
     largest = {m: largest_reliable_impulse(rows, target) for m, rows in curves.items()}
     impulses = sorted({r["impulse"] for rows in curves.values() for r in rows})
     seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
     runs = f"{len(seeds)} seeds per impulse (fit restarts and sensor noise each)"
-    row = TaskRow("segway_hw_push_margin", f"segway twin: largest impulse [N·s] up to which every impulse is "
+    row = TaskRow(f"{system}_push_margin", f"{system}: largest impulse [N·s] up to which every impulse is "
                   f"survived on ≥ {target:.0%} of the seeds", cells={m: fmt(largest[m]) for m in curves},
                   score={m: (0.0 if largest[m] is None else float(largest[m])) for m in curves},
                   better="higher", runs=runs)
-    success_curve_figure(out / "segway_hw_push_margin.png", curves, target, "push impulse [N·s]",
-                         "Segway twin: every push survived, over seeds", dpi, x_key="impulse")
-    write_plot_csv(out / "segway_hw_push_margin.csv", "impulse_Ns", impulses, _rates(curves, "impulse", impulses))
+    name = f"{system}_push_margin"
+    success_curve_figure(out / f"{name}.png", curves, target, "push impulse [N·s]",
+                         f"{system}: every push survived, over seeds", dpi, x_key="impulse")
+    write_plot_csv(out / f"{name}.csv", "impulse_Ns", impulses, _rates(curves, "impulse", impulses))
     models = list(curves)
-    lines = ["## Segway twin: the push margin over seeds", "",
+    lines = [f"## {system}: the push margin over seeds", "",
              f"For each of {len(seeds)} seeds ({seeds[0]}–{seeds[-1]}): the robustness model refitted on the same "
-             "clustered logs (restarts seeded by the seed), and each controller holding its position on the test "
-             "plant (the 4 kg swinging weight) under five pushes at each impulse, read through a new sensor-noise "
-             "sequence (`+experiment=segway_hw_push_seeds`). A seed counts as survived when its run survives all "
-             "five pushes.", "",
+             f"data (restarts seeded by the seed), and each controller holding its position on `{system}`'s "
+             f"robustness plant (`system.robustness.plant_args`) under its pushes at each impulse, read through a "
+             f"new sensor-noise sequence (`{sweep}`). A seed counts as survived when its run survives every push.",
+             "",
              "| impulse [N·s] | " + " | ".join(f"{m}: survived (95 % CI)" for m in models) + " |",
              "|---|" + "---|" * len(models)]
     for i in impulses:
         lines.append(f"| {i:g} | " + " | ".join(_rate_cell(_at(curves[m], "impulse", i)) for m in models) + " |")
-    lines += figure_lines([("segway_hw_push_margin.png", "push margin")],
+    lines += figure_lines([(f"{name}.png", "push margin")],
                           "Figs. 6–7: one run per controller at one push strength; the nominal MPC falls, the "
                           "GP-MPC holds.",
                           f"the largest impulse up to which every impulse is survived on ≥ {target:.0%} of the seeds "
                           "— " + outcome_list({m: (f"{fmt(largest[m])} N·s" if largest[m] is not None else "none")
                                                for m in models})
-                          + " (the fraction of seeds surviving all five pushes, with its 95 % Wilson interval)")
+                          + " (the fraction of seeds surviving every push, with its 95 % Wilson interval)")
     metrics = {"impulses": impulses, "seeds": seeds, "success_target": target, "curves": curves,
                "largest_reliable_impulse": largest}
     return metrics, row, lines

@@ -8,7 +8,7 @@ import numpy as np
 
 from pipeline import artifacts
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, PipelineError
 from pipeline.metrics import time_to_hold, within_tolerance
 from pipeline.parallel import forked_map
 from stages import factories
@@ -38,15 +38,29 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
     return out
 
 
-def _closed_loop_job(job) -> Rollout:
-    """The task's closed loop with the MPC on model ``name`` (one plant, one controller of its own)."""
+def plugin_outcome(cfg, task, roll: Rollout, period: float) -> dict:
+    """A plug-in task's :meth:`pipeline.tasks.Task.outcome`, checked: a dict with a bool ``success``."""
+    result = task.outcome(roll, period)
+    if not isinstance(result, dict) or not isinstance(result.get("success"), (bool, np.bool_)):
+        raise PipelineError(f"system.closed_loop.kind: {cfg.system.closed_loop.kind}.outcome returned {result!r}, "
+                            "not a dict with a bool 'success'")
+    return {**result, "success": bool(result["success"]), "fell": bool(roll.fell),
+            "goals_reached": int(result.get("goals_reached", roll.goals_total_reached))}
+
+
+def _closed_loop_job(job) -> tuple[Rollout, dict | None]:
+    """The task's closed loop with the MPC on model ``name`` (one plant, one controller of its own);
+    with a plug-in task, also its outcome (the task object lives in this job)."""
     cfg, name, period, steps = job
     task = cfg.system.closed_loop
     controller = factories.controller_for(cfg, name, task.dataset, period, "closed_loop.models")
+    plugin = factories.is_plugin_task(cfg)
+    stop = (task.kind == "goals" or plugin) and task.stop_at_last_goal
+    the_task = factories.make_task(cfg)
     with factories.make_plant(cfg) as plant:
-        return run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,
-                               task=factories.make_task(cfg),
-                               stop_when_finished=task.kind == "goals" and task.stop_at_last_goal)
+        roll = run_closed_loop(plant, controller, np.asarray(task.x0, dtype=np.float64), period, steps,
+                               task=the_task, stop_when_finished=stop)
+    return roll, (plugin_outcome(cfg, the_task, roll, period) if plugin else None)
 
 
 def run(cfg) -> None:
@@ -58,14 +72,14 @@ def run(cfg) -> None:
     period = factories.dataset_config(cfg, task.dataset).period
     steps = int(round(task.duration_s / period))
     models = [str(m).lower() for m in task.models]  # YAML may read true as a bool
-    rolls = forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in models], cfg.workers,
-                       progress=f"evaluate {cfg.system.name}: closed loops")
-    for name, roll in zip(models, rolls):
+    results = forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in models], cfg.workers,
+                         progress=f"evaluate {cfg.system.name}: closed loops")
+    for name, (roll, plugin) in zip(models, results):
         read = {"task": factories.plain(task), "mpc": factories.plain(cfg.mpc), "model": name,
                 "system": factories.plain(cfg.system.params), "plant": cfg.system.plant,
                 "plant_args": factories.plain(cfg.system.plant_args)}
         meta = {"model": name, "state_names": list(coords.state_names), "input_names": list(coords.input_names),
-                **outcome(cfg, roll, period)}
+                **(plugin if plugin is not None else outcome(cfg, roll, period))}
         roll.write(catalog.rollout(name), config=read, inputs=factories.model_inputs(cfg, name, task.dataset),
                    meta=meta)
         artifacts.write_artifact(catalog.timing(name), roll.timing_frame(), artifacts.STEP_TIMING, config=read,

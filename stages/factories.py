@@ -24,7 +24,7 @@ from pipeline.plants.base import Plant
 from pipeline.plugins import locate
 from pipeline.records import AffineModel, GPModel, Transitions
 from pipeline.systems import ControlSystem, Coordinates, system_coordinates
-from pipeline.tasks import GoalSequence, HoldTask
+from pipeline.tasks import GoalSequence, HoldTask, Task
 from pipeline.uncertainty import increment_variance
 
 
@@ -193,7 +193,29 @@ def make_task(cfg: DictConfig, cycle: bool = False, goals=None):
         pitch = state_index(cfg, task.pitch, "system.closed_loop.pitch") if task.pitch is not None else None
         return GoalSequence(plain(goals), task.goal_radius, task.target, position_index=position, pitch_index=pitch,
                             pitch_limit=task.fall_pitch_limit, cycle=cycle, lookahead=task.goal_lookahead)
-    raise ConfigError(f"closed_loop.kind: unknown task '{task.kind}' (hold | goals)")
+    return plugin_task(cfg)
+
+
+def is_plugin_task(cfg: DictConfig) -> bool:
+    """Whether ``system.closed_loop.kind`` names a task class of one's own (not hold | goals)."""
+    return cfg.system.closed_loop.kind not in ("hold", "goals")
+
+
+def plugin_task(cfg: DictConfig) -> Task:
+    """The :class:`pipeline.tasks.Task` subclass at ``system.closed_loop.kind``, built with
+    ``target`` and ``task_args``; a ConfigError naming the key when it cannot be."""
+    task = cfg.system.closed_loop
+    cls = locate(task.kind, "system.closed_loop.kind", Task)
+    args = {"target": list(task.target), **plain(task.task_args)}
+    try:
+        inspect.signature(cls).bind(**args)
+    except TypeError as exc:
+        raise ConfigError(f"system.closed_loop.task_args: {task.kind} does not take {sorted(args)} as keywords "
+                          f"(target and task_args): {exc}") from None
+    try:
+        return cls(**args)
+    except ValueError as exc:
+        raise ConfigError(f"system.closed_loop.task_args: {task.kind} rejected its arguments: {exc}") from None
 
 
 def mpc_settings(cfg: DictConfig, tightened: bool = False) -> MPCSettings:

@@ -45,15 +45,27 @@ def _run_metrics(run: Rollout) -> dict:
 
 def _closed_loop_row(task, closed_loop: dict, n_train: int | None) -> TaskRow:
     """The closed-loop task's success per MPC model (detail: time to target, or goals reached)."""
-    what = "reach and hold the target" if task.kind == "hold" else f"{len(task.goals)} goals"
+    what = _task_text(task, short=True)
     x0 = ", ".join(f"{v:.3g}" for v in task.x0)
     row = TaskRow("closed_loop", f"{what} from x0 = [{x0}]" + (f" (n = {n_train})" if n_train else ""), cells={}, success={})
     for name, m in closed_loop.items():
         ok = bool(m.get("success"))
-        detail = (f"{fmt(m.get('time_to_target_s'))} s" if task.kind == "hold" and ok
-                  else f"{m.get('goals_reached')}/{m.get('goals_total')}" if task.kind != "hold" else "")
+        if m.get("time_to_target_s") is not None and ok:
+            detail = f"{fmt(m.get('time_to_target_s'))} s"
+        else:
+            detail = f"{m.get('goals_reached')}/{m.get('goals_total')}" if m.get("goals_total") else ""
         row.cells[name], row.success[name] = success_cell(ok, detail), ok
     return row
+
+
+def _task_text(task, short: bool = False) -> str:
+    """What the closed-loop task asks, in words (a plug-in task: its class and its arguments)."""
+    if task.kind == "hold":
+        return "reach and hold the target" if short else f"hold {list(task.target)} within {list(task.tolerance)}"
+    if task.kind == "goals":
+        return f"{len(task.goals)} goals" if short else f"reach the goals {factories.plain(task.goals)}"
+    args = factories.plain(task.task_args)
+    return f"the task `{task.kind}`" + ("" if short or not args else f" ({args})")
 
 
 def build(cfg) -> None:
@@ -78,8 +90,7 @@ def build(cfg) -> None:
     sections, rows = [], []
     if runs:
         metrics["closed_loop"] = {name: _run_metrics(run) for name, run in runs.items()}
-        what = (f"hold {list(task.target)} within {list(task.tolerance)}" if task.kind == "hold"
-                else f"reach the goals {factories.plain(task.goals)}")
+        what = _task_text(task)
         closed = ["## Closed loop", "",
                   f"From x0 = {list(task.x0)}, {what}, for at most {task.duration_s} s on the plant "
                   f"{cfg.system.plant}; LTV-MPC (Algorithm 1), horizon {cfg.mpc.horizon}, "

@@ -71,7 +71,7 @@ def _sweep(root, outcomes=OUTCOMES):
 def test_the_stage_counts_each_model_s_successes_per_n_over_the_seeds(tmp_path):
     sweep = _sweep(tmp_path / "sweep")
     reports = tmp_path / "reports"
-    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}", f"paths.reports={reports}",
+    result = run_main("stage=ablations", "system=pendulum", "ablations.segway_curve=null", f"ablations.pendulum_curve={sweep}", f"paths.reports={reports}",
                       "ablations.success_target=0.6", "ablations.push_sweep=null",
                       "ablations.pendulum_designs=null")
     assert result.code == 0, result
@@ -94,7 +94,7 @@ def test_an_unfinished_job_is_one_error_line_and_nothing_is_written(tmp_path):
     sweep = _sweep(tmp_path / "sweep")
     (sweep / "n_20" / "seed_3").mkdir()  # a job that wrote nothing
     before = tree(tmp_path)
-    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={sweep}",
+    result = run_main("stage=ablations", "system=pendulum", "ablations.segway_curve=null", f"ablations.pendulum_curve={sweep}",
                       f"paths.reports={tmp_path / 'reports'}", "ablations.push_sweep=null",
                       "ablations.pendulum_designs=null")
     assert result.code == 2
@@ -124,7 +124,7 @@ def test_the_push_margin_counts_the_seeds_that_survive_every_push(tmp_path):
         PushSweep(rows, {"models": list(models)}).write(
             Catalog(pushes / f"seed_{seed}", tmp_path, "segway_hw").push_sweep(), config={})
     reports = tmp_path / "reports"
-    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+    result = run_main("stage=ablations", "system=pendulum", "ablations.segway_curve=null", f"ablations.pendulum_curve={pend}",
                       f"ablations.push_sweep={pushes}", f"paths.reports={reports}", "ablations.success_target=0.6",
                       "ablations.pendulum_designs=null")
     assert result.code == 0, result
@@ -137,7 +137,7 @@ def test_the_push_margin_counts_the_seeds_that_survive_every_push(tmp_path):
     assert metrics["where_gp_helps"]["segway_hw_push_margin"]["score"] == {"gp": 40.0, "nominal": 0.0}
     assert (reports / "ablations" / "segway_hw_push_margin.png").stat().st_size > 10_000
     md = (reports / "ablations" / "report.md").read_text()
-    assert "| 40 | 2/3 (" in md and "## Segway twin: the push margin over seeds" in md
+    assert "| 40 | 2/3 (" in md and "## segway_hw: the push margin over seeds" in md
     flat = metrics["curves"]["push_survival"]  # the flat records downstream scripts read
     assert {"controller": "gp", "impulse": 40.0, "seeds": 3, "survival": pytest.approx(2 / 3),
             "ci95": pytest.approx(list(wilson_interval(2, 3)))} in flat
@@ -155,7 +155,7 @@ def test_the_uncertainty_aware_mpc_is_compared_with_gp_on_the_push_margin(tmp_pa
                 for m, by in {"gp": {30.0: 5, 40.0: 5}, "gp_tight": {30.0: 5, 40.0: 2}}.items() for i, k in by.items()]
         PushSweep(rows, {}).write(Catalog(pushes / f"seed_{seed}", tmp_path, "segway_hw").push_sweep(), config={})
     reports = tmp_path / "reports"
-    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+    result = run_main("stage=ablations", "system=pendulum", "ablations.segway_curve=null", f"ablations.pendulum_curve={pend}",
                       f"ablations.push_sweep={pushes}", f"paths.reports={reports}", "ablations.pendulum_designs=null")
     assert result.code == 0, result
     metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
@@ -175,7 +175,7 @@ def test_each_sampling_design_gets_its_curve_and_smallest_reliable_n(tmp_path):
     _sweep(designs / "sobol", SOBOL)
     (designs / ".hydra").mkdir()  # the multirun's own folder is not a design
     reports = tmp_path / "reports"
-    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={uniform}",
+    result = run_main("stage=ablations", "system=pendulum", "ablations.segway_curve=null", f"ablations.pendulum_curve={uniform}",
                       f"ablations.pendulum_designs={designs}", f"paths.reports={reports}",
                       "ablations.success_target=0.9", "ablations.push_sweep=null")
     assert result.code == 0, result
@@ -198,3 +198,65 @@ def test_each_sampling_design_gets_its_curve_and_smallest_reliable_n(tmp_path):
     md = (reports / "ablations" / "report.md").read_text()
     assert "## Pendulum swing-up by sampling design" in md and "| sobol | 6 | 3/3 (" in md
     assert (reports / "ablations" / "pendulum_designs.png").stat().st_size > 10_000
+
+
+def test_the_push_section_is_any_systems(tmp_path):
+    """ablations.push_system names the robot whose sweep it is: its catalog layout, keys and files."""
+    pend = _sweep(tmp_path / "pendulum")
+    pushes = tmp_path / "pushes"
+    rows = [{"impulse": 5.0, "model": "gp", "pushes": 3, "pushes_survived": 3, "fell": False, "stop_reason": "x"}]
+    PushSweep(rows, {}).write(Catalog(pushes / "seed_0", tmp_path, "mybot").push_sweep(), config={})
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", "ablations.segway_curve=null", f"ablations.pendulum_curve={pend}",
+                      f"ablations.push_sweep={pushes}", "ablations.push_system=mybot", f"paths.reports={reports}",
+                      "ablations.pendulum_designs=null")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    assert metrics["mybot_push_margin"]["largest_reliable_impulse"] == {"gp": 5.0}
+    assert "mybot_push_margin" in metrics["where_gp_helps"]
+    assert (reports / "ablations" / "mybot_push_margin.csv").exists()
+    assert "## mybot: the push margin over seeds" in (reports / "ablations" / "report.md").read_text()
+
+
+def _goal_rollout(success: bool, duration: float) -> Rollout:
+    roll = _rollout(success, None)
+    roll.fell = not success
+    return roll
+
+
+# (K, seed) -> model -> time to the last goal (None: failed)
+SEGWAY = {(8, 0): {"gp": None, "affine": 20.0}, (8, 1): {"gp": None, "affine": 21.0},
+          (20, 0): {"gp": 19.0, "affine": 20.5}, (20, 1): {"gp": 19.5, "affine": None}}
+
+
+def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
+    pend = _sweep(tmp_path / "pendulum")
+    curve = tmp_path / "segway_curve"
+    (curve / "collect" / "seed_0").mkdir(parents=True)  # the shared data folder is not a K
+    for (k, seed), models in SEGWAY.items():
+        job = Catalog(curve / f"k_{k}" / f"seed_{seed}", curve, "segway_sim")
+        for model, t in models.items():
+            _goal_rollout(t is not None, t or 3.0).write(job.rollout(model), config={}, meta={
+                "success": t is not None, "goals_total": 5, "goals_reached": 5 if t else 2,
+                "duration_s": t if t is not None else 3.0})
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+                      f"ablations.segway_curve={curve}", "ablations.push_sweep=null", "ablations.pendulum_designs=null",
+                      f"paths.reports={reports}", "ablations.success_target=0.5")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    m = metrics["segway_goals_vs_k"]
+    assert m["grid_K"] == [8, 20] and m["seeds"] == [0, 1]
+    assert [(r["K"], r["successes"]) for r in m["curves"]["gp"]] == [(8, 0), (20, 2)]
+    assert m["curves"]["gp"][1]["median_time_s"] == pytest.approx(19.25)
+    assert m["smallest_reliable_K"] == {"gp": 20, "affine": 8}  # affine: 2/2 at 8, 1/2 at 20 (≥ 0.5)
+    assert metrics["min_count_50"]["segway_sim"] == {"nominal_mpc_drive": {"gp": 20, "affine": 8}}
+    flat = metrics["curves"]["segway_goals"]
+    assert {"design": "nominal_mpc_drive", "model": "affine", "count": 8, "seeds": 2, "success_rate": 1.0,
+            "ci95": pytest.approx(list(wilson_interval(2, 2))), "median_time_s": 20.5} in flat
+    assert metrics["where_gp_helps"]["segway_smallest_k"]["verdict"] == "a line already does this"
+    csv = (reports / "ablations" / "segway_goal_curve.csv").read_text().splitlines()
+    assert csv[0] == "K,gp,affine" and csv[1] == "8,0.0,1.0"
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "## Segway simulation: the goal task against the number of training points" in md
+    assert "| 20 | 2/2 (" in md

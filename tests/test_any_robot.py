@@ -15,6 +15,8 @@ import re
 import subprocess
 from pathlib import Path
 
+import numpy as np
+import pytest
 import yaml
 
 from conftest import ROOT, compose_config, run_cli
@@ -125,3 +127,53 @@ def test_the_third_system_touches_only_its_own_files():
     config = yaml.safe_load((CONF / "system" / "cartpole.yaml").read_text())
     assert config["model"].startswith("pipeline.systems.cartpole.") and config["plant"].startswith(
         "pipeline.plants.pybullet_cartpole.")
+
+
+PLUGIN = ["stage=evaluate", "system=pendulum", "system.closed_loop.models=[true]", "report.rerun=false",
+          "system.closed_loop.kind=plugin_tasks.Settle", "system.closed_loop.duration_s=6.0"]
+
+
+def test_a_task_of_ones_own_runs_through_the_evaluate_stage(tmp_path):
+    """closed_loop.kind names a Task subclass: it is built with target and task_args, its
+    reference drives the MPC, the run stops once it is finished, and its outcome is the meta."""
+    from conftest import run_main
+
+    from pipeline.records import Rollout
+
+    result = run_main(*PLUGIN, f"paths.data={tmp_path}", "+system.closed_loop.task_args.radius=0.1",
+                      "+system.closed_loop.task_args.steps=4")
+    assert result.code == 0, result.stderr
+    roll = Rollout.read(tmp_path / "pendulum" / "evaluate" / "true.parquet")
+    assert roll.meta["success"] is True and roll.meta["settle_steps"] == 4
+    assert roll.stop_reason == "task finished" and roll.meta["fell"] is False
+    # it stopped at the fourth consecutive measurement near the upright (the last, not applied)
+    measured = np.vstack([roll.x, roll.x_next[-1:]])
+    near = np.abs((measured[:, 0] + np.pi) % (2 * np.pi) - np.pi) < 0.1
+    first = next(k for k in range(len(near) - 3) if near[k:k + 4].all())
+    assert first + 4 == len(measured) and first > 10  # a swing-up, then four steps near the top
+    assert roll.meta["time_to_target_s"] == pytest.approx((first + 3) * 0.05)
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["system.closed_loop.kind=plugin_tasks.Missing", "+system.closed_loop.task_args.radius=0.1"],
+     "system.closed_loop.kind: module 'plugin_tasks' has no 'Missing'"),
+    (["system.closed_loop.kind=plugin_tasks.Settle"], "system.closed_loop.task_args: plugin_tasks.Settle does not take"),
+    (["system.closed_loop.kind=plugin_tasks.Settle", "+system.closed_loop.task_args.radius=-1"],
+     "system.closed_loop.task_args: plugin_tasks.Settle rejected its arguments: radius must be positive"),
+    (["system.closed_loop.kind=plugin_tasks.Broken", "+system.closed_loop.task_args.radius=0.1"],
+     "plugin_tasks.Broken.outcome returned {'success': 'yes'}"),
+    (["system.closed_loop.kind=circle"], r"system.closed_loop.kind: .circle. is neither hold \| goals"),
+    (["system.closed_loop.kind=hold", "+system.closed_loop.task_args.radius=0.1"],
+     "system.closed_loop.task_args: \\['radius'\\]: kind hold takes none"),
+])
+def test_a_task_plugin_that_cannot_run_is_one_error_line(tmp_path, overrides, message):
+    import re
+
+    from conftest import assert_one_error_line, run_main
+
+    args = [a for a in PLUGIN if not a.startswith("system.closed_loop.kind=")]
+    result = run_main(*args, f"paths.data={tmp_path}", *overrides)
+    assert result.code != 0
+    line = assert_one_error_line(result.stderr)
+    assert re.search(message, line), line
+    assert not (tmp_path / "pendulum" / "evaluate" / "true.parquet").exists()

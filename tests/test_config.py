@@ -292,10 +292,12 @@ FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConf
              "SystemConfig.name", "PathsConfig.data",
              "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "ReportConfig.site_order",
              "AblationsConfig.pendulum_curve", "AblationsConfig.pendulum_designs", "AblationsConfig.push_sweep",
-             "BenchConfig.output",
+             "AblationsConfig.segway_curve", "AblationsConfig.push_system", "BenchConfig.output",
              # import paths of plug-ins (checked when located), coordinate and state names
              "SystemConfig.model", "SystemConfig.plant", "SystemConfig.report", "SystemConfig.states",
-             "SystemConfig.inputs", "SystemConfig.angle_states", "ClosedLoopConfig.position", "ClosedLoopConfig.pitch"}
+             "SystemConfig.inputs", "SystemConfig.angle_states", "ClosedLoopConfig.position", "ClosedLoopConfig.pitch",
+             # hold | goals (TaskKind) or a plug-in task's import path: checked by schema.check
+             "ClosedLoopConfig.kind"}
 
 
 def _value_types(hint) -> set:
@@ -332,8 +334,15 @@ def test_every_choice_valued_key_is_an_enum():
     assert texts == FREE_TEXT, f"str keys not declared free text: {sorted(texts - FREE_TEXT)}; stale: {sorted(FREE_TEXT - texts)}"
     enums = {key for key, types in _schema_fields() if any(isinstance(t, type) and issubclass(t, schema.StrEnum)
                                                              for t in types)}
-    assert {"MPCConfig.candidate", "MPCConfig.qp_form", "DatasetConfig.method", "DatasetConfig.cluster", "ClosedLoopConfig.kind", "BenchConfig.fast_form",
+    assert {"MPCConfig.candidate", "MPCConfig.qp_form", "DatasetConfig.method", "DatasetConfig.cluster", "BenchConfig.fast_form",
             "StageConfig.name"} <= enums
+
+
+def test_a_task_kind_typo_is_a_config_error_naming_the_key():
+    """kind takes hold | goals or an import path: a bare typo is refused by the check, not run."""
+    with compose_config(["stage=evaluate", "system.closed_loop.kind=hld"]) as cfg:
+        with pytest.raises(ConfigError, match=re.escape("system.closed_loop.kind: 'hld' is neither hold | goals")):
+            schema.check(cfg)
 
 
 def test_enum_choices_are_the_codes_registries():
@@ -351,7 +360,7 @@ def test_enum_choices_are_the_codes_registries():
 
 @pytest.mark.parametrize("override", ["mpc.candidate=rolout", "mpc.qp_form=condensd",
                                       "system.datasets.phase.method=unifrom",
-                                      "system.datasets.phase.cluster=agglo", "system.closed_loop.kind=hld",
+                                      "system.datasets.phase.cluster=agglo",
                                       "bench.fast_form=dense", "stage.name=fitt", "stage.chain=[fit,fitt]"])
 def test_a_choice_typo_fails_composition(override):
     with pytest.raises((ConfigCompositionException, HydraException, OmegaConfBaseException)):
