@@ -86,6 +86,27 @@ def test_f_matches_independent_reference_formulas():
     np.testing.assert_allclose(segway().f_numpy(x, u), reference_f(segway_params(), x, u), rtol=1e-11, atol=1e-11)
 
 
+def test_the_numpy_f_is_the_torch_f_and_gives_the_same_affine_model():
+    """f_array (numpy, the complex step's path) against f (torch), real and complex, and the RK4
+    affine model and step through either path, to rounding."""
+    import torch
+
+    model = segway()
+    rng = np.random.default_rng(3)
+    x, u = rng.normal(0, 0.5, (30, 7)), rng.normal(0, 2.0, (30, 2))
+    np.testing.assert_allclose(model.f_array(x, u), model.f(torch.as_tensor(x), torch.as_tensor(u)).numpy(),
+                               rtol=1e-14, atol=1e-14)
+    z, w = x + 1e-3j * rng.normal(size=x.shape), u + 1e-3j * rng.normal(size=u.shape)
+    np.testing.assert_allclose(model.f_array(z, w), model.f(torch.as_tensor(z), torch.as_tensor(w)).numpy(),
+                               rtol=1e-13, atol=1e-14)
+    through_torch = segway()
+    through_torch.has_array_f = False
+    for ours, ref in zip(model.discrete_affine(x, u, 0.05, 5), through_torch.discrete_affine(x, u, 0.05, 5)):
+        np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(model.step_numpy(x, u, 0.05, 5), through_torch.step_numpy(x, u, 0.05, 5),
+                               rtol=1e-13, atol=1e-14)
+
+
 def test_linearisation_at_equilibrium_check_values():
     A, B = segway().continuous_jacobians(equilibrium()[None], np.zeros((1, 2)))
     A, B = A[0], B[0]

@@ -61,6 +61,10 @@ class ControlSystem(NamedCoordinates, ABC):
     """
 
     holomorphic: bool = False
+    # True where the subclass also implements :meth:`f_array` (the same ẋ on numpy arrays, real or
+    # complex): the RK4 map, its complex-step Jacobians and the numpy helpers then run in numpy,
+    # without torch's per-call overhead on these small batches (the segway: about 6x faster).
+    has_array_f: bool = False
 
     @property
     def coordinates(self) -> Coordinates:
@@ -70,16 +74,20 @@ class ControlSystem(NamedCoordinates, ABC):
     def f(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """Continuous dynamics ẋ, shape (..., nx), for x (..., nx), u (..., nu)."""
 
+    def f_array(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`f` on numpy arrays (float or complex), for subclasses with ``has_array_f``."""
+        raise NotImplementedError(f"{type(self).__name__} sets has_array_f but has no f_array")
+
+    @property
+    def _array_path(self) -> bool:
+        """Whether to run in numpy: ``has_array_f``, and :meth:`f_array` defined by the class that
+        defines :meth:`f` (a subclass overriding f alone keeps its own f, through torch)."""
+        owner = next(c for c in type(self).__mro__ if "f" in c.__dict__)
+        return self.has_array_f and "f_array" in owner.__dict__
+
     def step(self, x: torch.Tensor, u: torch.Tensor, period: float, substeps: int = 20) -> torch.Tensor:
         """x(t + T) under the held input u, by classical RK4 with ``substeps`` steps of T/substeps."""
-        h = period / substeps
-        for _ in range(substeps):
-            k1 = self.f(x, u)
-            k2 = self.f(x + 0.5 * h * k1, u)
-            k3 = self.f(x + 0.5 * h * k2, u)
-            k4 = self.f(x + h * k3, u)
-            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-        return x
+        return rk4(self.f, x, u, period, substeps)
 
     def continuous_jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """∂f/∂x (n, nx, nx) and ∂f/∂u (n, nx, nu) at points x (n, nx), u (n, nu)."""
@@ -121,23 +129,45 @@ class ControlSystem(NamedCoordinates, ABC):
         n, nx, nu = x.shape[0], x.shape[1], u.shape[1]
         step = 1j * self.COMPLEX_STEP * np.eye(nx + nu)  # (d, d): direction j in row j
         z = np.concatenate([x, u], axis=1)[None, :, :] + step[:, None, :]  # (d, n, d)
-        zt = torch.as_tensor(z.reshape(-1, nx + nu))
-        with torch.no_grad():
-            out = self.step(zt[:, :nx], zt[:, nx:], period, substeps).numpy()
+        z = z.reshape(-1, nx + nu)
+        if self._array_path:
+            out = rk4(self.f_array, z[:, :nx], z[:, nx:], period, substeps)
+        else:
+            zt = torch.as_tensor(z)
+            with torch.no_grad():
+                out = self.step(zt[:, :nx], zt[:, nx:], period, substeps).numpy()
         out = out.reshape(nx + nu, n, nx)
         jac = (out.imag / self.COMPLEX_STEP).transpose(1, 2, 0)  # (n, nx, d)
         return (np.ascontiguousarray(out[0].real), np.ascontiguousarray(jac[:, :, :nx]),
                 np.ascontiguousarray(jac[:, :, nx:]))
 
     def f_numpy(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """:meth:`f` on numpy arrays."""
+        """:meth:`f` on numpy arrays (float64)."""
+        if self._array_path:
+            return self.f_array(np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64))
         with torch.no_grad():
             return self.f(_as_tensor(x), _as_tensor(u)).numpy()
 
     def step_numpy(self, x: np.ndarray, u: np.ndarray, period: float, substeps: int = 20) -> np.ndarray:
-        """:meth:`step` on numpy arrays."""
+        """:meth:`step` on numpy arrays (float64)."""
+        if self._array_path:
+            return rk4(self.f_array, np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64), period,
+                       substeps)
         with torch.no_grad():
             return self.step(_as_tensor(x), _as_tensor(u), period, substeps).numpy()
+
+
+def rk4(f, x, u, period: float, substeps: int):
+    """x(t + T) of ẋ = f(x, u) under the held input u: classical RK4, ``substeps`` steps of
+    h = T/substeps (x_{i+1} = x_i + h/6 (k₁ + 2k₂ + 2k₃ + k₄)); torch tensors or numpy arrays."""
+    h = period / substeps
+    for _ in range(substeps):
+        k1 = f(x, u)
+        k2 = f(x + 0.5 * h * k1, u)
+        k3 = f(x + 0.5 * h * k2, u)
+        k4 = f(x + h * k3, u)
+        x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
 
 
 def _as_tensor(a) -> torch.Tensor:
