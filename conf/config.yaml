@@ -70,6 +70,7 @@ ablations:
   pendulum_curve: data/pendulum_curve   # the multirun of +experiment=pendulum_data_curve
   pendulum_designs: data/pendulum_designs  # <design>/ multiruns of +experiment=pendulum_design_curve (null: left out)
   segway_curve: data/segway_curve       # k_<K>/seed_<seed>/ of +experiment=segway_goal_curve (null: left out)
+  segway_curve_system: segway_sim       # the system that goal curve ran
   push_sweep: data/segway_hw_pushes     # the multirun of +experiment=segway_hw_push_seeds (null: left out)
   push_system: segway_hw                # the system that push sweep ran
   success_target: 0.9                   # the rate the "smallest reliable n" (and the reliable impulse) must reach

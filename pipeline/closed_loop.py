@@ -35,7 +35,7 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
     keys = ("x", "u", "x_next", "x_pred_next", "x_ref", "goals", "plan_x", "plan_u", "status", "lin", "solve",
             "step")
     rec = {k: [] for k in keys}
-    plan_std = []  # σ_k the uncertainty-aware MPC tightened its bounds by (None from the others)
+    tightening_std = []  # σ_k the uncertainty-aware MPC tightened its bounds by (None from the others)
     fell, stop = False, RAN_FULL
     for k in range(steps):
         if not np.isfinite(x).all():
@@ -61,7 +61,7 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
                                      result.plan_u, result.status, result.linearize_s, result.solve_s,
                                      result.step_s)):
             rec[key].append(value)
-        plan_std.append(result.plan_std)
+        tightening_std.append(result.tightening_std)
         x = x_next
         if not np.isfinite(x).all():
             stop = NONFINITE_STATE
@@ -77,7 +77,12 @@ def run_closed_loop(plant: Plant, controller: LTVMPC, x0: np.ndarray, period: fl
                    plan_x=np.array(rec["plan_x"]), plan_u=np.array(rec["plan_u"]), status=rec["status"],
                    linearize_s=np.array(rec["lin"]), solve_s=np.array(rec["solve"]), step_s=np.array(rec["step"]),
                    fell=fell, goals_total_reached=task.goals_reached, stop_reason=stop, period=period,
-                   plan_std=np.array(plan_std) if plan_std and all(s is not None for s in plan_std) else None)
+                   tightening_std=_stacked(tightening_std))
+
+
+def _stacked(per_step: list) -> np.ndarray | None:
+    """The steps' arrays stacked (n, …); None unless every step has one."""
+    return np.array(per_step) if per_step and all(a is not None for a in per_step) else None
 
 
 def _same_branch(x_pred: np.ndarray, x_next: np.ndarray, angles) -> np.ndarray:

@@ -364,7 +364,7 @@ class TightenedConfig:
     feedback: bool = True  # σ_k through the plan closed by its LQR gains (false: open loop, as the recording's band)
     x_lo: Optional[list[float]] = None
     x_hi: Optional[list[float]] = None
-    bound_weight: Optional[float] = 1000.0
+    bound_weight: float = 1000.0  # soft: hard tightened bounds meet at a point where c·σ_k passes their half-width
 
 
 @dataclass
@@ -412,6 +412,7 @@ class AblationsConfig:
     pendulum_designs: Optional[str] = "data/pendulum_designs"  # +experiment=pendulum_design_curve; null: left out
     push_sweep: Optional[str] = "data/segway_hw_pushes"  # +experiment=segway_hw_push_seeds; null: left out
     segway_curve: Optional[str] = "data/segway_curve"  # +experiment=segway_goal_curve (k_<K>/seed_<s>); null: left out
+    segway_curve_system: str = "segway_sim"  # the system that goal curve ran
     push_system: str = "segway_hw"  # the system whose push sweep that is (its config's name; any robot with pushes)
     success_target: float = 0.9  # the rate the "smallest reliable n" (and the reliable impulse) must reach
 
@@ -516,6 +517,9 @@ def check(cfg: DictConfig) -> None:
     _model(c["model"])
     _mpc(c["mpc"], shape)
     _bench(c["bench"])
+    if c["stage"]["name"] == StageName.bench and c["mpc"]["state_bound_weight"] is not None:
+        _fail("mpc.state_bound_weight", "stage=bench times every QP form on the same QPs, and only the "
+                                        "condensed one takes soft state bounds: set it to null for the bench")
     if not 0 < c["ablations"]["success_target"] <= 1:
         _fail("ablations.success_target", f"{c['ablations']['success_target']} must be in (0, 1]")
     _count("report.dpi", c["report"]["dpi"])
@@ -788,8 +792,10 @@ def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str, mpc:
     if tight:
         if mpc["tightened"]["x_lo"] is None and mpc["tightened"]["x_hi"] is None:
             _fail(key, f"{tight} need mpc.tightened.x_lo or x_hi (the state bounds they tighten)")
-        if mpc["tightened"]["bound_weight"] is not None and mpc["qp_form"] != QPForm.condensed:
+        if mpc["qp_form"] != QPForm.condensed:
             _fail(key, f"{tight}: soft bounds (mpc.tightened.bound_weight) need mpc.qp_form: condensed")
+        if mpc["trust_x"] is not None:
+            _fail(key, f"{tight}: their soft bounds would soften the state trust region too (mpc.trust_x)")
     names = [m.removesuffix(TIGHT_SUFFIX) for m in names]
     analytic = [m for m in names if m in ("true", "nominal")]
     if analytic and model is None:
@@ -873,10 +879,13 @@ def _mpc(m: dict, shape: _Shape) -> None:
         _optional(shape.x, f"mpc.tightened.x_{side}", t[f"x_{side}"])
     if t["x_lo"] is not None and t["x_hi"] is not None:
         _ordered("mpc.tightened.x_lo", t["x_lo"], "mpc.tightened.x_hi", t["x_hi"])
-    _optional(_positive, "mpc.tightened.bound_weight", t["bound_weight"], False)
-    soft = m["state_bound_weight"] is not None
-    if soft and m["qp_form"] != QPForm.condensed:
-        _fail("mpc.state_bound_weight", "soft state bounds need mpc.qp_form: condensed")
+    _positive("mpc.tightened.bound_weight", t["bound_weight"])
+    if m["state_bound_weight"] is not None:
+        if m["qp_form"] != QPForm.condensed:
+            _fail("mpc.state_bound_weight", "soft state bounds need mpc.qp_form: condensed")
+        if m["trust_x"] is not None:
+            _fail("mpc.state_bound_weight", "would soften the state trust region too (mpc.trust_x): "
+                                            "set one of them")
 
 
 def _bench(b: dict) -> None:

@@ -205,7 +205,7 @@ class Rollout:
     solve_s: np.ndarray | None = None
     step_s: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
-    plan_std: np.ndarray | None = None  # (n, N+1, nx) σ_k along each plan, from an uncertainty-aware MPC
+    tightening_std: np.ndarray | None = None  # (n, N+1, nx) σ_k an uncertainty-aware MPC tightened its bounds by
 
     @property
     def one_step_error(self) -> np.ndarray:
@@ -225,8 +225,8 @@ class Rollout:
                        one_step_error=pl.Series(self.one_step_error, dtype=pl.Float64),
                        plan_x=artifacts.array_column(self.plan_x), plan_u=artifacts.array_column(self.plan_u),
                        status=pl.Series(self.status, dtype=pl.String))
-        if self.plan_std is not None:
-            columns["plan_std"] = artifacts.array_column(self.plan_std)
+        if self.tightening_std is not None:
+            columns["tightening_std"] = artifacts.array_column(self.tightening_std)
         return pl.DataFrame(columns)
 
     def write(self, path: Path, *, config: Any, inputs: Iterable = (), meta: dict | None = None) -> Path:
@@ -247,11 +247,11 @@ class Rollout:
         art = artifacts.read_artifact(path, artifacts.CLOSED_LOOP)
         f, m = art.frame, dict(art.meta)
         arrays = {c: artifacts.to_numpy(f, c) for c in _ROLLOUT_ARRAYS}
-        plan_std = artifacts.to_numpy(f, "plan_std") if "plan_std" in f.columns else None
+        tightening_std = artifacts.to_numpy(f, "tightening_std") if "tightening_std" in f.columns else None
         return cls(t=f["t"].to_numpy(), goals_reached=f["goals_reached"].to_numpy(), status=f["status"].to_list(),
                    fell=bool(m.get("fell", False)), goals_total_reached=int(m.get("goals_total_reached", 0)),
-                   stop_reason=m.get("stop_reason", RAN_FULL), period=m.get("period"), meta=m, plan_std=plan_std,
-                   **arrays)
+                   stop_reason=m.get("stop_reason", RAN_FULL), period=m.get("period"), meta=m,
+                   tightening_std=tightening_std, **arrays)
 
 
 @dataclass

@@ -12,7 +12,10 @@ with ``tighten_sigmas`` c) tightens the state bounds by it, x_lo + c σ_k ≤ x_
 (σ_k along the step's candidate, fixed for the QP: the zero-order approximation), propagated
 through the plan closed by the time-varying LQR gains K_k of its linearisation (A_k + B_k K_k in
 place of A_k: the MPC re-plans at every step, so the error does not grow as it would open loop; an
-unstable robot's open-loop σ_k reaches the bounds' width within a second). Point estimates
+unstable robot's open-loop σ_k reaches the bounds' width within a second). The feedback is an
+assumption of the tightening (the errors are taken as corrected by u = ū + K_k (x − x̄)); the MPC
+does not apply K_k, and the inputs are not tightened by it. The recording's ±2σ bands are the
+open-loop σ_k along each plan (:func:`plan_std`), the same for every GP controller. Point estimates
 throughout (hyperparameters, prior mean), as in
 :meth:`pipeline.api.LearnedModel.variance`.
 """
@@ -80,7 +83,11 @@ def lqr_gains(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Q_f: n
     P = np.array(Q_f, dtype=np.float64)
     for k in range(N - 1, -1, -1):
         PB = P @ B[k]
-        K[k] = -np.linalg.solve(R + B[k].T @ PB, PB.T @ A[k])
+        S, rhs = R + B[k].T @ PB, PB.T @ A[k]
+        try:
+            K[k] = -np.linalg.solve(S, rhs)
+        except np.linalg.LinAlgError:  # R ⪰ 0 singular where B_kᵀ P B_k is too: the least-norm gain
+            K[k] = -np.linalg.lstsq(S, rhs, rcond=None)[0]
         P = Q + A[k].T @ P @ (A[k] + B[k] @ K[k])
         P = 0.5 * (P + P.T)
     return K

@@ -51,7 +51,7 @@ def sweep_outcomes(sweep: Path, system: str, prefix: str = "n_",
                    experiment: str = "pendulum_data_curve") -> dict[str, dict[int, list[tuple[int, bool, float | None]]]]:
     """``{model: {n: [(seed, success, time), ...]}}`` of every finished job under ``sweep``
     (``<prefix><n>/seed_<seed>/``); time: the time to target (a hold task) or to the last goal (a
-    goal task that succeeded). A job whose rollouts are missing is an error naming it."""
+    goal task). A job whose rollouts are missing is an error naming it."""
     out: dict[str, dict[int, list]] = {}
     n_dirs = _numbered(sweep, prefix)
     if not n_dirs:
@@ -66,9 +66,7 @@ def sweep_outcomes(sweep: Path, system: str, prefix: str = "n_",
                 meta = Rollout.read(job.rollout(model)).meta
                 if "success" not in meta:
                     raise ArtifactError(f"{job.rollout(model)}: the rollout records no task outcome ('success')")
-                time = meta.get("time_to_target_s")
-                if time is None and meta["success"] and "goals_total" in meta:
-                    time = meta.get("duration_s")  # the run stopped at its last goal
+                time = meta.get("time_to_target_s", meta.get("time_to_last_goal_s"))
                 out.setdefault(model, {}).setdefault(n, []).append((seed, bool(meta["success"]), time))
     return out
 
@@ -133,9 +131,10 @@ def _reliable_edge(rows, key: str, target: float):
     return edge
 
 
-def smallest_reliable_n(rows: list[dict], target: float) -> int | None:
-    """The smallest n of the grid from which every larger n succeeds at least ``target`` of the time."""
-    return _reliable_edge(reversed(rows), "n", target)
+def smallest_reliable_n(rows: list[dict], target: float, key: str = "n") -> int | None:
+    """The smallest count (``key``: n, K) of the grid from which every larger count succeeds at
+    least ``target`` of the time."""
+    return _reliable_edge(reversed(rows), key, target)
 
 
 def largest_reliable_impulse(rows: list[dict], target: float) -> float | None:
@@ -189,7 +188,7 @@ def run(cfg) -> None:
     if ab.segway_curve is not None:
         segway, segway_row, segway_lines = segway_curve_section(cfg, Path(ab.segway_curve), target, out, dpi)
         metrics["segway_goals_vs_k"] = segway
-        metrics.setdefault(f"min_count_{round(100 * target)}", {})["segway_sim"] = {
+        metrics.setdefault(f"min_count_{round(100 * target)}", {})[segway["system"]] = {
             "nominal_mpc_drive": segway["smallest_reliable_K"]}
         flat["segway_goals"] = flat_success_rows(segway["curves"], "nominal_mpc_drive", "K")
         rows.append(segway_row)
@@ -302,26 +301,28 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
 
 
 def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:
-    """The segway goal task against the training points K over seeds: metrics, the
-    where-the-GP-helps row, the Markdown section (figure and CSV ``segway_goal_curve``)."""
-    curves = {m: curve_rows(o, "K") for m, o in sweep_outcomes(sweep, "segway_sim", "k_", "segway_goal_curve").items()}
-    least = {m: _reliable_edge(reversed(rows), "K", target) for m, rows in curves.items()}
+    """A goal task against the training points K over seeds (system ``ablations.segway_curve_system``):
+    metrics, the where-the-GP-helps row, the Markdown section (figure and CSV ``segway_goal_curve``)."""
+    system = cfg.ablations.segway_curve_system
+    curves = {m: curve_rows(o, "K") for m, o in sweep_outcomes(sweep, system, "k_", "segway_goal_curve").items()}
+    least = {m: smallest_reliable_n(rows, target, "K") for m, rows in curves.items()}
     grid = sorted({r["K"] for rows in curves.values() for r in rows})
     seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
-    row = TaskRow("segway_smallest_k", f"segway sim, five goals: smallest K with ≥ {target:.0%} success at it and "
+    row = TaskRow(f"{system}_smallest_k", f"{system} goal task: smallest K with ≥ {target:.0%} success at it and "
                   "every larger K of the grid", cells={m: fmt(least[m]) for m in curves},
                   score={m: (math.inf if least[m] is None else float(least[m])) for m in curves},
                   better="lower", runs=f"{len(seeds)} seeds per K (data, clustering, fit and closed loop each)")
     success_curve_figure(out / "segway_goal_curve.png", curves, target, "training points K",
-                         "Segway sim: the five goals from K clustered points", dpi, x_key="K")
+                         f"{system}: every goal from K clustered points", dpi, x_key="K",
+                         time_label="median time to the last goal [s]")
     write_plot_csv(out / "segway_goal_curve.csv", "K", grid, _rates(curves, "K", grid))
     models = list(curves)
-    lines = ["## Segway simulation: the goal task against the number of training points", "",
-             f"For each K in {grid} and each of {len(seeds)} seeds ({seeds[0]}–{seeds[-1]}): that seed's 1000 "
-             "transitions (the nominal MPC driving the goals with its own exploration noise, "
-             "`+experiment=segway_goal_data`), clustered to K points, the fits (restarts seeded by the seed) and "
-             "the five goals of Fig. 4 (success: every goal reached without a fall; `+experiment=segway_goal_curve`). "
-             "The segway report's K sweep is one run per K (seed 0); this is its spread over seeds.", "",
+    lines = [f"## {system}: the goal task against the number of training points", "",
+             f"For each K in {grid} and each of {len(seeds)} seeds ({seeds[0]}–{seeds[-1]}): that seed's collected "
+             "transitions (the collect stage with the seed's own noise, `+experiment=segway_goal_data`), clustered to "
+             "K points, the fits (restarts seeded by the seed) and the closed-loop goal task (success: every goal "
+             f"reached without a fall; `+experiment=segway_goal_curve`, `{sweep}`). A system report's K sweep is one "
+             "run per K (seed 0); this is its spread over seeds.", "",
              "| K | " + " | ".join(f"{m}: success (95 % CI)" for m in models) + " | median time to the last goal [s] |",
              "|---|" + "---|" * (len(models) + 1)]
     for k in grid:
@@ -333,7 +334,7 @@ def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -
                           f"{target:.0%} of the seeds — " + outcome_list({m: fmt(least[m]) for m in models})
                           + " (left: success rate with its 95 % Wilson interval; right: median time to the last goal "
                           "among the seeds that succeeded)")
-    metrics = {"grid_K": grid, "seeds": seeds, "success_target": target, "curves": curves,
+    metrics = {"system": system, "grid_K": grid, "seeds": seeds, "success_target": target, "curves": curves,
                "smallest_reliable_K": least}
     return metrics, row, lines
 

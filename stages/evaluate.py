@@ -30,12 +30,24 @@ def outcome(cfg, roll: Rollout, period: float) -> dict:
     if task.final_radius is not None:
         success = success and final_distance <= task.final_radius
     out = {"goals_total": len(task.goals), "goals_reached": int(roll.goals_total_reached), "fell": roll.fell,
-           "success": success, "duration_s": float(len(roll.t) * period), "final_distance_m": final_distance}
+           "success": success, "duration_s": float(len(roll.t) * period), "final_distance_m": final_distance,
+           "time_to_last_goal_s": time_to_last_goal(roll, len(task.goals), period)}
     if task.pitch is not None:
         pitch = factories.state_index(cfg, task.pitch, "system.closed_loop.pitch")
         dev = np.abs(roll.x_next[:, pitch] - task.target[pitch])
         out.update(max_abs_pitch_dev=float(dev.max()), final_abs_pitch_dev=float(dev[-1]))
     return out
+
+
+def time_to_last_goal(roll: Rollout, goals: int, period: float) -> float | None:
+    """The time of the measurement that reached the last of ``goals`` (None: never reached): t_k of
+    the first step with ``goals_reached[k] = goals`` (counted on that step's measurement), or the
+    end of the run when a run stopped there (it stops before recording that step) or only its final
+    state reached it."""
+    reached = np.flatnonzero(np.asarray(roll.goals_reached) >= goals)
+    if reached.size:
+        return float(reached[0] * period)
+    return float(len(roll.t) * period) if roll.goals_total_reached >= goals else None
 
 
 def plugin_outcome(cfg, task, roll: Rollout, period: float) -> dict:
@@ -78,8 +90,8 @@ def run(cfg) -> None:
         read = {"task": factories.plain(task), "mpc": factories.plain(cfg.mpc), "model": name,
                 "system": factories.plain(cfg.system.params), "plant": cfg.system.plant,
                 "plant_args": factories.plain(cfg.system.plant_args)}
-        meta = {"model": name, "state_names": list(coords.state_names), "input_names": list(coords.input_names),
-                **(plugin if plugin is not None else outcome(cfg, roll, period))}
+        own = {"model": name, "state_names": list(coords.state_names), "input_names": list(coords.input_names)}
+        meta = {**(plugin if plugin is not None else outcome(cfg, roll, period)), **own}  # (a plug-in's keys never replace these)
         roll.write(catalog.rollout(name), config=read, inputs=factories.model_inputs(cfg, name, task.dataset),
                    meta=meta)
         artifacts.write_artifact(catalog.timing(name), roll.timing_frame(), artifacts.STEP_TIMING, config=read,

@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TIGHT_SUFFIX
+from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TIGHT_SUFFIX, TaskKind
 from pipeline.dynamics import SystemDynamics
 from pipeline.errors import ConfigError, PipelineError
 from pipeline.mpc.controller import LTVMPC, MPCSettings, settings_from_config
@@ -193,12 +193,15 @@ def make_task(cfg: DictConfig, cycle: bool = False, goals=None):
         pitch = state_index(cfg, task.pitch, "system.closed_loop.pitch") if task.pitch is not None else None
         return GoalSequence(plain(goals), task.goal_radius, task.target, position_index=position, pitch_index=pitch,
                             pitch_limit=task.fall_pitch_limit, cycle=cycle, lookahead=task.goal_lookahead)
+    if cycle or goals is not None:
+        raise ConfigError(f"system.closed_loop.kind: the task {task.kind} cannot drive data collection (cycled "
+                          "goals): collect with kind: goals, or collect otherwise (method: uniform | logs)")
     return plugin_task(cfg)
 
 
 def is_plugin_task(cfg: DictConfig) -> bool:
     """Whether ``system.closed_loop.kind`` names a task class of one's own (not hold | goals)."""
-    return cfg.system.closed_loop.kind not in ("hold", "goals")
+    return cfg.system.closed_loop.kind not in set(TaskKind)
 
 
 def plugin_task(cfg: DictConfig) -> Task:
@@ -206,6 +209,10 @@ def plugin_task(cfg: DictConfig) -> Task:
     ``target`` and ``task_args``; a ConfigError naming the key when it cannot be."""
     task = cfg.system.closed_loop
     cls = locate(task.kind, "system.closed_loop.kind", Task)
+    missing = [m for m in ("reference", "outcome") if getattr(cls, m) is getattr(Task, m)]
+    if missing:
+        raise ConfigError(f"system.closed_loop.kind: {task.kind} does not implement {', '.join(missing)} "
+                          "(pipeline.tasks.Task's interface)")
     args = {"target": list(task.target), **plain(task.task_args)}
     try:
         inspect.signature(cls).bind(**args)
@@ -230,11 +237,11 @@ def make_controller(cfg: DictConfig, dynamics, tightened: bool = False, variance
 def controller_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str) -> LTVMPC:
     """The MPC of controller ``name`` (a model name of :func:`dynamics_for`); a ``_tight`` name's
     tightens mpc.tightened's state bounds by its GP's propagated uncertainty."""
-    dynamics = dynamics_for(cfg, name, dataset, period, key)
     if not is_tightened(name):
-        return make_controller(cfg, dynamics)
+        return make_controller(cfg, dynamics_for(cfg, name, dataset, period, key))
     (path,) = model_inputs(cfg, name, dataset)
-    return make_controller(cfg, dynamics, tightened=True, variance=increment_variance(read_gp_model(cfg, path)))
+    record = read_gp_model(cfg, path)
+    return make_controller(cfg, record.dynamics(), tightened=True, variance=increment_variance(record))
 
 
 def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,

@@ -110,11 +110,8 @@ def plan_bands(cfg, runs: dict, dataset: str) -> dict:
     from pipeline.uncertainty import increment_variance, plan_std
 
     out = {}
-    for model, run in runs.items():
-        if run.plan_std is not None:  # the uncertainty-aware MPC recorded the σ_k it tightened by
-            out[model] = run.plan_std
-            continue
-        if model not in factories.GP_MODELS or run.plan_x is None or not run.plan_x.size:
+    for model, run in runs.items():  # (a _tight controller: its GP's open-loop band, as every other's)
+        if factories.base_model(model) not in factories.GP_MODELS or run.plan_x is None or not run.plan_x.size:
             continue
         path = factories.model_inputs(cfg, model, dataset)[0]
         if not path.exists():  # a rollout kept without its model (e.g. copied alone): no band, said once

@@ -22,13 +22,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.config import DATA_ONLY_MODELS
+from pipeline.config import DATA_ONLY_MODELS, TIGHT_SUFFIX
 from stages.report_common import fmt
 
 LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
 LINE = "affine"
 GPS = ("gp", "gp_affine")
-TIGHT = "gp_tight"  # gp's uncertainty-aware MPC: compared with gp alone, never in a verdict
 
 MARGIN = 0.1  # a GP's score must beat the line's by this fraction to count as better
 
@@ -55,14 +54,16 @@ def model_legend(cfg, models) -> list[str]:
         "gp_residual": f"`gp_residual`: the nominal analytic model plus a GP (prior mean {m.residual_mean}) of its "
                        "residual x_{t+T} − F(x_t, u_t) on the same points (`system.residual_gp`; not in a verdict: "
                        "it rests on the analytic model too)",
-        "gp_tight": "`gp_tight`: `gp`'s own record under the uncertainty-aware MPC: the soft state bounds of "
-                    f"`mpc.tightened` tightened at each step k of the plan by {fmt(float(cfg.mpc.tightened.sigmas))} "
-                    "σ_k, the GP's predictive std propagated along the plan"
-                    + (" closed by its LQR gains" if cfg.mpc.tightened.feedback else " open loop")
-                    + " (zero-order robust GP-MPC; not in a verdict: it is `gp` with another controller)",
         "true": "`true`: the analytic model the plant simulates (a reference, not learned)",
         "nominal": "`nominal`: the analytic reference model (not learned; the plant differs from it)",
     }
+    for name in models:
+        if name.endswith(TIGHT_SUFFIX) and name.removesuffix(TIGHT_SUFFIX) in text:
+            text[name] = (f"`{name}`: `{name.removesuffix(TIGHT_SUFFIX)}`'s own record under the uncertainty-aware "
+                          "MPC: the soft state bounds of `mpc.tightened` (the settings of the system that ran it) "
+                          "tightened at each step k of the plan by c σ_k, the GP's predictive std propagated along "
+                          "the plan (zero-order robust GP-MPC; not in a verdict: the same fit under another "
+                          "controller)")
     return [f"- {text[name]}" for name in dict.fromkeys(models) if name in text]
 
 
@@ -112,17 +113,18 @@ class TaskRow:
             return f"{verdict} ({', '.join(gps)})"
         return verdict
 
-    def tightened_effect(self) -> str | None:
-        """``gp_tight`` against ``gp`` (the same fit, another controller): "helps", "hurts" or
-        "no difference" on this row's success or score (no margin); None unless both ran."""
+    def tightened_effects(self) -> dict[str, str]:
+        """Each ``<m>_tight`` against ``<m>`` (the same fit, another controller): "helps", "hurts"
+        or "no difference" on this row's success or score (no margin), where both ran."""
         values = self.success if self.success else self.score
-        a, b = values.get(TIGHT), values.get("gp")
-        if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b)):
-            return None
-        if a == b:
-            return "no difference"
-        better = (a > b) if (self.success or self.better == "higher") else (a < b)
-        return "helps" if better else "hurts"
+        out = {}
+        for tight, a in values.items():
+            b = values.get(tight.removesuffix(TIGHT_SUFFIX)) if tight.endswith(TIGHT_SUFFIX) else None
+            if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b)):
+                continue
+            better = (a > b) if (self.success or self.better == "higher") else (a < b)
+            out[tight] = "no difference" if a == b else ("helps" if better else "hurts")
+        return out
 
     def values(self) -> dict:
         """Per model, the success flag or the score (a headline metric; inf: no failure in range)."""
@@ -131,8 +133,8 @@ class TaskRow:
     def metrics(self) -> dict:
         verdict, gps, _ = self.decide()
         out = {"task": self.task, "verdict": verdict, "earned_by": gps, "runs": self.runs}
-        if self.tightened_effect() is not None:
-            out["gp_tight_vs_gp"] = self.tightened_effect()
+        for tight, effect in self.tightened_effects().items():
+            out[f"{tight}_vs_{tight.removesuffix(TIGHT_SUFFIX)}"] = effect
         if self.success:
             out["success"] = dict(self.success)
         else:
@@ -162,10 +164,10 @@ def comparison_section(rows: list[TaskRow], models, cfg) -> tuple[dict, list[str
     lines += ["", *model_legend(cfg, models), "",
               f"**Needs the GP:** {'; '.join(need) if need else none}. "
               f"**A line fitted to the same data already gives:** {'; '.join(line) if line else none}.", ""]
-    effects = {r.task: r.tightened_effect() for r in rows if r.tightened_effect() is not None}
+    effects = [(r.task, t, e) for r in rows for t, e in r.tightened_effects().items()]
     if effects:
-        lines += ["**Uncertainty-aware MPC (`gp_tight` against `gp`, the same fit):** "
-                  + "; ".join(f"{task}: {effect}" for task, effect in effects.items()) + ".", ""]
+        lines += ["**Uncertainty-aware MPC (each `<m>_tight` against `<m>`, the same fit):** "
+                  + "; ".join(f"{task}: `{t}` {effect}" for task, t, effect in effects) + ".", ""]
     return {r.key: r.metrics() for r in rows}, lines
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
+from pipeline.config import GP_MODEL_NAMES, TIGHT_SUFFIX
 from pipeline.figures import segway as figs
 from pipeline.records import Rollout, Transitions
 from stages import factories
@@ -65,7 +66,8 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     return out
 
 
-SWEPT = (*LEARNED, "gp_tight")  # the K sweep's controllers: the learned models and gp's uncertainty-aware MPC
+# the K sweep's controllers: the learned models and their GPs' uncertainty-aware MPCs
+SWEPT = (*LEARNED, *(f"{m}{TIGHT_SUFFIX}" for m in LEARNED if m in GP_MODEL_NAMES))
 
 
 def _points_sweep(cfg, sweep_dir: Path, main_rows: list[dict]) -> list[dict]:

@@ -46,3 +46,13 @@ class Broken(Settle):
 
     def outcome(self, rollout, period):
         return {"success": "yes"}
+
+
+class NoOutcome(Task):
+    """A task that never says what success is."""
+
+    def __init__(self, target, radius: float):
+        self.target = np.asarray(target, float)
+
+    def reference(self, x):
+        return self.target

@@ -162,7 +162,8 @@ def test_the_uncertainty_aware_mpc_is_compared_with_gp_on_the_push_margin(tmp_pa
     row = metrics["where_gp_helps"]["segway_hw_push_margin"]
     assert row["score"] == {"gp": 40.0, "gp_tight": 30.0} and row["gp_tight_vs_gp"] == "hurts"
     md = (reports / "ablations" / "report.md").read_text()
-    assert "**Uncertainty-aware MPC (`gp_tight` against `gp`, the same fit):**" in md and ": hurts." in md
+    assert "**Uncertainty-aware MPC (each `<m>_tight` against `<m>`, the same fit):**" in md
+    assert "`gp_tight` hurts." in md
 
 
 # A space-filling design's sweep: gp swings up at n = 6 on every seed (uniform: 1 of 3).
@@ -218,7 +219,7 @@ def test_the_push_section_is_any_systems(tmp_path):
     assert "## mybot: the push margin over seeds" in (reports / "ablations" / "report.md").read_text()
 
 
-def _goal_rollout(success: bool, duration: float) -> Rollout:
+def _goal_rollout(success: bool) -> Rollout:
     roll = _rollout(success, None)
     roll.fell = not success
     return roll
@@ -236,9 +237,9 @@ def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
     for (k, seed), models in SEGWAY.items():
         job = Catalog(curve / f"k_{k}" / f"seed_{seed}", curve, "segway_sim")
         for model, t in models.items():
-            _goal_rollout(t is not None, t or 3.0).write(job.rollout(model), config={}, meta={
+            _goal_rollout(t is not None).write(job.rollout(model), config={}, meta={
                 "success": t is not None, "goals_total": 5, "goals_reached": 5 if t else 2,
-                "duration_s": t if t is not None else 3.0})
+                "duration_s": 60.0, "time_to_last_goal_s": t})  # (a run that holds its last goal to the end)
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
                       f"ablations.segway_curve={curve}", "ablations.push_sweep=null", "ablations.pendulum_designs=null",
@@ -254,9 +255,9 @@ def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
     flat = metrics["curves"]["segway_goals"]
     assert {"design": "nominal_mpc_drive", "model": "affine", "count": 8, "seeds": 2, "success_rate": 1.0,
             "ci95": pytest.approx(list(wilson_interval(2, 2))), "median_time_s": 20.5} in flat
-    assert metrics["where_gp_helps"]["segway_smallest_k"]["verdict"] == "a line already does this"
+    assert metrics["where_gp_helps"]["segway_sim_smallest_k"]["verdict"] == "a line already does this"
     csv = (reports / "ablations" / "segway_goal_curve.csv").read_text().splitlines()
     assert csv[0] == "K,gp,affine" and csv[1] == "8,0.0,1.0"
     md = (reports / "ablations" / "report.md").read_text()
-    assert "## Segway simulation: the goal task against the number of training points" in md
+    assert "## segway_sim: the goal task against the number of training points" in md
     assert "| 20 | 2/2 (" in md

@@ -162,6 +162,8 @@ def test_a_task_of_ones_own_runs_through_the_evaluate_stage(tmp_path):
      "system.closed_loop.task_args: plugin_tasks.Settle rejected its arguments: radius must be positive"),
     (["system.closed_loop.kind=plugin_tasks.Broken", "+system.closed_loop.task_args.radius=0.1"],
      "plugin_tasks.Broken.outcome returned {'success': 'yes'}"),
+    (["system.closed_loop.kind=plugin_tasks.NoOutcome", "+system.closed_loop.task_args.radius=0.1"],
+     "plugin_tasks.NoOutcome does not implement outcome"),
     (["system.closed_loop.kind=circle"], r"system.closed_loop.kind: .circle. is neither hold \| goals"),
     (["system.closed_loop.kind=hold", "+system.closed_loop.task_args.radius=0.1"],
      "system.closed_loop.task_args: \\['radius'\\]: kind hold takes none"),

@@ -217,7 +217,7 @@ def test_a_reused_controller_tightens_by_the_propagated_std_on_every_step(feedba
             crossed = 2.0 * std[1:] > box  # the symmetric box's margins meet at its centre, 0
             np.testing.assert_allclose(lo[1:], np.where(crossed, 0.0, -box + 2.0 * std[1:]), rtol=1e-12)
             np.testing.assert_allclose(hi[1:], np.where(crossed, 0.0, box - 2.0 * std[1:]), rtol=1e-12)
-            np.testing.assert_allclose(result.plan_std, std, rtol=1e-12)
+            np.testing.assert_allclose(result.tightening_std, std, rtol=1e-12)
             assert (std[1:] > 0).all()
             if not feedback:  # open loop, the unstable chain's σ grows along the plan
                 assert std[-1, 0] > 2 * std[1, 0]
@@ -238,7 +238,7 @@ def test_tightening_keeps_a_margin_from_the_bound_where_the_model_is_uncertain()
         for _ in range(60):
             result = mpc.step(x)
             x = _LinearGP().predict(x, result.u)[0]
-        settled[sigmas] = (x[0], result.plan_std)
+        settled[sigmas] = (x[0], result.tightening_std)
     assert settled[0.0][1] is None and abs(settled[0.0][0] - 0.38) < 1e-3
     x_tight, std = settled[3.0]
     assert x_tight < 0.4 - 3.0 * std[1, 0] + 1e-3
@@ -257,9 +257,16 @@ def test_tightening_needs_a_variance():
     (["mpc.qp_form=sparse"], "soft bounds .* need mpc.qp_form: condensed"),
     (["mpc.tightened.sigmas=-1"], "mpc.tightened.sigmas"),
     (["mpc.tightened.bound_weight=0"], "mpc.tightened.bound_weight"),
+    (["stage=bench", "mpc.state_bound_weight=5", "system.closed_loop.models=[gp]"],
+     "mpc.state_bound_weight: stage=bench times every QP form"),
     (["mpc.state_bound_weight=5", "mpc.qp_form=sparse", "system.closed_loop.models=[gp]"],
      "mpc.state_bound_weight: soft state bounds need mpc.qp_form: condensed"),
-    (["system.closed_loop.models=[affine_tight]"], "affine_tight"),
+    (["system.closed_loop.models=[affine_tight]"], r"\['affine_tight'\] not among"),
+    (["system.closed_loop.models=[gp_affine_tight]", "model.affine_mean_gp=false"],
+     "gp_affine needs model.affine_mean_gp=true"),
+    (["mpc.trust_x=[1,1,1,1,1,1,1]"], "would soften the state trust region too"),
+    (["mpc.state_bound_weight=5", "mpc.trust_x=[1,1,1,1,1,1,1]", "system.closed_loop.models=[gp]"],
+     "mpc.state_bound_weight: would soften the state trust region too"),
 ])
 def test_config_errors_name_the_key(overrides, message):
     from conftest import compose_config
@@ -267,7 +274,8 @@ def test_config_errors_name_the_key(overrides, message):
     from pipeline import config as schema
     from pipeline.errors import ConfigError
 
-    with compose_config(["stage=evaluate", "system=segway_sim", *overrides]) as cfg:
+    stage = [] if any(o.startswith("stage=") for o in overrides) else ["stage=evaluate"]
+    with compose_config([*stage, "system=segway_sim", *overrides]) as cfg:
         with pytest.raises(ConfigError, match=message):
             schema.check(cfg)
 
@@ -297,7 +305,7 @@ def test_the_stages_build_the_tightened_controller_from_the_gps_record(tmp_path)
     s = np.array([[0.1, 0.2, 0.3]])
     np.testing.assert_allclose(tight.variance(s[:, :2], s[:, 2:])[0], model.record.posterior().variance(s)[0])
     result = tight.step(np.array([3.0, 0.0]))
-    assert result.status == "solved" and result.plan_std.shape == (tight.N + 1, 2)
+    assert result.status == "solved" and result.tightening_std.shape == (tight.N + 1, 2)
 
 
 def test_a_closed_loop_records_the_sigma_it_tightened_by_and_reads_it_back(tmp_path):
@@ -326,10 +334,10 @@ def test_a_closed_loop_records_the_sigma_it_tightened_by_and_reads_it_back(tmp_p
         path = roll.write(tmp_path / f"roll_{sigmas}.parquet", config={})
         back = Rollout.read(path)
         if sigmas:
-            assert roll.plan_std.shape == (12, 16, 2) and (roll.plan_std[:, 1:] > 0).all()
-            np.testing.assert_array_equal(back.plan_std, roll.plan_std)
+            assert roll.tightening_std.shape == (12, 16, 2) and (roll.tightening_std[:, 1:] > 0).all()
+            np.testing.assert_array_equal(back.tightening_std, roll.tightening_std)
         else:
-            assert roll.plan_std is None and back.plan_std is None
+            assert roll.tightening_std is None and back.tightening_std is None
 
 
 def test_the_api_controller_runs_tightened_on_a_learned_model():
@@ -343,7 +351,26 @@ def test_the_api_controller_runs_tightened_on_a_learned_model():
            "tightened": {"sigmas": 2.0, "x_lo": [-1.0, -2.0], "x_hi": [1.0, 2.0], "bound_weight": 100.0}}
     ctrl = api.Controller(model, mpc, target=[0.0, 0.0], tightened=True)
     ctrl.step(np.array([0.5, 0.0]))
-    assert ctrl.mpc.s.tighten_sigmas == 2.0 and ctrl.last.plan_std is not None
+    assert ctrl.mpc.s.tighten_sigmas == 2.0 and ctrl.last.tightening_std is not None
     assert api.Controller(model, mpc, target=[0.0, 0.0]).mpc.s.tighten_sigmas == 0.0
     with pytest.raises(ValueError, match="LearnedModel"):
         api.Controller(_LinearGP(), mpc, target=[0.0, 0.0], tightened=True)
+
+
+def test_a_soft_qp_that_fails_its_kkt_check_falls_back_to_the_soft_reference(monkeypatch):
+    """The fallback (the Clarabel reference) solves the same soft problem: CVXPY's slack QP."""
+    p = _squeezed(random_ltv_instance(np.random.default_rng(1), 3, 2, 10))
+    monkeypatch.setattr(CondensedLTVQP, "kkt_residual", staticmethod(lambda *a: np.inf))
+    sol = _solve(CondensedLTVQP(3, 2, 10, p.Q, p.R, p.Q_f, soft_weight=10.0), p)
+    from pipeline.mpc.condensed import FALLBACK
+
+    assert sol.status == FALLBACK
+    x_ref, u_ref, obj = cvxpy_soft(p, 10.0)
+    np.testing.assert_allclose(sol.u, u_ref, atol=1e-6)
+    assert sol.objective == pytest.approx(obj, rel=1e-7, abs=1e-9)
+
+
+def test_lqr_gains_take_a_singular_r_where_b_p_b_is_singular_too():
+    A, B = np.eye(2)[None].repeat(3, 0), np.zeros((3, 2, 1))
+    K = lqr_gains(A, B, np.eye(2), np.zeros((1, 1)), np.eye(2))
+    np.testing.assert_array_equal(K, np.zeros((3, 1, 2)))  # no input authority: the least-norm gain 0

@@ -11,7 +11,8 @@ from pipeline.figures.common import model_style, save
 
 
 def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: float, x_label: str, title: str,
-                         dpi: int, x_key: str = "n", legend_title: str = "MPC model") -> None:
+                         dpi: int, x_key: str = "n", legend_title: str = "MPC model",
+                         time_label: str = "median time to upright [s]") -> None:
     """Left: each model's success rate against ``x_key`` (a data count n, an impulse) with its
     95 % Wilson interval (``curves[model]`` rows: x_key, rate, wilson_95, and median_time_s where
     a success has a time), the target rate dashed; right, where the rows carry times: the median
@@ -33,6 +34,6 @@ def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: floa
     rate_ax.set(xlabel=x_label, ylabel="success rate over seeds", ylim=(-0.05, 1.05), title=title)
     rate_ax.legend(title=legend_title)
     if timed:
-        time_ax.set(xlabel=x_label, ylabel="median time to upright [s]", title="Among the seeds that succeeded")
+        time_ax.set(xlabel=x_label, ylabel=time_label, title="Among the seeds that succeeded")
         time_ax.legend(title=legend_title)
     save(fig, path, dpi)

@@ -6,9 +6,9 @@ The QP of :mod:`pipeline.mpc.qp` over z = [x_0, …, x_N, u_0, …, u_{N−1}]:
     s.t. x_0 = x̂,  x_{k+1} − A_k x_k − B_k u_k = C_k                      (zero cone)
          z_i ≤ hi_i,  −z_i ≤ −lo_i   for every finite bound, k ≥ 1 for the states (x_0 is fixed)
 
-With ``soft_weight`` ρ the state bounds are soft (quadratic penalty, as in
+With ``soft_weight`` μ the state bounds are soft (quadratic penalty, as in
 :mod:`pipeline.mpc.condensed`): one slack e_i per bounded state row, lo_i ≤ x_i − e_i ≤ hi_i, and
-ρ Σ e_i² added to the cost (z grows by the slacks; the input bounds stay hard).
+μ Σ e_i² added to the cost (z grows by the slacks; the input bounds stay hard).
 
 Built from scratch at every call (no state carried between solves, no shared code with the
 forms), so it is the yardstick the fast forms are checked against step by step. The interior
@@ -58,7 +58,7 @@ def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi,
     hi = np.concatenate([np.full(nx, np.inf), np.asarray(x_hi, dtype=np.float64)[1:].reshape(-1),
                          np.asarray(u_hi, dtype=np.float64).reshape(-1)])
     eye = sp.eye(n, format="csr")
-    if soft_weight is not None:  # slacks e (one per bounded state row): bound x − e, cost ρ e²
+    if soft_weight is not None:  # slacks e (one per bounded state row): bound x − e, cost μ e²
         soft = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))[:n_x])
         n_e = soft.size
         P = sp.block_diag([P, sp.eye(n_e) * (2.0 * float(soft_weight))], format="csc")

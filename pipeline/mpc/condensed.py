@@ -24,15 +24,15 @@ Householder QR (backward stable in Y, no squaring): Y = Q [R_uu r_u; 0 ρ], so
 
 with t_u = −R_uu⁻¹ r_u and Γ_F, s_F the rows of Γ, s with a finite state bound: a least-distance
 problem (DAQP's own internal form, Hessian I, here handed the factor).
-
-Soft state bounds (``soft_weight`` ρ): each bounded state row gets a slack e, lo ≤ x − e ≤ hi, and
-ρ Σ e² joins the cost. With v = √(2ρ) e the problem stays a least-distance one, in [w; v]:
-
-    min ½ ‖w‖² + ½ ‖v‖²   s.t.   [R_uu⁻¹ 0; Γ_F R_uu⁻¹ −I/√(2ρ)] [w; v] within lo − t, hi − t,
-
-so it is always feasible when the input box is (a push far past a bound is paid for, not refused).
 At N = 40 the first input then agrees with the Clarabel reference to 8e-7 on every step of that
 swing-up (3e-9 at N = 20, as before), for 1.16× the old solve time at N = 20 (1.13× at 40).
+
+Soft state bounds (``soft_weight`` μ): each bounded state row gets a slack e, lo ≤ x − e ≤ hi, and
+μ Σ e² joins the cost. With v = √(2μ) e the problem stays a least-distance one, in [w; v]:
+
+    min ½ ‖w‖² + ½ ‖v‖²   s.t.   [R_uu⁻¹ 0; Γ_F R_uu⁻¹ −I/√(2μ)] [w; v] within lo − t, hi − t,
+
+so it is always feasible when the input box is (a push far past a bound is paid for, not refused).
 
 Every answer is checked against the LDP's KKT conditions (:meth:`CondensedLTVQP.kkt_residual`:
 stationarity w + Gᵀλ = 0, feasibility, λ_i ≠ 0 only on a bound that holds with equality, relative
@@ -136,7 +136,7 @@ class CondensedLTVQP:
         if finite.size:
             G_F = G_all[finite]
             G, t = np.vstack([R_inv, G_F @ R_inv]), np.concatenate([t_u, s_flat[finite] + G_F @ t_u])
-            if self.soft_weight is not None:  # the slacks' columns [0; −I/√(2ρ)]
+            if self.soft_weight is not None:  # the slacks' columns [0; −I/√(2μ)]
                 slack = np.zeros((G.shape[0], finite.size))
                 slack[n_u:] = -np.eye(finite.size) / np.sqrt(2.0 * self.soft_weight)
                 G = np.hstack([G, slack])
@@ -162,7 +162,7 @@ class CondensedLTVQP:
         slack_cost = 0.0
         if w is None:
             w = np.full(N * nu, np.nan)
-        elif w.size > N * nu:  # soft bounds: [w; v], ½‖v‖² the slacks' penalty ρ Σ e²
+        elif w.size > N * nu:  # soft bounds: [w; v], ½‖v‖² the slacks' penalty μ Σ e²
             w, v = w[:N * nu], w[N * nu:]
             slack_cost = 0.5 * float(v @ v)
         # Clipped: an active input bound comes back as bound ± 1e-13 through R_uu⁻¹ (the KKT check

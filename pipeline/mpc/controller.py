@@ -91,7 +91,7 @@ class StepResult:
     linearize_s: float
     solve_s: float
     step_s: float  # the whole step: candidate, linearisation, QP
-    plan_std: np.ndarray | None = None  # (N+1, nx) σ_k the bounds were tightened by (tightening only)
+    tightening_std: np.ndarray | None = None  # (N+1, nx) σ_k the bounds were tightened by (tightening only)
 
 
 class LTVMPC:
@@ -239,4 +239,4 @@ class LTVMPC:
                              objective=float("nan"))
         return StepResult(u=u, plan_x=sol.x.copy(), plan_u=sol.u.copy(), x_pred_next=sol.x[1] - offset,
                           status=sol.status, iterations=sol.iterations, linearize_s=lin_s, solve_s=solve_s,
-                          step_s=time.perf_counter() - t_start, plan_std=std)
+                          step_s=time.perf_counter() - t_start, tightening_std=std)
