@@ -210,22 +210,6 @@ stages:
     outs:
       - data/segway_sim/evaluate
 
-  segway_points:
-    cmd: python -m pipeline +experiment=segway_points
-    deps:
-      - pipeline
-      - stages
-      - conf/config.yaml
-      - conf/stage/all.yaml
-      - conf/system/segway_sim.yaml
-      - conf/model/gp.yaml
-      - conf/mpc/segway_sim.yaml
-      - conf/hydra/launcher/local.yaml
-      - conf/experiment/segway_points.yaml
-      - data/segway_sim/collect
-    outs:
-      - data/segway_points
-
   segway_goal_curve:
     cmd: python -m pipeline +experiment=segway_goal_data && python -m pipeline +experiment=segway_goal_curve
     deps:
@@ -244,7 +228,7 @@ stages:
       - data/segway_curve
 
   segway_report:
-    cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_points
+    cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_curve
     deps:
       - pipeline
       - stages
@@ -252,7 +236,7 @@ stages:
       - data/segway_sim/cluster
       - data/segway_sim/fit
       - data/segway_sim/evaluate
-      - data/segway_points
+      - data/segway_curve
     params:
       - conf/model/gp.yaml:
       - conf/config.yaml:

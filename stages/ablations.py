@@ -36,7 +36,7 @@ from pipeline.figures.ablations import success_curve_figure
 from pipeline.metrics import wilson_interval
 from pipeline.records import PushSweep, Rollout
 from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, settings_yaml, write_plot_csv
-from stages.report_models import LEARNED, TaskRow, comparison_section, headline
+from stages.report_models import SWEPT, TaskRow, comparison_section, headline
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +59,7 @@ def sweep_outcomes(sweep: Path, system: str, prefix: str = "n_",
     for n, n_dir in n_dirs:
         for seed, seed_dir in _numbered(n_dir, "seed_"):
             job = Catalog(seed_dir, Path("."), system)
-            found = [m for m in LEARNED if job.rollout(m).exists()]
+            found = [m for m in SWEPT if job.rollout(m).exists()]
             if not found:
                 raise ArtifactError(f"{seed_dir}: no closed-loop rollout (an unfinished job?)")
             for model in found:

@@ -22,12 +22,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.config import DATA_ONLY_MODELS, TIGHT_SUFFIX
+from pipeline.config import DATA_ONLY_MODELS, GP_MODEL_NAMES, TIGHT_SUFFIX
 from stages.report_common import fmt
 
 LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
 LINE = "affine"
 GPS = ("gp", "gp_affine")
+# what a sweep's jobs may have run: the learned models and their GPs' uncertainty-aware MPCs
+SWEPT = (*LEARNED, *(f"{m}{TIGHT_SUFFIX}" for m in LEARNED if m in GP_MODEL_NAMES))
 
 MARGIN = 0.1  # a GP's score must beat the line's by this fraction to count as better
 

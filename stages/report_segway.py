@@ -9,13 +9,12 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from pipeline.config import GP_MODEL_NAMES, TIGHT_SUFFIX
 from pipeline.figures import segway as figs
 from pipeline.records import Rollout, Transitions
 from stages import factories
 from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, load_run, outcome_list, write_outputs,
                                   write_plot_csv)
-from stages.report_models import LEARNED, TaskRow, comparison_section, headline, success_cell
+from stages.report_models import SWEPT, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
 
@@ -66,16 +65,17 @@ def _prediction_errors(cfg, dataset: str) -> dict:
     return out
 
 
-# the K sweep's controllers: the learned models and their GPs' uncertainty-aware MPCs
-SWEPT = (*LEARNED, *(f"{m}{TIGHT_SUFFIX}" for m in LEARNED if m in GP_MODEL_NAMES))
-
 
 def _points_sweep(cfg, sweep_dir: Path, main_rows: list[dict]) -> list[dict]:
     """Outcome per training-set size and learned model from a multirun under ``sweep_dir``/k_*
-    (one run each), plus the main run's rows; sorted by K, then model."""
+    (one run each: ``k_<K>/``, or this seed's ``k_<K>/seed_<seed>/`` of a curve over seeds), plus
+    the main run's rows; sorted by K, then model."""
     rows = list(main_rows)
     for k_dir in sweep_dir.glob("k_*"):
-        job = factories.catalog(cfg).at(k_dir)
+        seeded = k_dir / f"seed_{cfg.seed}"
+        if not seeded.is_dir() and any(k_dir.glob("seed_*")):
+            continue  # a curve over seeds without this seed
+        job = factories.catalog(cfg).at(seeded if seeded.is_dir() else k_dir)
         n_train = len(Transitions.read(job.clustered(cfg.system.closed_loop.dataset)))
         for model in SWEPT:
             if job.rollout(model).exists():

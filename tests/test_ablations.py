@@ -261,3 +261,30 @@ def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
     md = (reports / "ablations" / "report.md").read_text()
     assert "## segway_sim: the goal task against the number of training points" in md
     assert "| 20 | 2/2 (" in md
+
+
+def test_the_segway_reports_k_sweep_reads_this_seeds_jobs_of_a_curve(tmp_path):
+    """report_segway's K sweep takes k_<K>/ jobs (one run each) or, from a curve over seeds,
+    k_<K>/seed_<seed>/ for the config's seed; K is the clustered set's size."""
+    from conftest import compose_config
+
+    from pipeline.records import Transitions
+    from stages.report_segway import _points_sweep
+
+    def job(root, k, models):
+        cat = Catalog(root, tmp_path, "segway_sim")
+        Transitions(np.zeros((k, 7)), np.zeros((k, 2)), np.zeros((k, 7)), np.arange(k)).write(
+            cat.clustered("goals"), config={})
+        for model, ok in models.items():
+            _goal_rollout(ok).write(cat.rollout(model), config={},
+                                    meta={"success": ok, "goals_reached": 5 if ok else 1})
+
+    curve, plain = tmp_path / "curve", tmp_path / "plain"
+    job(curve / "k_8" / "seed_0", 8, {"gp": False, "gp_tight": False})
+    job(curve / "k_8" / "seed_1", 8, {"gp": True})
+    job(curve / "k_20" / "seed_1", 20, {"gp": True})  # no seed-0 job at K = 20: left out
+    job(plain / "k_12", 12, {"affine": True})
+    with compose_config(["system=segway_sim", f"paths.data={tmp_path}"]) as cfg:
+        rows = _points_sweep(cfg, curve, [])
+        assert [(r["n_train"], r["model"], r["success"]) for r in rows] == [(8, "gp", False), (8, "gp_tight", False)]
+        assert [(r["n_train"], r["model"]) for r in _points_sweep(cfg, plain, [])] == [(12, "affine")]
