@@ -2,7 +2,7 @@
 # The segway goal task against the number of training points K, over seeds (reports/ablations/):
 # for every (K, seed), that seed's data (+experiment=segway_goal_data), clustered to K points, the
 # fits (restarts seeded by the seed) and the five goals, into data/segway_curve/k_<K>/seed_<seed>/.
-# New data, clustering and fit per seed. The DAG runs this reduced grid (5 K x 10 seeds, CI's
+# New data, clustering and fit per seed. The DAG runs this reduced grid (4 K x 10 seeds, CI's
 # budget; seed 0 is also the segway report's K sweep); a fuller grid is one command after the data of as many seeds:
 #   python -m pipeline +experiment=segway_goal_data 'seed=range(0,20)'
 #   python -m pipeline +experiment=segway_goal_curve 'seed=range(0,20)' \
@@ -34,5 +34,5 @@ hydra:
     dir: data/segway_curve/.hydra
   sweeper:
     params:
-      system.datasets.goals.n_clusters: 6,8,12,20,40
+      system.datasets.goals.n_clusters: 6,8,12,20
       seed: range(0,10)
