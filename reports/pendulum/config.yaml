@@ -88,6 +88,7 @@ system:
     - 0.0
     - 0.0
     kind: hold
+    task_args: {}
     tolerance:
     - 0.05
     - 0.2
@@ -161,6 +162,13 @@ mpc:
     polish_refine_iter: 10
     check_termination: 10
     adaptive_rho_interval: 25
+  state_bound_weight: null
+  tightened:
+    sigmas: 2.0
+    feedback: true
+    x_lo: null
+    x_hi: null
+    bound_weight: 1000.0
 paths:
   data: data
   reports: reports
@@ -177,6 +185,9 @@ ablations:
   pendulum_curve: data/pendulum_curve
   pendulum_designs: data/pendulum_designs
   push_sweep: data/segway_hw_pushes
+  segway_curve: data/segway_curve
+  segway_curve_system: segway_sim
+  push_system: segway_hw
   success_target: 0.9
 seed: 0
 workers: 2

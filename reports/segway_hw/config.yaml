@@ -120,6 +120,7 @@ system:
     - 0.138324423615
     - 0.0
     kind: goals
+    task_args: {}
     tolerance: null
     goals:
     - - 3.0
@@ -138,6 +139,7 @@ system:
     - gp_affine
     - affine
     - gp_residual
+    - gp_tight
     - nominal
     true_model_substeps: 5
   logs:
@@ -284,6 +286,7 @@ system:
     - gp_affine
     - affine
     - gp_residual
+    - gp_tight
     - nominal
   offline:
     files:
@@ -356,6 +359,27 @@ mpc:
     polish_refine_iter: 10
     check_termination: 10
     adaptive_rho_interval: 25
+  state_bound_weight: null
+  tightened:
+    sigmas: 2.0
+    feedback: true
+    x_lo:
+    - -.inf
+    - -.inf
+    - -.inf
+    - -.inf
+    - -.inf
+    - -0.161675576385
+    - -.inf
+    x_hi:
+    - .inf
+    - .inf
+    - .inf
+    - .inf
+    - .inf
+    - 0.438324423615
+    - .inf
+    bound_weight: 1000.0
 paths:
   data: data
   reports: reports
@@ -372,6 +396,9 @@ ablations:
   pendulum_curve: data/pendulum_curve
   pendulum_designs: data/pendulum_designs
   push_sweep: data/segway_hw_pushes
+  segway_curve: data/segway_curve
+  segway_curve_system: segway_sim
+  push_system: segway_hw
   success_target: 0.9
 seed: 0
 workers: 2
