@@ -108,6 +108,12 @@ GP_MODEL_NAMES = ("gp", "gp_affine", "gp_sparse", "gp_residual")  # the models t
 TIGHT_SUFFIX = "_tight"
 MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual", "true", "nominal",
                *(f"{m}{TIGHT_SUFFIX}" for m in GP_MODEL_NAMES))
+
+
+def tightened_base(name: str) -> str | None:
+    """The GP model an uncertainty-aware controller ``<gp model>_tight`` runs on; None for any other name."""
+    base = name.removesuffix(TIGHT_SUFFIX)
+    return base if base != name and base in GP_MODEL_NAMES else None
 # learned from the same training points alone: what a verdict compares (gp_sparse has seen more
 # rows, gp_residual rests on the analytic model too: both are shown, never in a verdict)
 DATA_ONLY_MODELS = ("gp", "gp_affine", "affine")
@@ -788,7 +794,7 @@ def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str, mpc:
     (the fit stage writes them only then); a ``_tight`` name needs mpc.tightened's bounds and what
     its base name needs."""
     names = [str(m).lower() for m in models]
-    tight = [m for m in names if m.endswith(TIGHT_SUFFIX)]
+    tight = [m for m in names if tightened_base(m)]
     if tight:
         if mpc["tightened"]["x_lo"] is None and mpc["tightened"]["x_hi"] is None:
             _fail(key, f"{tight} need mpc.tightened.x_lo or x_hi (the state bounds they tighten)")
@@ -796,7 +802,7 @@ def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str, mpc:
             _fail(key, f"{tight}: soft bounds (mpc.tightened.bound_weight) need mpc.qp_form: condensed")
         if mpc["trust_x"] is not None:
             _fail(key, f"{tight}: their soft bounds would soften the state trust region too (mpc.trust_x)")
-    names = [m.removesuffix(TIGHT_SUFFIX) for m in names]
+    names = [tightened_base(m) or m for m in names]
     analytic = [m for m in names if m in ("true", "nominal")]
     if analytic and model is None:
         _fail(key, f"{analytic} need system.model (the analytic model), which is null")

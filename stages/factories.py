@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TIGHT_SUFFIX, TaskKind
+from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TaskKind, tightened_base
 from pipeline.dynamics import SystemDynamics
 from pipeline.errors import ConfigError, PipelineError
 from pipeline.mpc.controller import LTVMPC, MPCSettings, settings_from_config
@@ -119,12 +119,12 @@ ANALYTIC_NAMES = ("true", "nominal")  # the analytic model, by the name each pap
 
 def base_model(name: str) -> str:
     """The model a controller name runs on: ``gp_tight`` (uncertainty-aware) runs on ``gp``."""
-    return name.removesuffix(TIGHT_SUFFIX)
+    return tightened_base(name) or name
 
 
 def is_tightened(name: str) -> bool:
     """Whether ``name`` is an uncertainty-aware controller (``<gp model>_tight``)."""
-    return name.endswith(TIGHT_SUFFIX) and base_model(name) in GP_MODEL_NAMES
+    return tightened_base(name) is not None
 
 
 def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: str):

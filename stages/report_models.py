@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.config import DATA_ONLY_MODELS, GP_MODEL_NAMES, TIGHT_SUFFIX
+from pipeline.config import DATA_ONLY_MODELS, GP_MODEL_NAMES, TIGHT_SUFFIX, tightened_base
 from stages.report_common import fmt
 
 LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
@@ -60,8 +60,8 @@ def model_legend(cfg, models) -> list[str]:
         "nominal": "`nominal`: the analytic reference model (not learned; the plant differs from it)",
     }
     for name in models:
-        if name.endswith(TIGHT_SUFFIX) and name.removesuffix(TIGHT_SUFFIX) in text:
-            text[name] = (f"`{name}`: `{name.removesuffix(TIGHT_SUFFIX)}`'s own record under the uncertainty-aware "
+        if tightened_base(name) in text:
+            text[name] = (f"`{name}`: `{tightened_base(name)}`'s own record under the uncertainty-aware "
                           "MPC: the soft state bounds of `mpc.tightened` (the settings of the system that ran it) "
                           "tightened at each step k of the plan by c σ_k, the GP's predictive std propagated along "
                           "the plan (zero-order robust GP-MPC; not in a verdict: the same fit under another "
@@ -121,7 +121,7 @@ class TaskRow:
         values = self.success if self.success else self.score
         out = {}
         for tight, a in values.items():
-            b = values.get(tight.removesuffix(TIGHT_SUFFIX)) if tight.endswith(TIGHT_SUFFIX) else None
+            b = values.get(tightened_base(tight))  # None unless tight is a <gp model>_tight that ran beside it
             if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b)):
                 continue
             better = (a > b) if (self.success or self.better == "higher") else (a < b)
@@ -136,7 +136,7 @@ class TaskRow:
         verdict, gps, _ = self.decide()
         out = {"task": self.task, "verdict": verdict, "earned_by": gps, "runs": self.runs}
         for tight, effect in self.tightened_effects().items():
-            out[f"{tight}_vs_{tight.removesuffix(TIGHT_SUFFIX)}"] = effect
+            out[f"{tight}_vs_{tightened_base(tight)}"] = effect
         if self.success:
             out["success"] = dict(self.success)
         else:

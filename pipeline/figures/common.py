@@ -8,9 +8,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.config import TIGHT_SUFFIX
-
 from pipeline.artifacts import write_atomic
+from pipeline.config import tightened_base
 
 _META = {"Software": None}  # no version stamp: identical data give identical PNG bytes
 
@@ -34,8 +33,8 @@ _MODEL_STYLE = {"gp": dict(color="C0", ls="-", lw=2.6, alpha=0.75),
 def model_style(name: str) -> dict:
     """Line keyword arguments for the closed loop of MPC model ``name`` (others: matplotlib's cycle);
     an uncertainty-aware ``<model>_tight`` without a style of its own: its model's colour, dotted."""
-    base = name.removesuffix(TIGHT_SUFFIX)
-    if name not in _MODEL_STYLE and base != name and base in _MODEL_STYLE:
+    base = tightened_base(name)
+    if name not in _MODEL_STYLE and base in _MODEL_STYLE:
         return {**_MODEL_STYLE[base], "ls": (0, (1, 1)), "lw": 2.0}
     return dict(_MODEL_STYLE.get(name, {}))
 

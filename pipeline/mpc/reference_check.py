@@ -31,8 +31,9 @@ class ReferenceCheckedQP:
 
     def solve(self, x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=None):
         sol = self.inner.solve(x0, A, B, C, x_ref, x_lo, x_hi, u_lo, u_hi, warm=warm)
+        soft_weight = getattr(self.inner, "soft_weight", None)  # (a form of one's own may have none)
         _, u_ref, _, status = solve_ltv_qp_clarabel(x0, A, B, C, x_ref, self.inner.Q, self.inner.R, self.inner.Q_f,
-                                                    x_lo, x_hi, u_lo, u_hi, soft_weight=getattr(self.inner, "soft_weight", None))
+                                                    x_lo, x_hi, u_lo, u_hi, soft_weight=soft_weight)
         solved = sol.status in ("solved", "solved inaccurate", FALLBACK)
         ref_solved = status in REFERENCE_SOLVED
         if solved and ref_solved:
