@@ -26,6 +26,53 @@ def test_the_engines_the_config_offers_are_the_fits():
     assert schema.ModelConfig().engine == "closed_form" == fit_settings().engine
 
 
+@pytest.mark.parametrize(("mean", "bounds"), [("constant", None), ("affine", (0.1, float("inf"))),
+                                               ("constant", (0.5, 2.0))])
+def test_numpy_objective_equals_the_batched_one(mean, bounds):
+    """NegMLL (numpy, one member) against BatchedNegMLL (torch, autograd through the constraints):
+    loss and gradient at random raw θ, one coordinate in softplus's linear range (θ > 20), on the
+    three constraint kinds (softplus, the noise floor's GreaterThan, the band's Interval)."""
+    import torch
+
+    from pipeline.gp.fit import _affine_kernel, _band
+    from pipeline.gp.fit_closed_form import NegMLL, objective_for
+
+    s, y = periodic_targets(25, 3)
+    settings = fit_settings(mean=mean, lengthscale_bounds=bounds, noise_floor=1e-6)
+    x = torch.as_tensor(s)
+    ys = torch.as_tensor((y - y.mean(0)) / y.std(0)).T.contiguous()
+    batched = objective_for(x, ys, [0], [1, 2], settings, _band(s, [0], [1, 2], settings),
+                            _affine_kernel(x, [0], [1, 2], settings))
+    thetas = np.random.default_rng(5).uniform(-2, 2, (6, 5))
+    thetas[0, 0] = 23.0  # the outputscale past softplus's threshold
+    for member in range(ys.shape[0]):
+        numpy_objective = NegMLL(batched, member)
+        for theta in thetas:
+            loss, grad = batched(torch.as_tensor(theta)[None], torch.tensor([member]))
+            np_loss, np_grad = numpy_objective(theta)
+            assert np_loss == pytest.approx(float(loss[0]), rel=1e-12, abs=1e-14)
+            np.testing.assert_allclose(np_grad, grad[0].numpy(), rtol=1e-9, atol=1e-12 * float(grad.abs().max()))
+
+
+def test_numpy_objective_reports_a_non_positive_definite_kernel():
+    """Noise at its floor and a huge outputscale on repeated inputs: K is singular after the jitter
+    schedule, so the loss is inf and the gradient NaN (the fit stops there)."""
+    import torch
+
+    from pipeline.gp.fit import _band
+    from pipeline.gp.fit_closed_form import NegMLL, objective_for
+
+    s, y = periodic_targets(6, 1)
+    s = np.vstack([s, s])  # every input twice
+    settings = fit_settings(noise_floor=1e-12)
+    ys = torch.as_tensor(np.concatenate([y[:, 0], -y[:, 0]]))[None]
+    batched = objective_for(torch.as_tensor(s), ys, [0], [1, 2], settings, _band(s, [0], [1, 2], settings), None)
+    theta = np.array([1e13, -40.0, 0.0, 0.0, 0.0])
+    loss, grad = NegMLL(batched)(theta)
+    assert loss == float("inf") and np.isnan(grad).all()
+    assert float(batched(torch.as_tensor(theta)[None], torch.tensor([0]))[0][0]) == float("inf")  # the same verdict
+
+
 @pytest.mark.parametrize(("problem", "mean", "bounds", "restarts", "floor"), ENGINE_CASES)
 def test_closed_form_fit_reaches_gpytorchs_optimum(problem, mean, bounds, restarts, floor):
     """Every output's best −MLL per point within LOSS_TOL of the reference's, the posterior means
@@ -41,7 +88,7 @@ def test_closed_form_fit_reaches_gpytorchs_optimum(problem, mean, bounds, restar
 
 def test_a_restart_that_leaves_the_positive_definite_region_keeps_its_best_iterate(monkeypatch):
     """From its 12th evaluation on the objective reports K not positive definite (loss inf, as
-    BatchedNegMLL does when the jitter schedule fails): the run stops there and returns the
+    NegMLL does when the jitter schedule fails): the run stops there and returns the
     hyperparameters of the best of the 11 finite evaluations, at exactly that loss."""
     import torch
 
@@ -54,27 +101,20 @@ def test_a_restart_that_leaves_the_positive_definite_region_keeps_its_best_itera
     yo = torch.as_tensor((y[:, 0] - y[:, 0].mean()) / y[:, 0].std())
     seen = []
 
-    class FailsLater:
-        def __init__(self, inner):
-            self.inner = inner
-
-        def __call__(self, theta, members):
-            loss, grad = self.inner(theta, members)
+    class FailsLater(cf.NegMLL):
+        def __call__(self, theta):
+            loss, grad = super().__call__(theta)
             if len(seen) >= 11:
-                return torch.full_like(loss, float("inf")), torch.full_like(grad, float("nan"))
-            seen.append((float(loss[0]), theta.clone()))
+                return float("inf"), np.full_like(grad, np.nan)
+            seen.append((loss, theta.copy()))
             return loss, grad
 
-        def __getattr__(self, name):
-            return getattr(self.inner, name)
-
-    real = cf.objective_for
-    monkeypatch.setattr(cf, "objective_for", lambda *a: FailsLater(real(*a)))
+    monkeypatch.setattr(cf, "NegMLL", FailsLater)
     start = _initial_lengthscales(np.ptp(s, 0), [0], [1, 2], settings, np.random.default_rng([0, 0]))[0]
-    hypers, loss = cf.fit_restart_closed_form(x, yo, [0], [1, 2], settings, start, _band(s, [0], [1, 2], settings),
-                                              None)
+    band = _band(s, [0], [1, 2], settings)
+    hypers, loss = cf.fit_restart_closed_form(x, yo, [0], [1, 2], settings, start, band, None)
     assert len(seen) == 11
     best_loss, best_theta = min(seen, key=lambda e: e[0])
     assert loss == best_loss and loss < seen[0][0]
-    values = real(x, yo[None], [0], [1, 2], settings, _band(s, [0], [1, 2], settings), None).values(best_theta)
+    values = cf.objective_for(x, yo[None], [0], [1, 2], settings, band, None).values(torch.as_tensor(best_theta)[None])
     assert hypers["outputscale"] == float(values["outputscale"][0]) and hypers["noise"] == float(values["noise"][0])

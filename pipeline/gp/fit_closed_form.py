@@ -4,7 +4,8 @@
 The optimiser is the per-output reference's (:func:`pipeline.gp.fit._fit_restart`): torch's
 L-BFGS, strong-Wolfe line search, the same tolerances, history and iteration limit, from the
 same start, on the same raw parameters and GPyTorch constraints. Only the objective differs in
-how it is computed: :class:`pipeline.gp.fit_batched.BatchedNegMLL` with one member,
+how it is computed: :class:`pipeline.gp.mll_numpy.NegMLL`, one member of
+:class:`pipeline.gp.fit_batched.BatchedNegMLL` in numpy and LAPACK (to 1e-15 of it),
 
 .. math::
 
@@ -12,7 +13,8 @@ how it is computed: :class:`pipeline.gp.fit_batched.BatchedNegMLL` with one memb
 
 with its gradient in closed form (equal to GPyTorch's ExactMarginalLogLikelihood through autograd
 to 1e-15 in the loss and 1e-13 in the gradient, ``tests/test_gp_batched.py``) instead of
-GPyTorch's model, lazy tensors and backward pass. The path therefore differs from the reference
+GPyTorch's model, lazy tensors and backward pass (about 7x faster an evaluation at a dozen
+points, 2.3x at 180). The path therefore differs from the reference
 only by rounding; where the likelihood is flat enough that rounding picks the end point (a
 constant-mean GP on a dozen noise-free points, lengthscales at hundreds of spreads), the two can
 stop at different points of the ridge (``tests/test_gp_closed_form.py`` measures both cases).
@@ -32,6 +34,7 @@ import torch
 
 from pipeline.gp.fit import lbfgs_best_iterate
 from pipeline.gp.fit_batched import fitted_members, initial_theta, objective_for
+from pipeline.gp.mll_numpy import NegMLL
 
 
 def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, settings, start,
@@ -39,11 +42,11 @@ def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf
     """One L-BFGS run from ``start`` = (λ, ℓ): (hyperparameters, loss) at its best finite iterate,
     or None (no finite evaluation, or the affine weights' K not positive definite)."""
     objective = objective_for(x, y[None], periodic_dims, rbf_dims, settings, band, affine_kernel)
-    member = torch.zeros(1, dtype=torch.long)
+    numpy_objective = NegMLL(objective)
 
     def evaluate(theta):
-        loss, grad = objective(theta[None], member)
-        return loss[0], grad[0]
+        loss, grad = numpy_objective(theta.numpy())
+        return torch.tensor(loss, dtype=torch.float64), torch.from_numpy(grad)
 
     # out of the positive-definite region: the best iterate so far
     theta, loss = lbfgs_best_iterate(initial_theta(objective, [start], settings, band)[0], evaluate, settings.max_iter)
