@@ -191,39 +191,41 @@ def _affine_kernel(x: torch.Tensor, periodic_dims, rbf_dims, settings: FitSettin
     return AffineMeanKernel(features, settings.mean_prior_std)
 
 
+LBFGS_OPTIONS = dict(tolerance_grad=1e-9, tolerance_change=1e-12, history_size=50)  # every fit's L-BFGS
+
+
 def lbfgs(params, max_iter: int) -> torch.optim.LBFGS:
-    """The optimiser of one (output, restart) fit, for both per-task engines (so that they follow
-    the same path) and the sparse GP's bound: torch's L-BFGS, strong-Wolfe line search, history
-    50, ``max_iter`` iterations, stopping at max |gradient| ≤ 1e-9 or a loss or step change < 1e-12."""
-    return torch.optim.LBFGS(params, lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe",
-                             tolerance_grad=1e-9, tolerance_change=1e-12, history_size=50)
+    """The optimiser of the GPyTorch reference fit (:func:`_fit_restart`): torch's L-BFGS,
+    strong-Wolfe line search, history 50, ``max_iter`` iterations, stopping at max |gradient| ≤
+    1e-9 or a loss or step change < 1e-12. The other fits run the same algorithm on numpy
+    (:func:`lbfgs_best_iterate`)."""
+    return torch.optim.LBFGS(params, lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe", **LBFGS_OPTIONS)
 
 
 class NotFinite(RuntimeError):
     """An objective left its finite region (K not positive definite: GPyTorch raises NotPSDError)."""
 
 
-def lbfgs_best_iterate(theta0: torch.Tensor, evaluate, max_iter: int, stops=(RuntimeError, ValueError)):
-    """:func:`lbfgs` from θ0 on ``evaluate(θ) -> (loss (0-d), ∂loss/∂θ)``: the best finite iterate
-    (None if no evaluation was finite) and its loss. An evaluation that is not finite raises
-    :class:`NotFinite`; that, or any of ``stops`` (a line search into NaN parameters), ends the
-    run, as the reference's NotPSDError does."""
-    theta = theta0.detach().clone().requires_grad_(True)
-    optimizer = lbfgs([theta], max_iter)
+def lbfgs_best_iterate(theta0: np.ndarray, evaluate, max_iter: int, stops=(RuntimeError, ValueError)):
+    """:func:`lbfgs`'s algorithm (:func:`pipeline.gp.lbfgs.minimise`, the same options) from θ0 on
+    ``evaluate(θ) -> (loss, ∂loss/∂θ)`` (numpy θ): the best finite iterate (None if no evaluation
+    was finite) and its loss. An evaluation that is not finite raises :class:`NotFinite`; that, or
+    any of ``stops``, ends the run, as the reference's NotPSDError does."""
+    from pipeline.gp.lbfgs import minimise
+
     best = {"loss": math.inf, "theta": None}
 
-    def closure():
-        loss, grad = evaluate(theta.detach())
+    def objective(theta):
+        loss, grad = evaluate(theta)
         value = float(loss)
         if not math.isfinite(value):
             raise NotFinite
         if value < best["loss"]:
-            best.update(loss=value, theta=theta.detach().clone())
-        theta.grad = grad.clone()
-        return loss
+            best.update(loss=value, theta=theta.copy())
+        return value, np.asarray(grad, dtype=np.float64)
 
     try:
-        optimizer.step(closure)
+        minimise(objective, np.asarray(theta0, dtype=np.float64), max_iter, **LBFGS_OPTIONS)
     except (NotFinite, *stops):
         pass
     return best["theta"], best["loss"]

@@ -1,9 +1,10 @@
-"""One (output, restart) fit by torch's L-BFGS on the closed-form marginal likelihood
+"""One (output, restart) fit by L-BFGS on the closed-form marginal likelihood
 (``FitSettings(engine="closed_form")``, the stages' default).
 
 The optimiser is the per-output reference's (:func:`pipeline.gp.fit._fit_restart`): torch's
-L-BFGS, strong-Wolfe line search, the same tolerances, history and iteration limit, from the
-same start, on the same raw parameters and GPyTorch constraints. Only the objective differs in
+L-BFGS algorithm, run on numpy (:mod:`pipeline.gp.lbfgs`), strong-Wolfe line search, the same
+tolerances, history and iteration limit, from the same start, on the same raw parameters and
+GPyTorch constraints. Only the objective differs in
 how it is computed: :class:`pipeline.gp.mll_numpy.NegMLL`, one member of
 :class:`pipeline.gp.fit_batched.BatchedNegMLL` in numpy and LAPACK (to 1e-15 of it),
 
@@ -44,14 +45,11 @@ def fit_restart_closed_form(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf
     objective = objective_for(x, y[None], periodic_dims, rbf_dims, settings, band, affine_kernel)
     numpy_objective = NegMLL(objective)
 
-    def evaluate(theta):
-        loss, grad = numpy_objective(theta.numpy())
-        return torch.tensor(loss, dtype=torch.float64), torch.from_numpy(grad)
-
     # out of the positive-definite region: the best iterate so far
-    theta, loss = lbfgs_best_iterate(initial_theta(objective, [start], settings, band)[0], evaluate, settings.max_iter)
+    theta, loss = lbfgs_best_iterate(initial_theta(objective, [start], settings, band)[0].numpy(), numpy_objective,
+                                     settings.max_iter)
     if theta is None:
         return None
-    (result,) = fitted_members(objective, theta[None], torch.tensor([loss], dtype=torch.float64),
+    (result,) = fitted_members(objective, torch.as_tensor(theta)[None], torch.tensor([loss], dtype=torch.float64),
                                periodic_dims, rbf_dims, settings, affine_kernel, x)
     return result

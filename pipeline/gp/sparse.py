@@ -206,23 +206,24 @@ def _bound_task(task) -> tuple[KernelHypers, float, float]:
         Kzx = (v["outputscale"] * torch.exp(rates @ features["zx"])).reshape(1, m, -1)
         return _bound(Kzz, Kzx, v["outputscale"], v["noise"], y, jitter)[0][0]
 
-    def evaluate(theta):
-        theta = theta.requires_grad_(True)
+    def evaluate(theta: np.ndarray):
+        theta = torch.tensor(theta, requires_grad=True)
         loss = loss_at(theta)
         (grad,) = torch.autograd.grad(loss, theta)
-        return loss.detach(), grad
+        return float(loss.detach()), grad.numpy()
 
     lam = start.periodic_lengthscale if P else None
     ell = start.rbf_lengthscale if R else None
     theta0 = raw_parameters(constraints, start.outputscale, start.noise,
                             None if lam is None else torch.as_tensor(_inside(lam.numpy(), band.periodic)),
                             None if ell is None else torch.as_tensor(_inside(ell.numpy(), band.rbf)))[0]
-    theta, _ = lbfgs_best_iterate(theta0, evaluate, settings.max_iter, stops=(FactorError, torch.linalg.LinAlgError))
+    theta, _ = lbfgs_best_iterate(theta0.numpy(), evaluate, settings.max_iter,
+                                  stops=(FactorError, torch.linalg.LinAlgError))
     if theta is None:
         log.warning("sparse GP: the bound is not finite at its start; the start's hyperparameters are kept")
         return start, float(neg_bound_per_point(start, Z, X, y)[0]), float(jitter[0])
     with torch.no_grad():
-        v = constrained_values(constraints, len(P), len(R), theta[None])
+        v = constrained_values(constraints, len(P), len(R), torch.as_tensor(theta)[None])
         fitted = dataclasses.replace(start, outputscale=v["outputscale"], noise=v["noise"],
                                      periodic_lengthscale=v["periodic"] if P else start.periodic_lengthscale,
                                      rbf_lengthscale=v["rbf"] if R else start.rbf_lengthscale)
