@@ -1,10 +1,10 @@
 # @package _global_
 # Swing-up success against the number of random actuated samples n, over seeds (reports/ablations/):
 # the chain collect..evaluate for every (n, seed), each into data/pendulum_curve/n_<n>/seed_<seed>/
-# (new data, fit restarts and closed loop per seed). The DAG runs this reduced grid (5 n x 10 seeds,
-# CI's budget); the full grid (8 n x 20 seeds, about 12 min on 2 cores) is one command:
+# (new data, fit restarts and closed loop per seed). The DAG runs this reduced grid (5 n x 20 seeds,
+# CI's budget); the full grid (8 n x 20 seeds) is one command:
 #   python -m pipeline +experiment=pendulum_data_curve '~system.datasets.phase' \
-#     'seed=range(0,20)' 'system.datasets.swingup.n=6,8,10,12,16,20,26,34'
+#     'system.datasets.swingup.n=6,8,10,12,16,20,26,34'
 # then `python -m pipeline stage=ablations`. '~system.datasets.phase' leaves out the unactuated
 # phase-plot data, which the swing-up does not use (it halves the fit time).
 defaults:
@@ -35,4 +35,4 @@ hydra:
   sweeper:
     params:
       system.datasets.swingup.n: 6,8,12,20,34
-      seed: range(0,10)
+      seed: range(0,20)

@@ -4,7 +4,7 @@
 # through a new sensor-noise sequence, into data/segway_hw_pushes/seed_<seed>/.
 #   python -m pipeline +experiment=segway_hw_push_seeds '~system.datasets.move_forward'
 # then `python -m pipeline stage=ablations`. '~system.datasets.move_forward' leaves out the
-# move-forward dataset, which the pushes do not use (it halves the fit time). The DAG runs 5
+# move-forward dataset, which the pushes do not use (it halves the fit time). The DAG runs 10
 # seeds and the impulses below (CI's budget); more: 'seed=range(0,20)'.
 defaults:
   - override /stage: all
@@ -36,4 +36,4 @@ hydra:
     dir: data/segway_hw_pushes/.hydra
   sweeper:
     params:
-      seed: range(0,5)
+      seed: range(0,10)
