@@ -330,6 +330,7 @@ class ModelConfig:
     mean: GPMean = GPMean.constant
     affine_mean_gp: bool = True  # also fit the affine-mean GP (closed-loop model gp_affine) beside each GP
     residual_mean: GPMean = GPMean.affine  # the prior mean of the residual GP (system.residual_gp)
+    mean_prior_std: float = 10.0  # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(

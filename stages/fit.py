@@ -33,7 +33,7 @@ def _settings(cfg, mean: str, dataset: str) -> FitSettings:
     m = cfg.model
     return FitSettings(restarts=m.restarts, max_iter=m.max_iter, noise_floor=m.noise_floor, noise_init=m.noise_init,
                        period=m.periodic_period, seed=cfg.seed, workers=m.workers, mean=mean, engine=str(m.engine),
-                       lengthscale_bounds=lengthscale_bounds(m, mean),
+                       lengthscale_bounds=lengthscale_bounds(m, mean), mean_prior_std=m.mean_prior_std,
                        progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 
 

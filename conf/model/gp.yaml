@@ -6,9 +6,10 @@ noise_init: 1.0e-4
 periodic_period: 6.283185307179586
 threads: 1
 workers: 2            # forked processes for the independent (output, restart) fits; same result for any count
-engine: closed_form   # closed_form: L-BFGS on the closed-form likelihood | gpytorch: the same on GPyTorch's model (reference) | batched: one vectorised BFGS
+engine: closed_form   # closed_form: L-BFGS (torch's, on numpy) on the closed-form likelihood | gpytorch: the same on GPyTorch's model (reference) | batched: one vectorised BFGS
 affine_ridge: 1.0e-6  # the affine least-squares baseline fitted beside each GP (fraction of each input's variance)
 mean: constant        # prior mean per output: constant (the targets' mean) | affine (w's + c; angles by sin, cos; weights integrated out)
+mean_prior_std: 10.0  # b: the affine mean's weights ~ N(0, b^2 I) on standardised features and targets (pendulum n = 4..12: 10 and 100 alike, 1 worse)
 residual_mean: affine # prior mean of the nominal model's residual GP (system.residual_gp: closed-loop model gp_residual)
 affine_mean_gp: true  # also fit the affine-mean GP (bounded lengthscales) beside each GP: closed-loop model gp_affine
 sparse_hypers: bound  # a dataset's sparse GP (its sparse_gp): subset (the GP's fit on the inducing points) | bound (L-BFGS on the collapsed bound from there)

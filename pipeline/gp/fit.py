@@ -70,8 +70,8 @@ class FitSettings:
     # the pendulum (n = 4..12): b = 10 and 100 alike, b = 1 worse (the slope is shrunk); b² scales
     # the Φ Φᵀ term of the fit's covariance, so 10 keeps it 100x better conditioned than 100.
     mean_prior_std: float = 10.0
-    # how each (output, restart) fit runs (ENGINES): "closed_form" (torch's L-BFGS on the
-    # closed-form objective, pipeline.gp.fit_closed_form), "gpytorch" (the same L-BFGS on GPyTorch's
+    # how each (output, restart) fit runs (ENGINES): "closed_form" (torch's L-BFGS algorithm on
+    # numpy, on the closed-form objective, pipeline.gp.fit_closed_form), "gpytorch" (the same L-BFGS on GPyTorch's
     # model: the reference), both one task per restart in ``workers`` processes; "batched" (every
     # task as one vectorised BFGS in this process, pipeline.gp.fit_batched)
     engine: str = "closed_form"
