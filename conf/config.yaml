@@ -64,7 +64,7 @@ bench:
   threads: 1
   fast_form: condensed   # the fast path's QP form; the sparse form is timed beside it
   output: ${paths.reports}/bench/bench.json
-  max_input_diff: 1.0e-4   # the fast path's first input against the Clarabel reference: fail beyond
+  max_input_diff: 1.0e-6   # the fast path's first input against the Clarabel reference: fail beyond
 
 ablations:
   pendulum_curve: data/pendulum_curve   # the multirun of +experiment=pendulum_data_curve

@@ -437,7 +437,7 @@ class BenchConfig:
     threads: int = 1
     fast_form: QPForm = QPForm.condensed  # the QP form of the fast-path columns
     output: str = "reports/bench/bench.json"
-    max_input_diff: float = 1e-4  # stage=bench fails when the fast path's first input is further off the reference
+    max_input_diff: float = 1e-6  # stage=bench fails when the fast path's first input is further off the reference
 
 
 @dataclass

@@ -11,8 +11,10 @@ the reference the closed loop tracked at that step, with
 Exactness: each timed run is replayed once more with every QP re-solved by the Clarabel
 reference (:mod:`pipeline.mpc.reference_check`); the replay must apply bit for bit the inputs
 the timed run applied (so the check is on the timed states), and ``<form>_max_input_diff``
-records max_t |u*_0 − u^ref_0|. The stage fails (exit 2) when the fast path's exceeds
-``bench.max_input_diff`` (1e-4); the other forms' figures are recorded as measured.
+records max_t |u*_0 − u^ref_0|, ``<form>_reference_unpolished`` the steps whose reference is
+Clarabel's interior point (its polish refused: accurate to about 1e-5 only). The stage fails
+(exit 2) when the fast path's exceeds ``bench.max_input_diff`` (1e-6, the issue's bound); the
+other forms' figures are recorded as measured.
 
 Both start from the same inputs and the same hyperparameters; the posterior for M points uses
 the M transitions kept by agglomerative clustering of the collected set (all of them for M =
@@ -67,15 +69,17 @@ def _replay(controller: LTVMPC, states: np.ndarray, references: np.ndarray, step
     return 1e3 * np.array(times), np.array(inputs)
 
 
-def _timed_and_checked(make, form, states, references, steps: int) -> tuple[np.ndarray, float]:
-    """Step times of ``make(form)``'s controller and max_t |u_0 − u^ref_0| over the same steps
-    (a second, checked replay that must apply exactly the timed run's inputs)."""
+def _timed_and_checked(make, form, states, references, steps: int) -> tuple[np.ndarray, float, int]:
+    """Step times of ``make(form)``'s controller, max_t |u_0 − u^ref_0| over the same steps (a
+    second, checked replay that must apply exactly the timed run's inputs) and the number of
+    those steps whose reference is Clarabel's interior point (its polish refused)."""
     times, applied = _replay(make(form), states, references, steps)
     checked = make(ReferenceCheckedQP.of(form))
     _, replayed = _replay(checked, states, references, steps)
     if not np.array_equal(applied, replayed, equal_nan=True):
         raise PipelineError("bench: the checked replay applied other inputs than the timed run (not repeatable)")
-    return times, checked.qp.max_first_input_diff()
+    unpolished = sum(reference != "solved" for _, reference in checked.qp.statuses)
+    return times, checked.qp.max_first_input_diff(), unpolished
 
 
 def _machine(threads: int) -> dict:
@@ -124,12 +128,13 @@ def run(cfg) -> None:
                     return lambda qp_class: LTVMPC(dynamics, settings, system.angle_indices, qp_class=qp_class)
 
                 # the first step of each includes one-off set-up: dropped from the times
-                times, diffs = {}, {}
+                times, diffs, unpolished = {}, {}, {}
                 for form, qp_class in QP_FORMS.items():
-                    t, diffs[form] = _timed_and_checked(controller(fast_model), qp_class, states, references, b.steps)
+                    t, diffs[form], unpolished[form] = _timed_and_checked(controller(fast_model), qp_class, states,
+                                                                          references, b.steps)
                     times[form] = t[1:]
-                paper, diffs["paper"] = _timed_and_checked(controller(paper_model), CvxpyLTVQP, states, references,
-                                                           b.paper_steps)
+                paper, diffs["paper"], unpolished["paper"] = _timed_and_checked(controller(paper_model), CvxpyLTVQP,
+                                                                                states, references, b.paper_steps)
                 paper = paper[1:]
                 fast = times[b.fast_form]
                 same = fast[: len(paper)]  # the states the paper's formulation was timed on
@@ -140,7 +145,8 @@ def run(cfg) -> None:
                        "fast_max_input_diff": diffs[b.fast_form],
                        **{f"{form}_{stat}_ms": float(fn(t)) for form, t in times.items()
                           for stat, fn in (("median", np.median), ("p99", lambda a: np.percentile(a, 99)))},
-                       **{f"{form}_max_input_diff": d for form, d in diffs.items()}}
+                       **{f"{form}_max_input_diff": d for form, d in diffs.items()},
+                       **{f"{form}_reference_unpolished": n for form, n in unpolished.items()}}
                 rows.append(row)
                 log.info(f"{row['M']:>5} {N:>4} {row['fast_median_ms']:>12.3f} {row['fast_p99_ms']:>12.3f} "
                          f"{row['fast_max_input_diff']:>10.1e} {row['sparse_median_ms']:>11.3f} "

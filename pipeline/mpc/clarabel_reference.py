@@ -25,7 +25,11 @@ import numpy as np
 import scipy.sparse as sp
 
 TOLERANCE = 1e-10  # Clarabel's gap and feasibility tolerances (defaults 1e-8)
-ACTIVE = 1e-6  # an inequality this close to its bound (relative) is taken as active by the polish
+# The polish's guesses of the active set: an inequality this close to its bound (relative) is
+# taken as active; the first guess whose KKT solve verifies is kept (a strictly convex QP has one
+# KKT point, so any verified guess gives the optimum). 1e-6 alone was refused on 4 of 399 bench
+# states (a bound within 1e-6 that was not active, or an active one just outside it).
+ACTIVE = (1e-6, 1e-8, 1e-4, 1e-10, 1e-3)
 FEASIBLE = 1e-9  # the polished point's allowed KKT residual and bound violation (relative)
 MULTIPLIER = 1e-7  # and its multipliers' allowed wrong sign (relative to the largest)
 SOLVED = ("solved", "solved (interior point)")  # statuses with a usable reference solution
@@ -91,10 +95,24 @@ def solve_ltv_qp_clarabel(x0, A, B, C, x_ref, Q, R, Q_f, x_lo, x_hi, u_lo, u_hi,
 
 
 def _polish(P, q, eq, b_eq, ineq, b_ineq, z):
-    """The optimum on the active set of ``z``: solve [P Eᵀ; E 0][z; λ] = [−q; b_E] with E the
-    equalities and the active inequalities; None unless it is feasible with λ_ineq ≥ 0."""
+    """The optimum on the active set of ``z``, for the first of the :data:`ACTIVE` thresholds
+    whose solve verifies (:func:`_polish_on`); None if none does."""
     slack = b_ineq - ineq @ z
-    active = np.flatnonzero(slack <= ACTIVE * np.maximum(1.0, np.abs(b_ineq)))
+    tried = set()
+    for threshold in ACTIVE:
+        active = np.flatnonzero(slack <= threshold * np.maximum(1.0, np.abs(b_ineq)))
+        if tuple(active) in tried:
+            continue
+        tried.add(tuple(active))
+        polished = _polish_on(P, q, eq, b_eq, ineq, b_ineq, active)
+        if polished is not None:
+            return polished
+    return None
+
+
+def _polish_on(P, q, eq, b_eq, ineq, b_ineq, active):
+    """Solve [P Eᵀ; E 0][z; λ] = [−q; b_E] with E the equalities and the ``active`` inequalities;
+    None unless the solution is feasible with λ_ineq ≥ 0."""
     E = sp.vstack([eq, ineq[active]], format="csc")
     b_E = np.concatenate([b_eq, b_ineq[active]])
     n, m = P.shape[0], E.shape[0]
