@@ -125,6 +125,7 @@ model:
   mean: constant
   affine_mean_gp: true
   residual_mean: affine
+  mean_prior_std: 10.0
   lengthscale_bounds:
     constant: null
     affine:
