@@ -12,7 +12,7 @@ Exactness: each timed run is replayed once more with every QP re-solved by the C
 reference (:mod:`pipeline.mpc.reference_check`); the replay must apply bit for bit the inputs
 the timed run applied (so the check is on the timed states), and ``<form>_max_input_diff``
 records max_t |u*_0 − u^ref_0|, ``<form>_reference_unpolished`` the steps whose reference is
-Clarabel's interior point (its polish refused: accurate to about 1e-5 only). The stage fails
+not Clarabel's polished optimum (its interior point, accurate to about 1e-5 only, or none). The stage fails
 (exit 2) when the fast path's exceeds ``bench.max_input_diff`` (1e-6, the issue's bound); the
 other forms' figures are recorded as measured.
 
@@ -72,7 +72,8 @@ def _replay(controller: LTVMPC, states: np.ndarray, references: np.ndarray, step
 def _timed_and_checked(make, form, states, references, steps: int) -> tuple[np.ndarray, float, int]:
     """Step times of ``make(form)``'s controller, max_t |u_0 − u^ref_0| over the same steps (a
     second, checked replay that must apply exactly the timed run's inputs) and the number of
-    those steps whose reference is Clarabel's interior point (its polish refused)."""
+    those steps whose reference is not Clarabel's polished optimum (its interior point where the
+    polish was refused, or no solution)."""
     times, applied = _replay(make(form), states, references, steps)
     checked = make(ReferenceCheckedQP.of(form))
     _, replayed = _replay(checked, states, references, steps)

@@ -285,7 +285,8 @@ def test_bench_writes_the_records_the_issue_names(chain):
         # checked against the Clarabel reference on the timed states
         assert r["fast_max_input_diff"] == r["condensed_max_input_diff"] <= 1e-6  # the issue's bound
         assert {"sparse_max_input_diff", "paper_max_input_diff"} <= set(r)
-        assert r["condensed_reference_unpolished"] == 0 and r["paper_reference_unpolished"] >= 0
+        # every reference the diffs were taken against is Clarabel's polished optimum
+        assert r["condensed_reference_unpolished"] == r["sparse_reference_unpolished"] == r["paper_reference_unpolished"] == 0
     fits = result["fit"]
     assert [(f["M"], f["engine"], f["workers"]) for f in fits] == [
         (10, "gpytorch", 1), (10, "gpytorch", 2), (10, "closed_form", 1), (10, "closed_form", 2), (10, "batched", 1)]

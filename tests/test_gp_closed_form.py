@@ -54,6 +54,44 @@ def test_numpy_objective_equals_the_batched_one(mean, bounds):
             np.testing.assert_allclose(np_grad, grad[0].numpy(), rtol=1e-9, atol=1e-12 * float(grad.abs().max()))
 
 
+@pytest.mark.parametrize("kind", ["positive", "greater_than", "interval"])
+def test_constraint_map_is_gpytorchs_transform_and_its_derivative(kind):
+    """ConstraintMap's value and dv/dθ against the GPyTorch constraint's transform and torch's
+    autograd through it, on both sides of softplus's threshold (θ = 20) and far out: to 1e-15."""
+    import gpytorch
+    import torch
+
+    from pipeline.gp.mll_numpy import ConstraintMap
+
+    from pipeline.gp.fit import _interval
+
+    c = gpytorch.constraints
+    constraint = {"positive": c.Positive(), "greater_than": c.GreaterThan(torch.tensor(1e-8, dtype=torch.float64)),
+                  "interval": _interval((np.array([0.1]), np.array([5.0])))}[kind]  # the fits' band (exact float64)
+    theta = np.array([-40.0, -5.0, 0.0, 3.0, 19.999, 20.0, 20.001, 23.0, 40.0])
+    t = torch.tensor(theta, requires_grad=True)
+    value_ref = constraint.transform(t)
+    (deriv_ref,) = torch.autograd.grad(value_ref.sum(), t)
+    value, deriv = ConstraintMap(constraint)(theta)
+    np.testing.assert_allclose(value, value_ref.detach().numpy(), rtol=1e-15, atol=0)
+    np.testing.assert_allclose(deriv, deriv_ref.numpy(), rtol=1e-15, atol=1e-300)
+
+
+def test_constraint_map_refuses_what_it_does_not_map():
+    """A constraint it has no numpy form of is an error, not a silently wrong transform: LessThan
+    (an Interval subclass), a Positive on exp, a softplus with another threshold."""
+    import gpytorch
+    import torch
+
+    from pipeline.gp.mll_numpy import ConstraintMap
+
+    c = gpytorch.constraints
+    for constraint in (c.LessThan(1.0), c.Positive(transform=torch.exp, inv_transform=torch.log),
+                       c.Positive(transform=torch.nn.Softplus(threshold=10.0))):
+        with pytest.raises(TypeError, match="no numpy map"):
+            ConstraintMap(constraint)
+
+
 def test_numpy_objective_reports_a_non_positive_definite_kernel():
     """Noise at its floor and a huge outputscale on repeated inputs: K is singular after the jitter
     schedule, so the loss is inf and the gradient NaN (the fit stops there)."""

@@ -121,9 +121,47 @@ def test_cubic_minimiser_of_a_cubic_is_its_minimum():
     (f1, g1), (f2, g2) = c(0.0), c(3.0)
     assert cubic_minimiser(0.0, f1, g1, 3.0, f2, g2) == pytest.approx(2.0, abs=1e-12)
     assert cubic_minimiser(0.0, f1, g1, 3.0, f2, g2, bounds=(0.0, 1.5)) == 1.5
-    # f = t³ (slopes 0 and 3 at 0 and 1): d1 = 0 + 3 − 3(0 − 1)/(0 − 1) = 0, d2² = 0 − 0 = 0: the
-    # stationary point t = 0; a strictly monotone cubic (t³ + t) has no minimum: the midpoint
+    # t³ + t through t = 0 and 1 (values 0, 2; slopes 1, 4) is strictly increasing: no minimum,
+    # d1² − g1 g2 = 0 − 4 < 0, so the midpoint
     assert cubic_minimiser(0.0, 0.0, 1.0, 1.0, 2.0, 4.0) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("case", [
+    (0.0, 1.0, -2.0, 1.0, 0.5, 1.0, None),            # an ordinary bracket
+    (0.0, 0.0, -1.0, 2.0, -2.0, -1.0, (2.02, 20.0)),  # a straight line: equal slopes, zero denominator
+    (0.0, 0.0, -1.0, 2.0, -2.0, float("nan"), (2.02, 20.0)),  # a NaN slope
+    (1.0, 0.0, -1.0, 1.0, 0.0, -1.0, None),           # x1 = x2: 0/0
+    (3.0, 1.0, 2.0, 0.0, 4.0, -3.0, None),            # x1 > x2
+])
+def test_cubic_minimiser_is_torchs(case):
+    """The same step as torch's _cubic_interpolate (on 0-d tensors, where division by zero gives
+    ±inf and comparisons with NaN are false), including the degenerate brackets."""
+    from torch.optim.lbfgs import _cubic_interpolate
+
+    *args, bounds = case
+    ref = _cubic_interpolate(*[torch.tensor(a, dtype=torch.float64) for a in args], bounds=bounds)
+    got = cubic_minimiser(*args, bounds=bounds)
+    ref = float(ref)
+    assert (np.isnan(got) and np.isnan(ref)) or got == pytest.approx(ref, rel=1e-15, abs=1e-15)
+
+
+def huber(x: np.ndarray) -> tuple[float, np.ndarray]:
+    """Σ huber(x − 10): linear beyond 1 of the minimum, quadratic within (equal slopes along a
+    line search on the linear part: the cubic's zero denominator)."""
+    r = x - 10.0
+    a = np.abs(r)
+    return float(np.sum(np.where(a <= 1, 0.5 * r * r, a - 0.5))), np.where(a <= 1, r, np.sign(r))
+
+
+def test_a_straight_stretch_is_searched_as_torch_does():
+    """From x = 0 the line search runs along Huber's linear part (equal slopes): torch divides by
+    zero in 0-d tensors and clips the ±inf step; so must the port (it raised ZeroDivisionError)."""
+    x0 = np.array([0.0])
+    ref = torch_path(huber, x0, 50)
+    seen, final = numpy_path(huber, x0, 50)
+    assert len(seen) == len(ref)
+    np.testing.assert_allclose(np.array(seen), np.array(ref), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final, [10.0], atol=1e-9)
 
 
 def test_best_iterate_survives_a_non_finite_evaluation():

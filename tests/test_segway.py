@@ -482,18 +482,25 @@ def _gp_points(n=6, seed=31):
 
 
 def test_segway_gp_affine_against_finite_differences(segway_gp):
-    """A, B of all 7 rows (X, Y by the chain rule) against central differences of predict().
+    """A, B of all 7 rows (X, Y by the chain rule) against Richardson-extrapolated central
+    differences of predict(), (4 D(h/2) − D(h)) / 3 at h = 0.02.
 
-    The fit is nearly linear here (lengthscales up to 1e6, outputscales up to 2e5), so predict()
-    carries ~1e-8 of round-off: the difference error is 9e-3 at eps = 1e-6 and falls as 1/eps to
-    6.5e-6 at eps = 1e-3 (measured), about where the truncation error takes over (7.5e-6 at
-    3e-3). Tolerance 3e-5; a wrong midpoint factor in the X/Y rows would be off by ~6e-4.
+    The fit is nearly linear here (lengthscales up to 1e6, outputscales up to 4e5), so predict()
+    carries ~1e-7 of round-off, and which point of that likelihood ridge the fit ends on moves with
+    the last digits (the fit engine, the CPU's kernels): a plain central difference at eps = 1e-3
+    was off by 5e-6 on one such fit and 7e-5 on another. Extrapolated at h = 0.02 the truncation
+    error is O(h⁴) and the round-off ~1e-7 / h: measured 1.0e-5 and 5e-6 on the second fit.
+    Tolerance 3e-5; a wrong midpoint factor in the X/Y rows would be off by ~6e-4.
     """
     x, u = _gp_points()
     A, B, _ = segway_gp.affine(x, u)
-    eps = 1e-3
-    A_fd = central_jacobian(lambda xx: segway_gp.predict(xx, u), x, eps)
-    B_fd = central_jacobian(lambda uu: segway_gp.predict(x, uu), u, eps)
+    h = 0.02
+
+    def richardson(fn, z):
+        return (4 * central_jacobian(fn, z, h / 2) - central_jacobian(fn, z, h)) / 3
+
+    A_fd = richardson(lambda xx: segway_gp.predict(xx, u), x)
+    B_fd = richardson(lambda uu: segway_gp.predict(x, uu), u)
     np.testing.assert_allclose(A, A_fd, rtol=0, atol=3e-5)
     np.testing.assert_allclose(B, B_fd, rtol=0, atol=3e-5)
     # the X, Y rows really depend on θ, v, θ̇ and the inputs (the test is not trivially zero there)

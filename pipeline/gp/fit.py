@@ -222,7 +222,7 @@ def lbfgs_best_iterate(theta0: np.ndarray, evaluate, max_iter: int, stops=(Runti
             raise NotFinite
         if value < best["loss"]:
             best.update(loss=value, theta=theta.copy())
-        return value, np.asarray(grad, dtype=np.float64)
+        return value, np.array(grad, dtype=np.float64)  # a copy: the optimiser keeps past gradients
 
     try:
         minimise(objective, np.asarray(theta0, dtype=np.float64), max_iter, **LBFGS_OPTIONS)

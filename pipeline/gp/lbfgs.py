@@ -15,6 +15,8 @@ step, on numpy arrays and Python floats, so that the closed-form fit
   ``tolerance_change``, ``max_iter`` iterations or ``max_eval`` = 1.25 ``max_iter`` evaluations.
 
 An exception raised by ``f`` (a loss that is not finite, in the fits) ends the run, as in torch.
+``f`` must return a fresh gradient array each call (torch copies every gradient it keeps).
+As in torch, a line search may take one evaluation past ``max_eval``.
 ``tests/test_gp_lbfgs.py`` checks the path against torch's on the same functions.
 """
 
@@ -29,20 +31,31 @@ Objective = Callable[[np.ndarray], tuple[float, np.ndarray]]  # x -> (f(x), ∇f
 C1, C2, LINE_SEARCH_TOLERANCE = 1e-4, 0.9, 1e-9  # torch's _strong_wolfe defaults
 
 
+def _ratio(a: float, b: float) -> float:
+    """a / b with IEEE semantics (±inf, NaN for 0/0), as torch's 0-d tensors divide: the line
+    search reaches b = 0 on a straight stretch (equal slopes), and torch then clips ±inf."""
+    if b != 0.0:
+        return a / b
+    if a == 0.0 or math.isnan(a):
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
 def cubic_minimiser(x1, f1, g1, x2, f2, g2, bounds=None) -> float:
     """The minimiser of the cubic through (x1, f1, g1) and (x2, f2, g2), clipped to ``bounds``
-    (default: between x1 and x2); their midpoint where the cubic has no minimum."""
+    (default: between x1 and x2); their midpoint where the cubic has no minimum (or a value is
+    NaN), as torch's ``_cubic_interpolate``."""
     lo, hi = bounds if bounds is not None else ((x1, x2) if x1 <= x2 else (x2, x1))
-    d1 = g1 + g2 - 3 * (f1 - f2) / (x1 - x2)
+    d1 = g1 + g2 - 3 * _ratio(f1 - f2, x1 - x2)
     d2_square = d1 * d1 - g1 * g2
-    if d2_square < 0:
+    if not d2_square >= 0:
         return (lo + hi) / 2.0
     d2 = math.sqrt(d2_square)
     if x1 <= x2:
-        at = x2 - (x2 - x1) * ((g2 + d2 - d1) / (g2 - g1 + 2 * d2))
+        at = x2 - (x2 - x1) * _ratio(g2 + d2 - d1, g2 - g1 + 2 * d2)
     else:
-        at = x1 - (x1 - x2) * ((g1 + d2 - d1) / (g1 - g2 + 2 * d2))
-    return min(max(at, lo), hi)
+        at = x1 - (x1 - x2) * _ratio(g1 + d2 - d1, g1 - g2 + 2 * d2)
+    return min(max(at, lo), hi)  # a NaN position stays NaN, as torch's min(max(·)) of a NaN tensor
 
 
 def strong_wolfe(f: Objective, x: np.ndarray, t: float, d: np.ndarray, loss: float, grad: np.ndarray, gtd: float,

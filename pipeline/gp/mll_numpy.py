@@ -26,6 +26,7 @@ import math
 
 import gpytorch
 import numpy as np
+import torch
 from scipy.linalg import lapack
 from scipy.special import expit
 
@@ -38,11 +39,17 @@ class ConstraintMap:
     """A GPyTorch constraint's value v(θ) and derivative dv/dθ, elementwise, in numpy."""
 
     def __init__(self, constraint):
+        c = gpytorch.constraints
         self.lower = np.asarray(constraint.lower_bound, dtype=np.float64)
         self.upper = np.asarray(constraint.upper_bound, dtype=np.float64)
-        self.softplus = isinstance(constraint, gpytorch.constraints.GreaterThan)  # Positive is one too
-        if not self.softplus and not isinstance(constraint, gpytorch.constraints.Interval):
-            raise TypeError(f"no numpy map for the constraint {constraint!r}")
+        transform = getattr(constraint, "_transform", None)
+        self.softplus = type(constraint) in (c.Positive, c.GreaterThan) and isinstance(transform, torch.nn.Softplus)
+        sigmoid = type(constraint) is c.Interval and transform is torch.sigmoid
+        if not (self.softplus or sigmoid) or not getattr(constraint, "enforced", True):
+            raise TypeError(f"no numpy map for the constraint {constraint!r} (softplus Positive/GreaterThan "
+                            "or sigmoid Interval only)")
+        if self.softplus and (transform.beta != 1 or transform.threshold != SOFTPLUS_THRESHOLD):
+            raise TypeError(f"no numpy map for softplus(beta={transform.beta}, threshold={transform.threshold})")
 
     def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.softplus:  # log(1 + e^θ) + lo; d/dθ = e^θ / (1 + e^θ)

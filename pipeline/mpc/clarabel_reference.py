@@ -31,7 +31,10 @@ TOLERANCE = 1e-10  # Clarabel's gap and feasibility tolerances (defaults 1e-8)
 # states (a bound within 1e-6 that was not active, or an active one just outside it).
 ACTIVE = (1e-6, 1e-8, 1e-4, 1e-10, 1e-3)
 FEASIBLE = 1e-9  # the polished point's allowed KKT residual and bound violation (relative)
-MULTIPLIER = 1e-7  # and its multipliers' allowed wrong sign (relative to the largest)
+# and its multipliers' allowed wrong sign, relative to the largest: an inactive bound taken as
+# active shows as a negative multiplier, which a looser guess (1e-4) can bring next to multipliers
+# of 1e4; at 1e-7 such a point (5e-5 off) passed, at 1e-10 it is refused (tests/test_clarabel_polish.py)
+MULTIPLIER = 1e-10
 SOLVED = ("solved", "solved (interior point)")  # statuses with a usable reference solution
 
 
