@@ -128,21 +128,27 @@ def test_cubic_minimiser_of_a_cubic_is_its_minimum():
 
 @pytest.mark.parametrize("case", [
     (0.0, 1.0, -2.0, 1.0, 0.5, 1.0, None),            # an ordinary bracket
+    (0.015236169497028274, -3.9600168584586677, -1.9353518900353998e-07, 0.2613946196217065, -3.96001632258431,
+     -1.5187057621063644e-07, None),
+    (0.0, -3.960017007999349, -2.3800713546027626e-07, 0.022125122483612758, -3.9600162154225123,
+     -2.3109567051938624e-07, None),
     (0.0, 0.0, -1.0, 2.0, -2.0, -1.0, (2.02, 20.0)),  # a straight line: equal slopes, zero denominator
     (0.0, 0.0, -1.0, 2.0, -2.0, float("nan"), (2.02, 20.0)),  # a NaN slope
     (1.0, 0.0, -1.0, 1.0, 0.0, -1.0, None),           # x1 = x2: 0/0
     (3.0, 1.0, 2.0, 0.0, 4.0, -3.0, None),            # x1 > x2
 ])
 def test_cubic_minimiser_is_torchs(case):
-    """The same step as torch's _cubic_interpolate (on 0-d tensors, where division by zero gives
-    ±inf and comparisons with NaN are false), including the degenerate brackets."""
+    """The same step as torch's _cubic_interpolate, bit for bit (on 0-d tensors, where division by
+    zero gives ±inf and comparisons with NaN are false), including the degenerate brackets; the
+    ordinary brackets are ones a pendulum fit's line search met, where (3Δf)/Δx and 3(Δf/Δx)
+    differ in the last bit."""
     from torch.optim.lbfgs import _cubic_interpolate
 
     *args, bounds = case
     ref = _cubic_interpolate(*[torch.tensor(a, dtype=torch.float64) for a in args], bounds=bounds)
     got = cubic_minimiser(*args, bounds=bounds)
     ref = float(ref)
-    assert (np.isnan(got) and np.isnan(ref)) or got == pytest.approx(ref, rel=1e-15, abs=1e-15)
+    assert (np.isnan(got) and np.isnan(ref)) or got == ref  # bit for bit: the same operations in the same order
 
 
 def huber(x: np.ndarray) -> tuple[float, np.ndarray]:

@@ -46,7 +46,7 @@ def cubic_minimiser(x1, f1, g1, x2, f2, g2, bounds=None) -> float:
     (default: between x1 and x2); their midpoint where the cubic has no minimum (or a value is
     NaN), as torch's ``_cubic_interpolate``."""
     lo, hi = bounds if bounds is not None else ((x1, x2) if x1 <= x2 else (x2, x1))
-    d1 = g1 + g2 - 3 * _ratio(f1 - f2, x1 - x2)
+    d1 = g1 + g2 - _ratio(3 * (f1 - f2), x1 - x2)  # torch's order of operations: 3 (f1 − f2) first
     d2_square = d1 * d1 - g1 * g2
     if not d2_square >= 0:
         return (lo + hi) / 2.0
