@@ -283,6 +283,20 @@ class OfflineConfig:
 
 
 @dataclass
+class RobotConfig:
+    """The robot drawn in the rerun recordings (pipeline/robot_description.py): ``urdf`` a URDF
+    file (``*.urdf``) or the import path of a function of ``params`` writing the URDF text; the
+    pose from the state, by ``pose`` (the import path of a function ``(t, x, state_names, params)
+    -> RobotPose``) or by ``base`` (root link's x, y, z [m], roll, pitch, yaw [rad]: a state name
+    or a number each) and ``joints`` (URDF joint name: state name)."""
+
+    urdf: str = MISSING
+    pose: Optional[str] = None
+    base: dict[str, Any] = field(default_factory=dict)
+    joints: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
 class SystemConfig:
     """A robot: its coordinates, its analytic model (if any), its simulator (if any), its data.
 
@@ -314,6 +328,7 @@ class SystemConfig:
     twin: Optional[TwinConfig] = None
     robustness: Optional[RobustnessConfig] = None
     offline: Optional[OfflineConfig] = None
+    robot: Optional[RobotConfig] = None  # the 3D robot of the recordings; null: paths and goals only
 
 
 @dataclass
@@ -519,6 +534,8 @@ def check(cfg: DictConfig) -> None:
             _fail("system.robustness", f"pushes need a plant class with push(), not '{sc['plant']}'")
         _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"], sc,
                     sc["robustness"]["dataset"], c["mpc"])
+    if sc["robot"] is not None:
+        _robot(sc["robot"], shape)
     if sc["residual_gp"] and model is None:
         _fail("system.residual_gp", "a residual GP corrects the analytic model, and system.model is null")
     _model(c["model"])
@@ -530,6 +547,14 @@ def check(cfg: DictConfig) -> None:
     if not 0 < c["ablations"]["success_target"] <= 1:
         _fail("ablations.success_target", f"{c['ablations']['success_target']} must be in (0, 1]")
     _count("report.dpi", c["report"]["dpi"])
+
+
+def _robot(robot: dict, shape) -> None:
+    from pipeline.robot_description import check_mapping
+
+    if robot["pose"] is not None and (robot["base"] or robot["joints"]):
+        _fail("system.robot", "set either pose (a function) or base and joints (a map of states), not both")
+    check_mapping(robot["base"], robot["joints"], shape.states)
 
 
 class _Shape:

@@ -17,8 +17,9 @@ holds of the robustness experiment), each a dict ``{model: Rollout}``. On the du
   ``…/band``: the plan ± 2σ of the GP's uncertainty propagated along it
   (:mod:`pipeline.uncertainty`);
 - ``G/m/events``: a text log of QP status changes, goals reached, pushes and the stop reason;
-- ``G/world/…``: the 3D scene (:mod:`pipeline.recording_scene`): the robot posed from the state,
-  the XY path and each step's planned XY path, the goals, the pushes as arrows.
+- ``G/world/…``: the 3D scene (:mod:`pipeline.recording_scene`): the robot from its URDF (geometry
+  under ``robot_G_m``), its base pose and joints moved by the state, the XY path and each step's
+  planned XY path, the goals, the pushes as arrows.
 
 A blueprint (the default layout) opens on the 3D view and the event log beside the states'
 time series, one tab per group. Everything is sent as columns (one ``send_columns`` per entity),
@@ -37,7 +38,7 @@ import rerun.blueprint as rrb
 
 from pipeline import artifacts
 from pipeline.records import Rollout
-from pipeline.recording_scene import Scene, log_goals, log_robot, push_times
+from pipeline.recording_scene import Scene, log_goals, log_robot, push_times, urdf_entity
 
 COLORS = [[31, 119, 180], [214, 39, 40], [44, 160, 44], [148, 103, 189], [255, 127, 14], [23, 190, 207]]
 REFERENCE_COLOR = [150, 150, 150]
@@ -65,7 +66,7 @@ def record_closed_loops(path: Path, app_id: str, runs: dict, state_names, input_
                 _log_series(rec, f"{group}/{model}", model, run, state_names, input_names, color)
                 _log_plans(rec, f"{group}/{model}", run, state_names, color, ranges,
                            ((bands or {}).get(group) or {}).get(model))
-                log_robot(rec, world, model, k, run, state_names, scene, color, rr.TimeColumn("t", duration=run.t))
+                log_robot(rec, group, model, k, run, state_names, scene, color, rr.TimeColumn("t", duration=run.t))
             planned = [r for r in group_runs.values() if r.plan_x is not None and r.plan_x.size]
             if planned:
                 _log_plan_axes(rec, group, state_names, ranges, (planned[0].plan_x.shape[1] - 1) * _period(planned[0]))
@@ -201,7 +202,7 @@ def blueprint(groups: dict, state_names, input_names, scene: Scene) -> rrb.Bluep
     """One tab per group: the 3D world and the event log on the left; on the right, tabs of time
     series (every state with all models overlaid, with reference and prediction; the inputs, the
     one-step error, the QP status and the controller's time) and of the plans (one 2D view per
-    state). The time panel opens on timeline ``t``. Without a body or a position (``scene``), no 3D view."""
+    state). The time panel opens on timeline ``t``. Without a robot or a position (``scene``), no 3D view."""
     tabs = []
     for group, runs in groups.items():
         models = list(runs)
@@ -219,8 +220,9 @@ def blueprint(groups: dict, state_names, input_names, scene: Scene) -> rrb.Bluep
                                                        *(f"+ /{group}/{m}/plan/{s}/**" for m in models)])
                            for s in state_names], name="plans")
         log_view = rrb.TextLogView(name="events", origin=group, contents=[f"+ /{group}/{m}/events" for m in models])
-        left = (rrb.Vertical(rrb.Spatial3DView(name="3D", origin=f"{group}/world"), log_view, row_shares=[3, 1])
-                if scene.body is not None or scene.position is not None else log_view)
+        world = rrb.Spatial3DView(name="3D", origin=f"{group}/world",
+                                  contents=["+ $origin/**", *(f"+ /{urdf_entity(group, m)}/**" for m in models)])
+        left = rrb.Vertical(world, log_view, row_shares=[3, 1]) if scene.has_3d else log_view
         tabs.append(rrb.Horizontal(left, rrb.Tabs(states, inputs, plans), column_shares=[2, 3], name=group))
     return rrb.Blueprint(rrb.Tabs(*tabs), rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
                          rrb.TimePanel(state="expanded", timeline="t"))

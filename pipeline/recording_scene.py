@@ -1,82 +1,70 @@
-"""The 3D scene of a rerun recording: the robot's body posed from the state each step, the XY path,
-the planned XY path, the goals and the pushes.
+"""The 3D scene of a rerun recording: the robot from its URDF, posed from the state each step,
+the XY path, the planned XY path, the goals and the pushes.
 
-The body is chosen by the system's states and parameters, not by its name (a new robot with the
-same coordinates gets the same drawing, and this file names no system), and is drawn from rerun
-primitives with the dimensions of the PyBullet plants (not from a URDF: the plants' URDFs carry
-collision geometry only, some none at all):
+The robot is the system's ``system.robot`` (:mod:`pipeline.robot_description`): its URDF is
+loaded with rerun's URDF support (``rerun.urdf.UrdfTree``: the links' geometry and the fixed
+joints' transforms, its frames prefixed ``<group>/<model>/`` so that each model's robot is its
+own), then per step the root link's pose in the world (``<world>/<model>/robot/base``) and each
+moved joint's transform (``<world>/<model>/robot/joints/<joint>``) are sent as columns. rerun
+0.41 files a URDF's geometry under a single-segment entity prefix (``robot_<group>_<model>``); the
+3D view names those entities, and their explicit frames place them in the world.
 
-- ``wheeled`` (states X, Y, θ, ψ; params r, L; the segway): a body box 0.25 × 0.8L × 0.7 m
-  centred 0.45 m above the axle and two wheels of radius r, L apart; pose
-  ``T = (X, Y, r) · R_z(θ) · R_y(ψ)`` (ψ > 0 leans the body forward along the heading);
-- ``cart_rod`` (states p, θ; a ``*length`` param l; the cart-pole): a cart box at (p, 0, 0) on a
-  ±2 m rail carrying a rod of length l turned by ``R_y(θ)`` (θ = 0 upright, top toward +p for θ > 0);
-- ``pivot_rod`` (state θ; a ``*length`` param l; the pendulum): a rod of length l from a fixed
-  pivot to the bob, ``R_y(θ)``.
-
-Each model's robot sits in one world under ``<group>/world/<model>/``; wheeled robots share the
-plane (their paths overlay), rods stand side by side, 1 m apart along y.
+A robot with planar position states (``closed_loop.position``, default X, Y) is drawn where the
+state puts it, every model's robot on the same plane (their paths overlay); one without stands
+beside the others, 1 m apart along y.
 """
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import rerun as rr
+from rerun.urdf import UrdfTree
 
-BODIES = ("wheeled", "cart_rod", "pivot_rod")
-_POSE_STATES = {"wheeled": ("X", "Y", "theta", "psi"), "cart_rod": ("p", "theta"), "pivot_rod": ("theta",)}
-SPACING = 1.0  # m between side-by-side rods
+from pipeline.errors import ConfigError
+from pipeline.robot_description import Robot, robot_for
+
+SPACING = 1.0  # m between side-by-side robots that have no position states
 
 
 @dataclass(frozen=True)
 class Scene:
     """What the 3D view shows besides the time series.
 
-    ``body``: one of :data:`BODIES` or None (no robot drawn); ``size``: its lengths [m] (wheeled:
-    wheel radius r and track L; rods: length l); ``position``: the two planar position states
-    (the XY path) or None; ``goals``: (k, 2) goal positions [m] with ``goal_radius`` [m]. The
-    default scene draws nothing in 3D (a robot known only by its logs).
+    ``robot``: the URDF and its pose map, or None (no robot drawn); ``position``: the two planar
+    position states (the XY path) or None; ``goals``: (k, 2) goal positions [m] with
+    ``goal_radius`` [m]. The default scene draws nothing in 3D (a robot known only by its logs).
     """
 
-    body: str | None = None
-    size: dict | None = None
+    robot: Robot | None = None
     position: tuple[str, str] | None = None
     goals: np.ndarray | None = None
     goal_radius: float | None = None
 
-    def __post_init__(self):
-        if self.body is not None and self.body not in BODIES:
-            raise ValueError(f"recording scene: body '{self.body}' is not one of {BODIES}")
+    @property
+    def has_3d(self) -> bool:
+        return self.robot is not None or self.position is not None
 
 
 def scene_for(system: dict, state_names) -> Scene:
-    """The scene of a system config (``cfg.system`` as a plain dict): the body its states and
-    params allow (see the module), the XY path from ``closed_loop.position`` where both are
-    states, the goals of ``closed_loop``."""
-    params, names = system.get("params") or {}, set(state_names)
-    lengths = [float(v) for k, v in params.items() if k == "length" or str(k).endswith("_length")]
-    body, size = None, None
-    if set(_POSE_STATES["wheeled"]) <= names and {"r", "L"} <= set(params):
-        body, size = "wheeled", {"r": float(params["r"]), "L": float(params["L"])}
-    elif lengths and set(_POSE_STATES["cart_rod"]) <= names:
-        body, size = "cart_rod", {"l": lengths[0]}
-    elif lengths and set(_POSE_STATES["pivot_rod"]) <= names:
-        body, size = "pivot_rod", {"l": lengths[0]}
+    """The scene of a system config (``cfg.system`` as a plain dict): its ``robot``, the XY path
+    from ``closed_loop.position`` where both are states, the goals of ``closed_loop``."""
+    names = set(state_names)
     task = system.get("closed_loop") or {}
     pos = tuple(task.get("position") or ("X", "Y"))
     position = pos if len(pos) == 2 and set(pos) <= names else None
     goals = task.get("goals") if position else None
-    return Scene(body=body, size=size, position=position,
+    return Scene(robot=robot_for(system, state_names), position=position,
                  goals=np.asarray(goals, dtype=np.float64).reshape(-1, 2) if goals else None,
                  goal_radius=float(task.get("goal_radius", 1.0)) if goals else None)
 
 
-def quat_zy(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-    """Quaternions (x, y, z, w), shape (n, 4), of R_z(yaw) · R_y(pitch)."""
-    cz, sz, cy, sy = np.cos(yaw / 2), np.sin(yaw / 2), np.cos(pitch / 2), np.sin(pitch / 2)
-    return np.column_stack([-sz * sy, cz * sy, sz * cy, cz * cy])
+def urdf_entity(group: str, model: str) -> str:
+    """The entity prefix under which model ``model``'s URDF geometry of group ``group`` is filed."""
+    return f"robot_{group}_{model}"
 
 
 def circle(center, radius: float, n: int = 48) -> np.ndarray:
@@ -96,8 +84,9 @@ def log_goals(rec, world: str, scene: Scene) -> None:
                                                      colors=[230, 160, 0]), static=True)
 
 
-def log_robot(rec, world: str, model: str, k: int, run, state_names, scene: Scene, color, t) -> None:
-    """Model ``model``'s robot (static parts, per-step pose), path, planned path and pushes."""
+def log_robot(rec, group: str, model: str, k: int, run, state_names, scene: Scene, color, t) -> None:
+    """Model ``model``'s robot (the URDF, its per-step pose), path, planned path and pushes."""
+    world = f"{group}/world"
     idx = {n: i for i, n in enumerate(state_names)}
     base = f"{world}/{model}"
     x = run.x
@@ -112,38 +101,46 @@ def log_robot(rec, world: str, model: str, k: int, run, state_names, scene: Scen
             rec.send_columns(f"{base}/plan", indexes=[t], strict=True,
                              columns=rr.LineStrips3D.columns(strips=list(strips)).partition(np.ones(n, dtype=int)))
             rec.log(f"{base}/plan", rr.LineStrips3D.from_fields(radii=0.01, colors=[_lighter(color)]), static=True)
-    if scene.body == "wheeled":
-        r, L = scene.size["r"], scene.size["L"]
-        trans = np.column_stack([x[:, idx["X"]], x[:, idx["Y"]], np.full(n, r)])
-        quat = quat_zy(x[:, idx["theta"]], x[:, idx["psi"]])
-        rec.send_columns(f"{base}/robot", indexes=[t], strict=True,
-                         columns=rr.Transform3D.columns(translation=trans, quaternion=quat))
-        rec.log(f"{base}/robot/body", rr.Boxes3D(half_sizes=[[0.125, 0.4 * L, 0.35]], centers=[[0.0, 0.0, 0.45]],
-                                                 colors=[color], fill_mode="solid", labels=[model]), static=True)
-        rec.log(f"{base}/robot/wheels", rr.Cylinders3D(lengths=[0.06, 0.06], radii=[r, r],
-                                                       centers=[[0.0, L / 2, 0.0], [0.0, -L / 2, 0.0]],
-                                                       rotation_axis_angles=[rr.RotationAxisAngle([1, 0, 0],
-                                                                                                  np.pi / 2)] * 2,
-                                                       colors=[60, 60, 60], fill_mode="solid"), static=True)
-        heading = np.column_stack([np.cos(x[:, idx["theta"]]), np.sin(x[:, idx["theta"]]), np.zeros(n)])
-        _log_pushes(rec, f"{base}/push", run, trans + [0.0, 0.0, 0.45], heading)
-    elif scene.body in ("pivot_rod", "cart_rod"):
-        l, y, arm = scene.size["l"], k * SPACING, f"{base}/robot/rod"
-        if scene.body == "pivot_rod":  # the pivot 1.2 l above the ground, so the hanging rod clears it
-            rec.log(f"{base}/robot", rr.Transform3D(translation=[0.0, y, 1.2 * l]), static=True)
-            rec.log(f"{base}/robot/pivot", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.03, colors=[60, 60, 60]), static=True)
-            rec.log(f"{arm}/bob", rr.Points3D([[0.0, 0.0, l]], radii=0.05, colors=[color]), static=True)
-        else:
-            rec.log(f"{world}/rail_{model}", rr.LineStrips3D([[[-2.0, y, 0.0], [2.0, y, 0.0]]], radii=0.01,
-                                                            colors=[120, 120, 120]), static=True)
-            rec.send_columns(f"{base}/robot", indexes=[t], strict=True, columns=rr.Transform3D.columns(
-                translation=np.column_stack([x[:, idx["p"]], np.full(n, y), np.zeros(n)])))
-            rec.log(f"{base}/robot/cart", rr.Boxes3D(half_sizes=[[0.15, 0.1, 0.05]], colors=[60, 60, 60],
-                                                     fill_mode="solid"), static=True)
-        rec.send_columns(arm, indexes=[t], strict=True,
-                         columns=rr.Transform3D.columns(quaternion=quat_zy(np.zeros(n), x[:, idx["theta"]])))
-        rec.log(f"{arm}/line", rr.LineStrips3D([[[0.0, 0.0, 0.0], [0.0, 0.0, l]]], radii=0.015, colors=[color],
-                                               labels=[model]), static=True)
+    if scene.robot is None or n == 0:
+        return
+    pose = scene.robot.pose(np.asarray(run.t, dtype=np.float64), x)
+    translation = pose.translation + ([0.0, k * SPACING, 0.0] if scene.position is None else 0.0)
+    tree = _log_urdf(rec, scene.robot, group, model)
+    frame = f"{group}/{model}/"
+    rec.send_columns(f"{base}/robot/base", indexes=[t], strict=True, columns=rr.Transform3D.columns(
+        translation=translation, quaternion=pose.quaternion, parent_frame=[f"tf#/{world}"] * n,
+        child_frame=[frame + tree.root_link().name] * n))
+    for name, values in pose.joints.items():
+        joint = tree.get_joint_by_name(name)
+        if joint is None:
+            raise ConfigError(f"system.robot.joints: the URDF of {model}'s robot has no joint '{name}' "
+                              f"(it has {[j.name for j in tree.joints()]})")
+        rec.send_columns(f"{base}/robot/joints/{name}", indexes=[t], strict=True,
+                         columns=joint.compute_transform_columns(np.asarray(values, dtype=np.float64), clamp=False))
+    _log_pushes(rec, f"{base}/push", run, translation, _heading(pose.quaternion))
+
+
+def _log_urdf(rec, robot: Robot, group: str, model: str) -> UrdfTree:
+    """The URDF's geometry and fixed transforms, its frames prefixed ``<group>/<model>/``."""
+    kwargs = dict(entity_path_prefix=urdf_entity(group, model), frame_prefix=f"{group}/{model}/",
+                  static_transform_entity_path=f"{group}/world/{model}/robot/tf_static")
+    if robot.urdf_path is not None:
+        tree = UrdfTree.from_file_path(robot.urdf_path, **kwargs)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "robot.urdf"
+            path.write_text(robot.urdf_text)
+            tree = UrdfTree.from_file_path(path, **kwargs)
+    tree.log_urdf_to_recording(rec)
+    return tree
+
+
+def _heading(quaternion: np.ndarray) -> np.ndarray:
+    """(n, 3) unit vectors along the root link's x axis projected on the ground (the push direction)."""
+    qx, qy, qz, qw = quaternion.T
+    forward = np.column_stack([1 - 2 * (qy**2 + qz**2), 2 * (qx * qy + qw * qz), np.zeros(len(qw))])
+    norm = np.linalg.norm(forward, axis=1, keepdims=True)
+    return np.where(norm > 1e-9, forward / np.maximum(norm, 1e-9), [1.0, 0.0, 0.0])
 
 
 def push_times(run) -> list[float]:

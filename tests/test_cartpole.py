@@ -261,3 +261,14 @@ def test_the_generic_report_carries_a_datasets_sparse_gp(tmp_path):
     assert sparse["n_train"] == 60 and sparse["n_inducing"] == 20 and sparse["exact_check"]["points"] == 30
     assert set(sparse["closed_loop_one_step_error"]) == {"gp_sparse", "gp"}
     assert "## Sparse GP on dataset `swingup`" in (tmp_path / "reports" / "cartpole" / "report.md").read_text()
+
+
+def test_the_recording_draws_the_plants_urdf(tmp_path):
+    """The rerun recording's cart-pole is the URDF its plant loads: the cart slides by p, the pole turns by θ."""
+    from test_recording import check_fixed_base_robot, system_config
+
+    from pipeline.recording_scene import scene_for
+
+    scene = scene_for(system_config("cartpole"), ("p", "p_dot", "theta", "theta_dot"))
+    assert scene.robot.urdf_text == cartpole_urdf(0.5, 0.5, 0.5)
+    check_fixed_base_robot(tmp_path, "cartpole", {"slider": "p", "hinge": "theta"})

@@ -296,6 +296,8 @@ FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConf
              # import paths of plug-ins (checked when located), coordinate and state names
              "SystemConfig.model", "SystemConfig.plant", "SystemConfig.report", "SystemConfig.states",
              "SystemConfig.inputs", "SystemConfig.angle_states", "ClosedLoopConfig.position", "ClosedLoopConfig.pitch",
+             # a URDF file or import path, a pose function's import path, joint: state names (robot_description)
+             "RobotConfig.urdf", "RobotConfig.pose", "RobotConfig.joints",
              # hold | goals (TaskKind) or a plug-in task's import path: checked by schema.check
              "ClosedLoopConfig.kind"}
 

@@ -15,15 +15,26 @@ from conftest import CONF_DIR, compose_config
 
 from pipeline import artifacts
 from pipeline.records import FELL, RAN_FULL, Rollout
+from pipeline.errors import ConfigError
 from pipeline.recording import plan_ranges, record_closed_loops, status_codes
-from pipeline.recording_scene import Scene, quat_zy, scene_for
+from pipeline.recording_scene import Scene, scene_for, urdf_entity
+from pipeline.robot_description import quat_zyx, robot_for
 from stages import factories, report_common
 
 SEGWAY = ("X", "Y", "theta", "v", "theta_dot", "psi", "psi_dot")
 SEGWAY_INPUTS = ("u_left", "u_right")
 GOALS = np.array([[3.0, 0.0], [3.0, 3.0]])
-SEGWAY_SCENE = Scene(body="wheeled", size={"r": 0.195, "L": 0.5}, position=("X", "Y"), goals=GOALS, goal_radius=1.0)
+
+
+def system_config(system: str) -> dict:
+    with compose_config([f"system={system}"]) as cfg:
+        return factories.plain(cfg.system)
+
+
+SEGWAY_SYSTEM = system_config("segway_sim")
+SEGWAY_SCENE = Scene(robot=robot_for(SEGWAY_SYSTEM, SEGWAY), position=("X", "Y"), goals=GOALS, goal_radius=1.0)
 T = 0.05
+R, L = SEGWAY_SYSTEM["params"]["r"], SEGWAY_SYSTEM["params"]["L"]
 
 
 def rollout(n: int, nx: int, nu: int, horizon: int = 5, seed: int = 0, meta: dict | None = None,
@@ -132,15 +143,26 @@ def test_recording_round_trips_every_series_on_timeline_t(tmp_path):
             assert f"{model}: goal 1 reached" in text and f"{model}: goal 2 reached" in text
         assert text[-1] == f"{model}: stop: {run.stop_reason}" + (" (fell)" if run.fell else "")
 
-        # the robot: one pose per step at (X, Y, r), heading θ, pitch ψ; its path; its planned path
+        # the robot from its URDF: the body box and the wheel discs, filed under robot_<group>_<model>,
+        # in frames of its own; per step the body frame at (X, Y, r), heading θ, pitch ψ, and the wheels'
+        # joint transforms; its path; its planned path
+        geometry = f"/{urdf_entity('closed_loop', model)}/segway/visual_geometries"
+        assert data[(f"{geometry}/body/visual_0", True)]["CoordinateFrame:frame"] == [[f"closed_loop/{model}/body"]]
+        assert "Boxes3D:half_sizes" in data[(f"{geometry}/body/visual_0", True)]
+        assert "Cylinders3D:radii" in data[(f"{geometry}/left_wheel/visual_0", True)]
         world = f"/closed_loop/world/{model}"
-        pose = data[(f"{world}/robot", False)]
+        pose = data[(f"{world}/robot/base", False)]
         assert len(pose["t"]) == n
+        assert pose["Transform3D:parent_frame"] == [["tf#/closed_loop/world"]] * n
+        assert pose["Transform3D:child_frame"] == [[f"closed_loop/{model}/body"]] * n
         np.testing.assert_allclose(np.concatenate(pose["Transform3D:translation"]),
-                                   np.column_stack([run.x[:, 0], run.x[:, 1], np.full(n, 0.195)]), atol=1e-6)
-        np.testing.assert_allclose(np.concatenate(pose["Transform3D:quaternion"]), quat_zy(run.x[:, 2], run.x[:, 5]),
+                                   np.column_stack([run.x[:, 0], run.x[:, 1], np.full(n, R)]), atol=1e-6)
+        np.testing.assert_allclose(np.concatenate(pose["Transform3D:quaternion"]), quat_zyx(run.x[:, 2], run.x[:, 5]),
                                    atol=1e-6)
-        assert (f"{world}/robot/body", True) in data and (f"{world}/robot/wheels", True) in data
+        wheel = data[(f"{world}/robot/joints/left_wheel_joint", False)]
+        assert len(wheel["t"]) == n and wheel["Transform3D:child_frame"][0] == [f"closed_loop/{model}/left_wheel"]
+        np.testing.assert_allclose(np.concatenate(wheel["Transform3D:translation"])[0], [0.0, L / 2, 0.0], atol=1e-6)
+        assert (f"{world}/robot/joints/right_wheel_joint", False) in data
         path_xy = np.array(data[(f"{world}/path", True)]["LineStrips3D:strips"][0][0])
         np.testing.assert_allclose(path_xy[:, :2], run.x[:, :2], atol=1e-6)
         plan_xy = np.array(data[(f"{world}/plan", False)]["LineStrips3D:strips"][4][0])
@@ -163,36 +185,114 @@ def test_recording_round_trips_every_series_on_timeline_t(tmp_path):
     np.testing.assert_allclose(arrow["Arrows3D:vectors"][0][0], 0.02 * 30.0 * heading, atol=1e-6)
 
 
-@pytest.mark.parametrize("yaw, pitch", [(0.0, 0.3), (1.2, 0.3), (-2.0, -0.4), (0.7, 0.0)])
-def test_body_pose_is_yaw_then_pitch(yaw, pitch):
-    """R = R_z(θ) R_y(ψ): the body's up axis leans forward along the heading by ψ."""
-    qx, qy, qz, qw = quat_zy(np.array([yaw]), np.array([pitch]))[0]
-    up = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx**2 + qy**2)])  # R e_z
-    np.testing.assert_allclose(up, [np.cos(yaw) * np.sin(pitch), np.sin(yaw) * np.sin(pitch), np.cos(pitch)],
-                               atol=1e-12)
+@pytest.mark.parametrize("yaw, pitch, roll", [(0.0, 0.3, 0.0), (1.2, 0.3, 0.0), (-2.0, -0.4, 0.0), (0.7, 0.0, 0.0),
+                                              (0.7, -0.2, 0.5)])
+def test_base_quaternion_is_yaw_then_pitch_then_roll(yaw, pitch, roll):
+    """R = R_z(yaw) R_y(pitch) R_x(roll), against the product of the three rotation matrices."""
+    qx, qy, qz, qw = quat_zyx(np.array([yaw]), np.array([pitch]), np.array([roll]))[0]
+    rot = np.array([[1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+                    [2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)],
+                    [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)]])
+    c, s_ = np.cos, np.sin
+    rz = np.array([[c(yaw), -s_(yaw), 0], [s_(yaw), c(yaw), 0], [0, 0, 1]])
+    ry = np.array([[c(pitch), 0, s_(pitch)], [0, 1, 0], [-s_(pitch), 0, c(pitch)]])
+    rx = np.array([[1, 0, 0], [0, c(roll), -s_(roll)], [0, s_(roll), c(roll)]])
+    np.testing.assert_allclose(rot, rz @ ry @ rx, atol=1e-12)
 
 
-@pytest.mark.parametrize("body, states, inputs", [("pivot_rod", ("theta", "theta_dot"), ("u",)),
-                                                   ("cart_rod", ("p", "p_dot", "theta", "theta_dot"), ("F",))])
-def test_rod_bodies(tmp_path, body, states, inputs):
-    """The pendulum's rod on a fixed pivot; the cart-pole's cart on its rail, and its rod."""
+def test_segway_wheels_roll_as_the_plants_wheels_turn():
+    """The recording's wheel angles (integrated from v, θ̇ and ψ) against PyBullet's own wheel joint
+    angles on a driven, turning run of the plant, sampled at the 20 Hz control rate."""
+    from pipeline.plants.pybullet_segway import segway_pose
+
+    with compose_config(["system=segway_sim"]) as cfg:
+        plant = factories.make_plant(cfg)
+        x0 = np.array(cfg.system.closed_loop.x0, dtype=np.float64)
+    plant.reset(x0)
+    cl = plant._client
+    joint_angle = lambda j: cl.getJointState(plant._body, j)[0]  # noqa: E731
+    q0 = np.array([joint_angle(j) for j in plant._wheels])
+    xs, qs = [x0], [np.zeros(2)]
+    for k in range(16):  # 0.8 s: forward, then turning, before the open-loop body tips far
+        xs.append(plant.step(np.array([1.0, 1.0]) if k < 8 else np.array([2.0, -1.0]), 0.05))
+        qs.append(np.array([joint_angle(j) for j in plant._wheels]) - q0)
+    x, q = np.array(xs), np.array(qs)
+    assert np.ptp(x[:, 4]) > 0.5 and np.ptp(q) > 1.0  # it did turn and roll
+    pose = segway_pose(np.arange(len(x)) * 0.05, x, SEGWAY, SEGWAY_SYSTEM["params"])
+    np.testing.assert_allclose(pose.joints["left_wheel_joint"], q[:, 0], atol=0.02)
+    np.testing.assert_allclose(pose.joints["right_wheel_joint"], q[:, 1], atol=0.02)
+
+
+def test_the_pendulum_from_its_urdf(tmp_path):
+    check_fixed_base_robot(tmp_path, "pendulum", {"hinge": "theta"})
+
+
+def check_fixed_base_robot(tmp_path, system: str, joints: dict) -> None:
+    """A system's URDF (the one its plant loads) posed by its joints (a revolute ``hinge`` turns by
+    R_y(state), any other joint slides by the state along x), each model's robot 1 m further along
+    y (no position states)."""
+    sc = system_config(system)
+    states = tuple(factories.system_coordinates(sc["model"], sc["params"], None, None, None)[0].state_names)
+    inputs = ("u",)
     runs = {"gp": rollout(12, len(states), 1), "true": rollout(12, len(states), 1, seed=4)}
-    path = record_closed_loops(tmp_path / "r.rrd", "diffgp_test", runs, states, inputs,
-                               scene=Scene(body=body, size={"l": 0.5}))
+    path = record_closed_loops(tmp_path / "r.rrd", "diffgp_test", runs, states, inputs, scene=scene_for(sc, states))
     data, _ = read_rrd(path)
-    theta = states.index("theta")
     for k, (model, run) in enumerate(runs.items()):
         world = f"/closed_loop/world/{model}/robot"
-        rod = data[(f"{world}/rod", False)]
-        np.testing.assert_allclose(np.concatenate(rod["Transform3D:quaternion"]),
-                                   quat_zy(np.zeros(12), run.x[:, theta]), atol=1e-6)
-        if body == "cart_rod":  # the cart at (p, k·1 m, 0)
-            np.testing.assert_allclose(np.concatenate(data[(world, False)]["Transform3D:translation"])[:, [0, 1]],
-                                       np.column_stack([run.x[:, 0], np.full(12, float(k))]), atol=1e-6)
+        base = np.concatenate(data[(f"{world}/base", False)]["Transform3D:translation"])
+        np.testing.assert_allclose(base[:, 1], np.full(12, float(k)), atol=1e-6)
+        for joint, state in joints.items():
+            value = run.x[:, states.index(state)]
+            transform = data[(f"{world}/joints/{joint}", False)]
+            if joint == "hinge":
+                np.testing.assert_allclose(np.concatenate(transform["Transform3D:quaternion"]),
+                                           quat_zyx(np.zeros(12), value), atol=1e-6)
+            else:
+                np.testing.assert_allclose(np.concatenate(transform["Transform3D:translation"])[:, 0], value, atol=1e-6)
+        assert any(e.startswith(f"/{urdf_entity('closed_loop', model)}/") for e, _ in data)
     assert not any(e.startswith("/closed_loop/world/goals") for e, _ in data)  # no goals in a hold task
 
 
-def test_a_robot_without_body_or_position_gets_no_3d_view(tmp_path):
+def test_your_own_robot_from_a_urdf_file(tmp_path):
+    """A user's robot: a URDF file and a map of states onto its base and joints (no code); a joint
+    the URDF lacks, a base key or a state that does not exist, a missing file: errors naming them."""
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text("""<?xml version="1.0"?>
+<robot name="arm">
+  <link name="base"><visual><geometry><box size="0.2 0.2 0.1"/></geometry></visual></link>
+  <link name="upper"><visual><origin xyz="0 0 0.25"/><geometry><cylinder radius="0.02" length="0.5"/></geometry></visual></link>
+  <joint name="shoulder" type="revolute"><parent link="base"/><child link="upper"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>
+""")
+    states = ("a", "b", "c")
+    system = {"robot": {"urdf": str(urdf), "base": {"z": 0.3, "yaw": "c"}, "joints": {"shoulder": "a"}}}
+    scene = scene_for(system, states)
+    assert scene.robot.urdf_path == urdf
+    run = rollout(12, 3, 1)
+    data, reader = read_rrd(record_closed_loops(tmp_path / "r.rrd", "diffgp_test", {"gp": run}, states, ("u",),
+                                                scene=scene))
+    assert blueprint_views(reader)["3D"] == ["3D"]
+    base = data[("/closed_loop/world/gp/robot/base", False)]
+    np.testing.assert_allclose(np.concatenate(base["Transform3D:translation"])[:, 2], 0.3, atol=1e-6)
+    np.testing.assert_allclose(np.concatenate(base["Transform3D:quaternion"]), quat_zyx(run.x[:, 2], 0.0), atol=1e-6)
+    shoulder = np.concatenate(data[("/closed_loop/world/gp/robot/joints/shoulder", False)]["Transform3D:quaternion"])
+    np.testing.assert_allclose(shoulder, quat_zyx(0.0, run.x[:, 0]), atol=1e-6)  # beyond its limits: not clamped
+    assert (f"/{urdf_entity('closed_loop', 'gp')}/arm/visual_geometries/upper/visual_0", True) in data
+
+    bad_joint = {"robot": {**system["robot"], "joints": {"elbow": "a"}}}
+    with pytest.raises(ConfigError, match="no joint 'elbow'"):
+        record_closed_loops(tmp_path / "bad.rrd", "diffgp_test", {"gp": run}, states, ("u",),
+                            scene=scene_for(bad_joint, states))
+    with pytest.raises(ConfigError, match=r"base: 'heading' is not one of"):
+        scene_for({"robot": {**system["robot"], "base": {"heading": "c"}}}, states)
+    with pytest.raises(ConfigError, match=r"joints.shoulder: 'q' is not a state"):
+        scene_for({"robot": {**system["robot"], "joints": {"shoulder": "q"}}}, states)
+    with pytest.raises(ConfigError, match=r"cannot read the URDF file .*missing.urdf"):
+        scene_for({"robot": {"urdf": str(tmp_path / "missing.urdf")}}, states)
+
+
+def test_a_robot_without_urdf_or_position_gets_no_3d_view(tmp_path):
     path = record_closed_loops(tmp_path / "r.rrd", "diffgp_test", {"gp": rollout(12, 3, 1)}, ("a", "b", "c"), ("u",))
     data, reader = read_rrd(path)
     assert blueprint_views(reader)["3D"] == [] and not any("/world/" in e for e, _ in data)
@@ -200,22 +300,24 @@ def test_a_robot_without_body_or_position_gets_no_3d_view(tmp_path):
 
 
 def test_scene_from_each_system_config():
-    """Every system under conf/system/ gets the body its states allow (the file names none)."""
+    """Every system under conf/system/ with a plant draws that plant's URDF, posed from its states."""
     scenes, states = {}, {}
     for system in sorted(p.stem for p in (CONF_DIR / "system").glob("*.yaml")):
         with compose_config([f"system={system}"]) as cfg:
             states[system] = factories.coordinates(cfg).state_names
             scenes[system] = scene_for(factories.plain(cfg.system), states[system])
-    assert scenes["pendulum"] == Scene(body="pivot_rod", size={"l": 0.5})
+    from pipeline.plants.pybullet_pendulum import pendulum_urdf
+    from pipeline.plants.pybullet_segway import segway_urdf
+
+    assert scenes["pendulum"].robot.urdf_text == pendulum_urdf(0.25, 0.5) and scenes["pendulum"].position is None
     sim = scenes["segway_sim"]
-    assert sim.body == "wheeled" and sim.position == ("X", "Y") and sim.size == {"r": 0.195, "L": 0.5}
-    assert sim.goals.shape == (5, 2) and sim.goal_radius == 1.0
+    p = SEGWAY_SYSTEM["params"]
+    assert sim.robot.urdf_text == segway_urdf(*(p[k] for k in ("m_b", "m_w", "J_w", "a2", "c2", "A2", "B2", "C2",
+                                                                 "r", "L")))
+    assert sim.position == ("X", "Y") and sim.goals.shape == (5, 2) and sim.goal_radius == 1.0
     np.testing.assert_array_equal(scenes["segway_hw"].goals, [[3.0, 0.0]])
-    carts = [s for s in scenes if "p" in states[s]]
-    assert carts and all(scenes[s].body == "cart_rod" and scenes[s].size == {"l": 0.5} for s in carts)
-    assert scene_for({"params": {"r": 0.2}}, SEGWAY) == Scene(position=("X", "Y"))  # no track L: no body
-    with pytest.raises(ValueError, match="body 'robot'"):
-        Scene(body="robot")
+    assert all(scenes[s].robot is not None for s in scenes)
+    assert scene_for({}, SEGWAY) == Scene(position=("X", "Y"))  # no robot configured: the path only
 
 
 def test_recording_a_long_segway_run_takes_seconds(tmp_path):
@@ -243,7 +345,7 @@ def test_report_rerun_switch(tmp_path, rerun):
     if rerun:
         data, _ = read_rrd(rrd)
         assert len(data[("/closed_loop/gp/state/theta/measured", False)]["t"]) == 12
-        assert ("/closed_loop/world/gp/robot/rod", False) in data
+        assert ("/closed_loop/world/gp/robot/joints/hinge", False) in data
         np.testing.assert_allclose(np.concatenate(data[("/closed_loop/gp/timing/step_ms", False)]["Scalars:scalars"]),
                                    1e3 * step_s)
 

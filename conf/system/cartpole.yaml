@@ -16,6 +16,9 @@ params:
   pole_length: 0.5
   friction: 0.1
   gravity: 9.82
+robot:                 # the recordings' 3D view: the plant's URDF, slider = p, hinge = theta
+  urdf: pipeline.plants.pybullet_cartpole.cartpole_urdf
+  joints: {slider: p, hinge: theta}
 datasets:
   swingup:                   # uniform random one-step samples at the control period
     n: 120

@@ -12,6 +12,10 @@ params:
   mass: 0.25
   length: 0.5
   gravity: 9.81
+robot:                 # the recordings' 3D view: the plant's URDF, the pivot 0.6 m up, hinge = theta
+  urdf: pipeline.plants.pybullet_pendulum.pendulum_urdf
+  base: {z: 0.6}
+  joints: {hinge: theta}
 datasets:
   phase:               # paper Fig. 2: 37 unactuated one-step samples of 0.01 s
     n: 37

@@ -6,6 +6,7 @@
 defaults:
   - /mpc@_global_.mpc: segway_hw   # the MPC tuning this system uses (mpc=<name> picks another)
   - /segway@params: ninebot
+  - /segway@robot: robot      # the URDF and pose of the recordings' 3D view
   - _self_
 
 name: segway_hw

@@ -4,6 +4,7 @@
 defaults:
   - /mpc@_global_.mpc: segway_sim   # the MPC tuning this system uses (mpc=<name> picks another)
   - /segway@params: ninebot    # the 13 physical parameters, shared with segway_hw
+  - /segway@robot: robot       # the URDF and pose of the recordings' 3D view
   - _self_
 
 name: segway_sim

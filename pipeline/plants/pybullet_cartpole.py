@@ -31,12 +31,20 @@ _URDF = """<?xml version="1.0"?>
 <robot name="cartpole">
   <link name="rail">
     <inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>
+    <visual>
+      <geometry><box size="4 0.02 0.02"/></geometry>
+      <material name="rail"><color rgba="0.5 0.5 0.5 1"/></material>
+    </visual>
   </link>
   <link name="cart">
     <inertial>
       <mass value="{cart_mass!r}"/>
       <inertia ixx="{unused!r}" ixy="0" ixz="0" iyy="{unused!r}" iyz="0" izz="{unused!r}"/>
     </inertial>
+    <visual>
+      <geometry><box size="0.3 0.2 0.1"/></geometry>
+      <material name="cart"><color rgba="0.3 0.3 0.3 1"/></material>
+    </visual>
   </link>
   <link name="pole">
     <inertial>
@@ -44,6 +52,11 @@ _URDF = """<?xml version="1.0"?>
       <mass value="{pole_mass!r}"/>
       <inertia ixx="{rod_inertia!r}" ixy="0" ixz="0" iyy="{rod_inertia!r}" iyz="0" izz="{unused!r}"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 {half_length!r}"/>
+      <geometry><cylinder radius="0.015" length="{length!r}"/></geometry>
+      <material name="pole"><color rgba="0.20 0.45 0.75 1"/></material>
+    </visual>
   </link>
   <joint name="slider" type="prismatic">
     <parent link="rail"/>
@@ -63,9 +76,11 @@ _URDF = """<?xml version="1.0"?>
 
 
 def cartpole_urdf(cart_mass: float, pole_mass: float, pole_length: float) -> str:
-    """The URDF text of the cart-pole with these masses [kg] and rod length [m]."""
+    """The URDF text of the cart-pole with these masses [kg] and rod length [m]: the fixed link
+    ``rail``, the prismatic joint ``slider`` (along +x: p) carrying ``cart``, the continuous joint
+    ``hinge`` (about +y: θ) carrying ``pole``; visuals (a rail, a box cart, a rod) for the recordings."""
     return _URDF.format(cart_mass=float(cart_mass), pole_mass=float(pole_mass),
-                        half_length=0.5 * float(pole_length),
+                        half_length=0.5 * float(pole_length), length=float(pole_length),
                         rod_inertia=float(pole_mass) * float(pole_length) ** 2 / 12.0, unused=_UNUSED_INERTIA)
 
 

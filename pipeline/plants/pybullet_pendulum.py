@@ -16,6 +16,11 @@ _URDF = """<?xml version="1.0"?>
 <robot name="pendulum">
   <link name="pivot">
     <inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>
+    <visual>
+      <origin rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.02" length="0.08"/></geometry>
+      <material name="pivot"><color rgba="0.3 0.3 0.3 1"/></material>
+    </visual>
   </link>
   <link name="bob">
     <inertial>
@@ -23,6 +28,16 @@ _URDF = """<?xml version="1.0"?>
       <mass value="{mass}"/>
       <inertia ixx="{inertia}" ixy="0" ixz="0" iyy="{inertia}" iyz="0" izz="{inertia}"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 {half_length}"/>
+      <geometry><cylinder radius="0.01" length="{length}"/></geometry>
+      <material name="rod"><color rgba="0.6 0.6 0.6 1"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0 0 {length}"/>
+      <geometry><sphere radius="0.05"/></geometry>
+      <material name="bob"><color rgba="0.20 0.45 0.75 1"/></material>
+    </visual>
   </link>
   <joint name="hinge" type="continuous">
     <parent link="pivot"/>
@@ -32,6 +47,13 @@ _URDF = """<?xml version="1.0"?>
   </joint>
 </robot>
 """
+
+
+def pendulum_urdf(mass: float, length: float) -> str:
+    """The URDF text of the pendulum: the fixed link ``pivot`` and the continuous joint ``hinge``
+    about +y carrying the link ``bob``, a point mass ``mass`` [kg] at ``length`` [m] along its +z
+    (hinge angle θ = 0: straight above the pivot); visuals (a rod and a ball) for the recordings."""
+    return _URDF.format(mass=mass, length=length, half_length=0.5 * float(length), inertia=_POINT_INERTIA)
 
 
 class PyBulletPendulum(Plant):
@@ -51,7 +73,7 @@ class PyBulletPendulum(Plant):
         self._client.setTimeStep(physics_dt)
         with tempfile.TemporaryDirectory() as tmp:
             urdf = Path(tmp) / "pendulum.urdf"
-            urdf.write_text(_URDF.format(mass=mass, length=length, inertia=_POINT_INERTIA))
+            urdf.write_text(pendulum_urdf(mass, length))
             self._body = self._client.loadURDF(
                 str(urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
             )

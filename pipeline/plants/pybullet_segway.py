@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from pipeline.plants.base import Plant, substeps_for
 from pipeline.plants.bullet import direct_client, pybullet
+from pipeline.robot_description import RobotPose, quat_zyx
 
 
 _URDF = """<?xml version="1.0"?>
@@ -47,6 +48,11 @@ _URDF = """<?xml version="1.0"?>
       <origin xyz="0 0 {body_z}"/>
       <geometry><box size="{body_depth} {body_width} {body_height}"/></geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 {body_z}"/>
+      <geometry><box size="{body_depth} {body_width} {body_height}"/></geometry>
+      <material name="body"><color rgba="0.20 0.45 0.75 1"/></material>
+    </visual>
   </link>
   {wheels}
 </robot>
@@ -59,6 +65,11 @@ _WHEEL = """
       <inertia ixx="{it}" ixy="0" ixz="0" iyy="{J_w}" iyz="0" izz="{it}"/>
     </inertial>
     <collision><geometry><sphere radius="{r}"/></geometry></collision>
+    <visual>
+      <origin rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="{r}" length="0.06"/></geometry>
+      <material name="tyre"><color rgba="0.15 0.15 0.15 1"/></material>
+    </visual>
   </link>
   <joint name="{name}_joint" type="continuous">
     <parent link="body"/>
@@ -83,6 +94,11 @@ _PAYLOAD = """
       <origin xyz="0 0 {z}"/>
       <geometry><sphere radius="{rho}"/></geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 {z}"/>
+      <geometry><sphere radius="{rho}"/></geometry>
+      <material name="payload"><color rgba="0.85 0.35 0.10 1"/></material>
+    </visual>
   </link>
   <joint name="payload_joint" type="{kind}">
     <parent link="body"/>
@@ -92,6 +108,46 @@ _PAYLOAD = """
     <dynamics damping="0" friction="0"/>
   </joint>
 """
+
+
+def segway_urdf(m_b, m_w, J_w, a2, c2, A2, B2, C2, r, L, *, payload_mass: float = 0.0,
+                payload_offset=(0.0, 0.0, 0.0), payload_swing: bool = False, payload_arm: float = 0.0) -> str:
+    """The URDF text of the build (module docstring) from the reference parameters: the root link
+    ``body`` (its frame at the axle centre, x forward, z up the body), the continuous joints
+    ``left_wheel_joint`` (at y = +L/2) and ``right_wheel_joint`` about ŷ_body, and the payload
+    link when ``payload_mass`` > 0. Collision geometry as the module says; visuals (a box body,
+    disc wheels, a sphere payload) for the rerun recordings."""
+    # The model neglects the wheels' transverse inertia; J_w/2 (a thin disc) is the least a
+    # rigid body allows (ixx + izz ≥ iyy), so the build carries that much extra yaw inertia.
+    wheels = "".join(_WHEEL.format(name=n, y=y, m_w=m_w, J_w=J_w, it=J_w / 2, r=r)
+                     for n, y in (("left_wheel", L / 2), ("right_wheel", -L / 2)))
+    if payload_mass > 0:
+        x0, y0, z0 = payload_offset
+        wheels += _PAYLOAD.format(
+            m=payload_mass, i=0.4 * payload_mass * _PAYLOAD_RADIUS**2, rho=_PAYLOAD_RADIUS,
+            z=-payload_arm if payload_swing else 0.0,
+            kind="continuous" if payload_swing else "fixed", x0=x0, y0=y0, z0=z0)
+    return _URDF.format(a2=a2, c2=c2, m_b=m_b, A2=A2, B2=B2, C2=C2, body_z=0.45, body_depth=0.25,
+                        body_width=0.8 * L, body_height=0.7, wheels=wheels)
+
+
+def segway_pose(t: np.ndarray, x: np.ndarray, state_names, params: dict) -> RobotPose:
+    """The pose of :func:`segway_urdf` along a run, x = [X, Y, θ, v, θ̇, ψ, ψ̇] (by name) at times t:
+    the body frame at (X, Y, r) turned by R_z(θ) R_y(ψ); each wheel's joint angle
+    q = s/r − (ψ − ψ₀), with s = ∫ (v ∓ θ̇ L/2) dt the travel of its contact point (trapezoidal;
+    − for the left wheel at y = +L/2), so the wheels roll without slipping."""
+    i = {s: k for k, s in enumerate(state_names)}
+    r, L = float(params["r"]), float(params["L"])
+    X, Y, theta, v, theta_dot, psi = (x[:, i[s]] for s in ("X", "Y", "theta", "v", "theta_dot", "psi"))
+    dt = np.diff(np.asarray(t, dtype=np.float64))
+
+    def travel(speed: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+
+    spin = psi - psi[0] if len(psi) else psi
+    return RobotPose(translation=np.column_stack([X, Y, np.full(len(X), r)]), quaternion=quat_zyx(theta, psi),
+                     joints={"left_wheel_joint": travel(v - 0.5 * L * theta_dot) / r - spin,
+                             "right_wheel_joint": travel(v + 0.5 * L * theta_dot) / r - spin})
 
 
 def _rot(theta: float, psi: float) -> np.ndarray:
@@ -142,18 +198,9 @@ class PyBulletSegway(Plant):
         cl.setPhysicsEngineParameter(numSolverIterations=solver_iterations)
         self._plane = cl.createMultiBody(0, cl.createCollisionShape(pybullet.GEOM_PLANE))
         cl.changeDynamics(self._plane, -1, lateralFriction=friction, restitution=0.0)
-        # The model neglects the wheels' transverse inertia; J_w/2 (a thin disc) is the least a
-        # rigid body allows (ixx + izz ≥ iyy), so the build carries that much extra yaw inertia.
-        wheels = "".join(_WHEEL.format(name=n, y=y, m_w=m_w, J_w=J_w, it=J_w / 2, r=r)
-                         for n, y in (("left_wheel", L / 2), ("right_wheel", -L / 2)))
-        if self.payload_mass > 0:
-            x0, y0, z0 = self.payload_offset
-            wheels += _PAYLOAD.format(
-                m=self.payload_mass, i=0.4 * self.payload_mass * _PAYLOAD_RADIUS**2, rho=_PAYLOAD_RADIUS,
-                z=-self.payload_arm if self.payload_swing else 0.0,
-                kind="continuous" if self.payload_swing else "fixed", x0=x0, y0=y0, z0=z0)
-        urdf_text = _URDF.format(a2=a2, c2=c2, m_b=m_b, A2=A2, B2=B2, C2=C2, body_z=0.45, body_depth=0.25,
-                                 body_width=0.8 * L, body_height=0.7, wheels=wheels)
+        urdf_text = segway_urdf(m_b, m_w, J_w, a2, c2, A2, B2, C2, r, L, payload_mass=self.payload_mass,
+                                payload_offset=self.payload_offset, payload_swing=self.payload_swing,
+                                payload_arm=self.payload_arm)
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "segway.urdf"
             path.write_text(urdf_text)
