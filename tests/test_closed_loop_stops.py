@@ -93,3 +93,31 @@ def test_a_clean_run_says_it_ran_its_duration():
                            np.array([0.3, 0.0]), PERIOD, 20, task=HoldTask([0.0, 0.0]))
     assert roll.stop_reason == RAN_FULL and len(roll.t) == 20
     assert {RAN_FULL, FINISHED, NONFINITE_STATE, NONFINITE_PREDICTION} <= set(STOP_REASONS)
+
+
+def test_a_plan_past_the_models_reach_is_a_status_not_a_screen_of_warnings():
+    """A pushed segway's nominal MPC once kept a plan reaching 1e4 rad/s (an unstable linearisation
+    under saturated inputs); the model overflows along it. The step says so (status ``non-finite
+    model``, the shifted plan's first input, clipped, applied) and numpy warns of nothing."""
+    import warnings
+
+    from conftest import segway
+
+    from pipeline.mpc.controller import NONFINITE_MODEL
+
+    model = SystemDynamics(segway(), PERIOD, 5)
+    n = 10
+    settings = MPCSettings(horizon=n, Q=[1.0] * 7, R=[0.1, 0.1], Q_f=[10.0] * 7, x_ref=[0.0] * 5 + [0.138, 0.0],
+                           u_lo=[-6.0, -6.0], u_hi=[6.0, 6.0], candidate="shifted")
+    mpc = LTVMPC(model, settings, [2, 5])
+    x0 = np.array([0.68, 0.02, 0.15, 0.6, 0.59, -0.21, -1.1])
+    wild = x0 + np.outer(np.geomspace(1.0, 1e4, n + 1), [1.0, 1.0, 0.5, 2.0, 2.0, 0.3, 5.0])
+    mpc._plan = (wild, np.full((n, 2), 9.0))  # what the previous step left: far past anything physical
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        step = mpc.step(x0)
+    assert step.status == NONFINITE_MODEL
+    np.testing.assert_array_equal(step.u, [6.0, 6.0])
+    with np.errstate(over="raise", invalid="raise"):  # the plan does overflow the model
+        with pytest.raises(FloatingPointError):
+            model.affine(wild[1:-1], np.full((n - 1, 2), 6.0))

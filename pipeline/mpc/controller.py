@@ -149,8 +149,9 @@ class LTVMPC:
     def _rollout(self, x0: np.ndarray, u_bar: np.ndarray) -> np.ndarray:
         x_bar = np.empty((self.N + 1, self.nx))
         x_bar[0] = x0
-        for k in range(self.N):
-            x_bar[k + 1] = self.model.predict(x_bar[k], u_bar[k])[0]
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # non-finite: see _solve_once
+            for k in range(self.N):
+                x_bar[k + 1] = self.model.predict(x_bar[k], u_bar[k])[0]
         return x_bar
 
     def _candidate(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,7 +187,12 @@ class LTVMPC:
 
     def _solve_once(self, x0, x_bar, u_bar, ref) -> tuple[QPSolution, float, float, np.ndarray | None]:
         t0 = time.perf_counter()
-        A, B, C = self.model.affine(x_bar[:-1], u_bar)
+        # A plan that a failing controller extrapolated far past anything physical (an unstable
+        # linearisation under saturated inputs, with no state bounds: a pushed segway's plan reached
+        # 1e4 rad/s) can overflow the model there. That is an outcome of the step, checked just
+        # below and recorded as the status NONFINITE_MODEL, not a numerical accident to warn about.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            A, B, C = self.model.affine(x_bar[:-1], u_bar)
         t1 = time.perf_counter()
         if not (np.isfinite(x_bar).all() and np.isfinite(A).all() and np.isfinite(B).all() and np.isfinite(C).all()):
             return nan_solution(NONFINITE_MODEL, self.N, self.nx, self.nu), t1 - t0, 0.0, None
