@@ -52,6 +52,7 @@ class SampleDesign(StrEnum):  # pipeline.sampling.sample_box
     uniform = "uniform"  # independent uniform draws (the paper's)
     sobol = "sobol"  # a scrambled Sobol' sequence over the state-input box (space-filling)
     lhs = "lhs"  # a Latin hypercube over the state-input box (one point per stratum of each coordinate)
+    variance = "variance"  # sequential: each next sample where the GP's variance along its MPC's plans is largest
 
 
 class ClusterMethod(StrEnum):
@@ -160,8 +161,11 @@ class LogsConfig:
 class DatasetConfig:
     """One training set of ``n`` transitions of one hold ``period``.
 
-    ``method: uniform`` draws (x, u) from the boxes, by ``design`` (independent uniform draws, or
-    a space-filling Sobol' or Latin-hypercube design over the joint box); ``method: mpc_task`` records the
+    ``method: uniform`` draws (x, u) from the boxes, by ``design`` (independent uniform draws, a
+    space-filling Sobol' or Latin-hypercube design over the joint box, or ``variance``: from
+    ``variance_initial`` uniform draws, each next sample where the GP is least sure along the plans
+    of its MPC doing the closed-loop task in the GP's own model for ``variance_rollout_s``
+    (default: the task's duration; pipeline/variance_design.py)); ``method: mpc_task`` records the
     nominal-model MPC doing the system's closed-loop task, with Gaussian input noise of
     ``exploration_std`` (clipped to the MPC's input bounds); ``method: logs`` is filled by
     ``stage=ingest`` from ``system.logs`` (then ``n`` is the most transitions kept).
@@ -171,6 +175,8 @@ class DatasetConfig:
     period: float = MISSING
     method: DatasetMethod = DatasetMethod.uniform
     design: SampleDesign = SampleDesign.uniform  # method uniform: how (x, u) fill the box
+    variance_initial: int = 4  # design variance: the uniform draws it starts from
+    variance_rollout_s: Optional[float] = None  # design variance: s of imagined closed loop per sample
     state_low: Optional[list[float]] = None
     state_high: Optional[list[float]] = None
     input_low: Optional[list[float]] = None
@@ -667,6 +673,14 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
         _ordered(f"{key}.input_low", ds["input_low"], f"{key}.input_high", ds["input_high"])
     if ds["design"] != SampleDesign.uniform and method != DatasetMethod.uniform:
         _fail(f"{key}.design", f"'{ds['design']}' places the points of method: uniform, not of method: {method}")
+    if ds["design"] == SampleDesign.variance:
+        _count(f"{key}.variance_initial", ds["variance_initial"])
+        if ds["variance_initial"] > ds["n"]:
+            _fail(f"{key}.variance_initial", f"{ds['variance_initial']} exceeds n = {ds['n']}")
+        if sc["closed_loop"] is None:
+            _fail(f"{key}.design", "variance needs system.closed_loop (the task whose plans it samples along)")
+        if ds["variance_rollout_s"] is not None:
+            _positive(f"{key}.variance_rollout_s", ds["variance_rollout_s"])
     if method == DatasetMethod.mpc_task and sc["closed_loop"] is None:
         _fail(f"{key}.method", "mpc_task needs system.closed_loop (the task the MPC does)")
     if method == DatasetMethod.logs and sc["logs"] is None:

@@ -15,9 +15,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TaskKind, tightened_base
+from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TaskKind, lengthscale_bounds, tightened_base
 from pipeline.dynamics import SystemDynamics
 from pipeline.errors import ConfigError, PipelineError
+from pipeline.gp.fit import FitSettings
 from pipeline.mpc.controller import LTVMPC, MPCSettings, settings_from_config
 from pipeline.plants.analytic import AnalyticPlant
 from pipeline.plants.base import Plant
@@ -223,6 +224,15 @@ def plugin_task(cfg: DictConfig) -> Task:
         return cls(**args)
     except ValueError as exc:
         raise ConfigError(f"system.closed_loop.task_args: {task.kind} rejected its arguments: {exc}") from None
+
+
+def fit_settings(cfg: DictConfig, mean: str, dataset: str) -> FitSettings:
+    """The GP fit's settings for prior mean ``mean`` (its lengthscale band from model.lengthscale_bounds)."""
+    m = cfg.model
+    return FitSettings(restarts=m.restarts, max_iter=m.max_iter, noise_floor=m.noise_floor, noise_init=m.noise_init,
+                       period=m.periodic_period, seed=cfg.seed, workers=m.workers, mean=mean, engine=str(m.engine),
+                       lengthscale_bounds=lengthscale_bounds(m, mean), mean_prior_std=m.mean_prior_std,
+                       progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 
 
 def mpc_settings(cfg: DictConfig, tightened: bool = False) -> MPCSettings:

@@ -17,7 +17,6 @@ import time
 import numpy as np
 
 from pipeline.config import GPMean, lengthscale_bounds
-from pipeline.gp.fit import FitSettings
 from pipeline.errors import ArtifactError
 from pipeline.gp.sparse import SparseSettings
 from pipeline.gp.training import LAYOUT_KEYS, fit_record, sparse_exact_check, sparse_record
@@ -26,15 +25,6 @@ from pipeline.records import AffineModel
 from stages import factories
 
 log = logging.getLogger(__name__)
-
-
-def _settings(cfg, mean: str, dataset: str) -> FitSettings:
-    """The GP fit's settings for prior mean ``mean`` (its lengthscale band from model.lengthscale_bounds)."""
-    m = cfg.model
-    return FitSettings(restarts=m.restarts, max_iter=m.max_iter, noise_floor=m.noise_floor, noise_init=m.noise_init,
-                       period=m.periodic_period, seed=cfg.seed, workers=m.workers, mean=mean, engine=str(m.engine),
-                       lengthscale_bounds=lengthscale_bounds(m, mean), mean_prior_std=m.mean_prior_std,
-                       progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 
 
 def _residual_of(cfg) -> dict:
@@ -59,7 +49,7 @@ def run(cfg) -> None:
         config = {"seed": cfg.seed, "gp_inputs": list(ds.gp_inputs), "gp_outputs": factories.plain(ds.gp_outputs)}
         for path, mean, residual_of in gps:
             record = fit_record(x, u, x_next, system, list(ds.gp_inputs), factories.plain(ds.gp_outputs), ds.period,
-                                _settings(cfg, mean, name), name, residual_of)
+                                factories.fit_settings(cfg, mean, name), name, residual_of)
             out = path(name)
             extra = {} if residual_of is None else {"residual_of": residual_of}
             record.write(out, config={"model": {**factories.plain(cfg.model), "mean": mean}, **config, **extra},

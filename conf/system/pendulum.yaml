@@ -30,7 +30,9 @@ datasets:
   swingup:             # paper Fig. 3: 34 actuated samples at the control period
     n: 34
     period: 0.05
-    design: uniform    # uniform (the paper's) | sobol | lhs (space-filling: reports/ablations compares them)
+    design: uniform    # uniform (the paper's) | sobol | lhs (space-filling) | variance (sequential): reports/ablations compares them
+    variance_initial: 4      # design variance: 4 uniform draws, then each next sample where the GP knows least
+    variance_rollout_s: 3.0  # along its MPC's plans over 3 s of imagined swing-up (upright by 2.4 s)
     state_low: [-3.141592653589793, -5.0]
     state_high: [3.141592653589793, 5.0]
     input_low: [-0.6]
