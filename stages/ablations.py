@@ -33,6 +33,7 @@ from pipeline import artifacts
 from pipeline.catalog import Catalog
 from pipeline.errors import ArtifactError
 from pipeline.figures.ablations import success_curve_figure
+from pipeline.figures.common import model_style
 from pipeline.metrics import wilson_interval
 from pipeline.records import PushSweep, Rollout
 from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, settings_yaml, write_plot_csv
@@ -201,7 +202,7 @@ def run(cfg) -> None:
     comparison, section = comparison_section(rows, list(dict.fromkeys(m for r in rows for m in r.cells)), cfg)
     metrics["where_gp_helps"] = comparison
     success_curve_figure(out / "pendulum_data_curve.png", curves, target, "random actuated samples n",
-                         "Pendulum swing-up from (−π, 0), |u| ≤ 0.6", dpi)
+                         "Pendulum swing-up from (−π, 0), |u| ≤ 0.6 N·m", dpi)
     write_plot_csv(out / "pendulum_data_curve.csv", "n", grid, _rates(curves, "n", grid))
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_json_atomic(out / "headline.json", headline(rows))
@@ -236,8 +237,9 @@ def render_markdown(curves, least, grid, seeds, target, comparison) -> str:
                           "(beyond the paper).",
                           f"the smallest n from which every larger n of the grid succeeds on ≥ {target:.0%} of the "
                           "seeds — " + outcome_list({m: fmt(least[m]) for m in models})
-                          + " (left: the success rate with its 95 % Wilson interval; right: the median time to "
-                          "upright among the seeds that succeeded).")
+                          + " (left: the success rate with its 95 % Wilson interval, the models' bars at one n set a "
+                          "little apart; right: the median time to upright among the seeds that succeeded, the "
+                          "marker's area growing with their number).")
     return "\n".join(lines) + "\n"
 
 
@@ -248,7 +250,10 @@ def _box(ds) -> str:
 
 
 DESIGN_NAMES = {"uniform": "independent uniform draws (the paper's)", "sobol": "a scrambled Sobol' sequence",
-                "lhs": "a Latin hypercube"}
+                "lhs": "a Latin hypercube",
+                "variance": "sequential, from {initial} uniform draws: each next sample at the plan point of the GP-MPC's "
+                            "imagined swing-up (in the GP's own model; the plant is touched only for the n samples) "
+                            "where the GP's posterior variance, relative to its prior, is largest"}
 
 
 def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: float, out: Path,
@@ -272,14 +277,18 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
     seeds = sorted({s for c in designs.values() for rows in c.values() for r in rows for s in r["seeds"]})
     lead = "gp" if "gp" in models else models[0]
     series = {f"{lead}, {d}": c[lead] for d, c in designs.items() if lead in c}
+    dashes, marks = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # one model's colour, a dash and marker per design
+    styles = {name: {**model_style(lead), "ls": dashes[k % 4], "marker": marks[k % 4]} for k, name in enumerate(series)}
     success_curve_figure(out / "pendulum_designs.png", series, target, "actuated samples n",
-                         f"Pendulum swing-up by sampling design ({lead})", dpi, legend_title="model, design")
+                         f"Pendulum swing-up by sampling design ({lead})", dpi, legend_title="model, design",
+                         styles=styles)
     write_plot_csv(out / "pendulum_designs.csv", "n", grid,
                    {f"{m}_{d}": col for d, c in designs.items() for m, col in _rates(c, "n", grid).items()})
     lines = ["", "## Pendulum swing-up by sampling design", "",
              f"The same chain and {len(seeds)} seeds as above, on each design's grid, with the n training points "
              "placed by "
-             + ", ".join(f"`{d}`: {DESIGN_NAMES.get(d, d)}" for d in designs)
+             + ", ".join(f"`{d}`: " + DESIGN_NAMES.get(d, d).format(initial=cfg.system.datasets.swingup.variance_initial)
+                         for d in designs)
              + f" over the state-input box {_box(cfg.system.datasets.swingup)} (`system.datasets.swingup.design`; "
              "`+experiment=pendulum_design_curve`).", "",
              "| design | n | " + " | ".join(f"{m}: success (95 % CI)" for m in models) + " |",
@@ -293,10 +302,11 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
         lines.append(f"| {d} | " + " | ".join(fmt(v["smallest_reliable_n"].get(m)) for m in models) + " |")
     lines += figure_lines([("pendulum_designs.png", "success against n by design")],
                           NOT_IN_PAPER,
-                          f"{lead}'s smallest reliable n — " + outcome_list(
+                          f"{lead} only (the table above has every model); {lead}'s smallest reliable n — "
+                          + outcome_list(
                               {d: fmt(v["smallest_reliable_n"].get(lead)) for d, v in metrics.items()})
                           + " (left: success rate with its 95 % Wilson interval; right: median time to upright "
-                          "among the seeds that succeeded).")
+                          "among the seeds that succeeded, the marker's area growing with their number).")
     return metrics, lines
 
 
@@ -333,7 +343,7 @@ def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -
                           "the smallest K from which every larger K of the grid succeeds on ≥ "
                           f"{target:.0%} of the seeds — " + outcome_list({m: fmt(least[m]) for m in models})
                           + " (left: success rate with its 95 % Wilson interval; right: median time to the last goal "
-                          "among the seeds that succeeded)")
+                          "among the seeds that succeeded, the marker's area growing with their number)")
     metrics = {"system": system, "grid_K": grid, "seeds": seeds, "success_target": target, "curves": curves,
                "smallest_reliable_K": least}
     return metrics, row, lines

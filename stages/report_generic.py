@@ -13,6 +13,7 @@ import numpy as np
 
 from pipeline.figures import common as common_figs
 from pipeline.figures import generic as figs
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
 from pipeline.records import GPModel, Rollout, Transitions
 from stages import factories
 from stages.report_common import NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, outcome_list, write_outputs
@@ -101,17 +102,22 @@ def build(cfg) -> None:
         for name, m in metrics["closed_loop"].items():
             closed.append(f"| {name} | {m.get('success')} | {fmt(m.get('time_to_target_s'))} | {m['stop_reason']} | "
                           f"{fmt(m['mean_one_step_error'])} | {m['qp_not_solved']} |")
+        hold = task.kind == "hold" and task.get("tolerance") is not None
         figs.trajectory_figure(out / "closed_loop.png", runs, coords, list(task.target),
-                               f"{cfg.system.name}: closed loop from x0 = {list(task.x0)}", dpi)
+                               f"{cfg.system.name}: closed loop from x0 = [{', '.join(f'{v:.3g}' for v in task.x0)}]",
+                               dpi, tolerance=list(task.tolerance) if hold else None)
         common_figs.one_step_error_figure(out / "one_step_error.png", runs, dpi)
         closed += [*figure_lines(
             [("closed_loop.png", "closed loop"), ("one_step_error.png", "one-step error")], NOT_IN_PAPER,
             "reached the target — " + outcome_list({name: (f"at {fmt(m.get('time_to_target_s'))} s" if m.get("success")
                                                            else f"no ({m['stop_reason']})")
                                                     for name, m in metrics["closed_loop"].items()})
-            + " (left: each state, angles wrapped, with the target dashed, and each input of every MPC "
-            "model's run against time; right: its one-step "
-            "prediction error ‖x̂ₜ₊₁|ₜ − xₜ₊₁‖₂ in state units)."),
+            + " (left: each state, angles wrapped, with the target dashed"
+            + (f" and the hold tolerance {list(task.tolerance)} shaded where it is narrower than the panel"
+               if task.kind == "hold" and task.get("tolerance") is not None else "")
+            + ", and each input of every MPC model's run against time; right: its one-step "
+            f"prediction error ‖x̂ₜ₊₁|ₜ − xₜ₊₁‖₂ in state units, as a {ONE_STEP_WINDOW_S:g} s rolling median over "
+            "the faint raw trace)." + coinciding_text(runs)),
                    "## Controller step time", "", TIMING_NOTE]
         sections.append(closed)
         rows.append(_closed_loop_row(task, metrics["closed_loop"],

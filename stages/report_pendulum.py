@@ -9,6 +9,7 @@ import numpy as np
 
 from pipeline import artifacts
 from pipeline.figures import pendulum as figs
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
 from pipeline.metrics import phase_errors
 from pipeline.records import Rollout
 from stages import factories
@@ -79,7 +80,8 @@ def build(cfg) -> None:
 
     models = [str(m).lower() for m in task.models]
     runs = {name: load_run(cfg, name) for name in models}
-    figs.swingup_figure(out / "fig3a_swingup.png", runs, dpi)
+    figs.swingup_figure(out / "fig3a_swingup.png", runs, dpi, u_max=float(cfg.mpc.u_hi[0]),
+                        upright={name: run.meta["time_to_target_s"] for name, run in runs.items()})
     figs.one_step_error_figure(out / "fig3b_one_step_error.png", runs, dpi)
     swingup = {name: _run_metrics(run) for name, run in runs.items()}
     if "gp" in swingup and "true" in swingup:
@@ -101,7 +103,7 @@ def build(cfg) -> None:
                               for n in SWEPT if f"{n}_time_to_upright_s" in sweep["per_seed"][0]}, dpi)
     rows = _comparison_rows(metrics, models)
     metrics["where_gp_helps"], comparison = comparison_section(rows, models, cfg)
-    write_outputs(cfg, metrics, render_markdown(cfg, metrics, comparison), runs, headline=headline(rows))
+    write_outputs(cfg, metrics, render_markdown(cfg, metrics, comparison, runs), runs, headline=headline(rows))
     log.info(f"report: {out}/ (phase rel RMS {phase['rel_rms_error']:.2e}; "
              + ", ".join(f"{n}: {m['time_to_upright_s']}" for n, m in swingup.items() if isinstance(m, dict)) + ")")
 
@@ -128,7 +130,7 @@ def _comparison_rows(m: dict, models: list[str]) -> list[TaskRow]:
     return rows
 
 
-def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
+def render_markdown(cfg, m: dict, comparison: list[str], runs: dict | None = None) -> str:
     """The short report: numbers from ``m`` only, no hand-written results; ``comparison``: the
     where-the-GP-helps section."""
     ph, sw = m["phase"], m["swingup"]
@@ -158,7 +160,8 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
                       f"{_fmt(ph['rel_rms_error'])} on the {ph['grid']}×{ph['grid']} grid, at most "
                       f"{_fmt(ph['max_error'])} at one point (left: the unactuated samples, circles, and the swing-up's "
                       "actuated ones, triangles coloured by u; middle: streamlines of the derived field beside the "
-                      "true one; right: the error ‖ẋ − ẋ̂‖₂ over the grid with the samples)."),
+                      "true one, coloured by the speed ‖ẋ‖₂ on one scale for both, the unactuated samples on the "
+                      "left; right: the error ‖ẋ − ẋ̂‖₂ over the grid with the samples)."),
         "## Swing-up (Fig. 3)",
         "",
         f"{m['n_train']['swingup']} actuated transitions, u ~ U(−0.6, 0.6), at the control period "
@@ -180,7 +183,10 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
                             "prediction error along the run.",
                             "upright — " + outcome_list({
                                 name: (f"at {_fmt(r['time_to_upright_s'])} s" if r["success"] else "never")
-                                for name, r in sw.items() if isinstance(r, dict)}))]
+                                for name, r in sw.items() if isinstance(r, dict)})
+                            + " (▼ on the θ panel: each model's time to upright; the one-step error as a "
+                            f"{ONE_STEP_WINDOW_S:g} s "
+                            "rolling median over the faint raw trace)." + coinciding_text(runs or {}))]
     if "seeds" in m:
         s = m["seeds"]
         pr = s["phase_rel_rms_error"]
@@ -202,6 +208,7 @@ def render_markdown(cfg, m: dict, comparison: list[str]) -> str:
                          + " | ".join(_fmt(r[f"{n}_time_to_upright_s"]) for n in swept) + " |")
         lines += figure_lines([("seeds.png", "seeds")], NOT_IN_PAPER,
                               f"{s['n_seeds']} seeds (new data and restarts each): the phase error per seed, and "
-                              "the swing-up time of each model per seed (a red × at 0: no swing-up).")
+                              "the swing-up time of each model per seed, the models of a seed side by side (a × "
+                              "on the bottom \"failed\" row: no swing-up).")
     lines += ["## Controller step time", "", TIMING_NOTE, ""]
     return "\n".join(lines) + "\n"

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from pipeline.figures import segway as figs
+from pipeline.figures.common import coinciding_text
 from pipeline.records import PushSweep, Rollout
 from stages import factories
 from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, write_plot_csv
@@ -23,6 +24,13 @@ def _args(args: dict) -> str:
     return ", ".join(f"{k} = {v}" for k, v in sorted(args.items())) or "as configured"
 
 
+def _push_title(cfg) -> str:
+    """The push figure's title: the test plant and its arguments, the pushes."""
+    rb = cfg.system.robustness
+    plant = "the simulated hardware twin" if cfg.system.twin is not None else "the robustness test plant"
+    return f"Pushes of {rb.push_impulse:g} N·s on {plant}\n({_args(factories.plain(rb.plant_args))})"
+
+
 def sweep_cell(row: dict) -> str:
     """``survived/pushes``, with the stop reason when a push was lost (a fall, or a non-finite prediction)."""
     cell = f"{row['pushes_survived']}/{row['pushes']}"
@@ -36,7 +44,7 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
     runs = {name: Rollout.read(catalog.pushed_rollout(name)) for name in models}
     K = float(cfg.system.params.K)
     figs.push_figure(out / "fig6_7_pushes.png", runs, list(system.state_names).index("psi"), system.psi_eq, K,
-                     list(rb.push_times), dpi)
+                     list(rb.push_times), dpi, title=_push_title(cfg))
     rows = PushSweep.read(catalog.push_sweep()).rows
     if rows:
         figs.sweep_figure(out / "fig7b_impulse_sweep.png", rows, dpi)
@@ -69,8 +77,10 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
         "swinging, the nominal-model MPC falls under pushes while the GP-MPC holds.",
         "pushes survived — " + outcome_list({name: f"{metrics[name]['pushes_survived']}/{metrics[name]['pushes']}"
                                              + (", fell" if metrics[name]["fell"] else "") for name in models})
-        + " (one column per controller; rows: wheel torques, body pitch ψ, one-step prediction error in state "
-        "units; red lines: the pushes).")
+        + " (one panel column per controller, controllers whose runs coincide sharing one; rows: wheel torques, "
+        "body pitch ψ against the nominal model's ψ_eq (dashed; not the test plant's trim), one-step prediction "
+        "error in state units; each kind of row on one y scale; grey dotted lines: the pushes)."
+        + coinciding_text(runs))
     if rows:
         lines += ["Impulse sweep: pushes survived, and why a run that lost a push stopped (one run per "
                   "impulse and controller).", "",
@@ -83,8 +93,22 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
                   + ", ".join(f"{m}: {fmt(metrics['first_failing_impulse'][m])} N·s" for m in models) + ".",
                   *figure_lines([("fig7b_impulse_sweep.png", "sweep")], NOT_IN_PAPER,
                                 "the fraction of pushes each controller survives against the push impulse, one "
-                                "run per impulse and controller (seed 0: a single run each, not a rate).")]
+                                "run per impulse and controller (seed 0: a single run each, not a rate); an "
+                                "open marker: the run stopped on a non-finite model prediction, not a fall."
+                                + _sweep_coinciding(rows))]
     return metrics, lines
+
+
+def _sweep_coinciding(rows: list[dict]) -> str:
+    """A caption sentence naming the controllers with the same survival at every impulse."""
+    series = {}
+    for r in sorted(rows, key=lambda r: r["impulse"]):
+        series.setdefault(r["model"], []).append((r["impulse"], r["pushes_survived"]))
+    groups = {}
+    for model, points in series.items():
+        groups.setdefault(tuple(points), []).append(model)
+    return "".join(f" {', '.join(g[:-1])} and {g[-1]} survive the same pushes at every impulse: their lines lie "
+                   "on each other." for g in groups.values() if len(g) > 1)
 
 
 def comparison_rows(cfg, metrics: dict) -> list[TaskRow]:

@@ -10,6 +10,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from pipeline.figures import segway as figs
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
 from pipeline.records import Rollout, Transitions
 from stages import factories
 from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, load_run, outcome_list, write_outputs,
@@ -115,7 +116,7 @@ def build(cfg) -> None:
     goals = np.asarray(OmegaConf.to_container(task.goals), dtype=np.float64)
     psi_index = list(system.state_names).index("psi")
     fig = figure_number(cfg)
-    figs.path_figure(out / f"fig{fig}a_path.png", runs, goals, task.goal_radius, dpi)
+    figs.path_figure(out / f"fig{fig}a_path.png", runs, goals, task.goal_radius, dpi, title=_path_title(cfg))
     figs.pitch_figure(out / f"fig{fig}b_pitch.png", runs, psi_index, system.psi_eq, dpi)
     figs.one_step_error_figure(out / f"fig{fig}c_one_step_error.png", runs, dpi)
     period = collected.meta["period"]
@@ -156,13 +157,33 @@ def build(cfg) -> None:
         sections.append(lines)
     metrics["where_gp_helps"], comparison = comparison_section(
         rows, [*models, *(cfg.system.robustness.models if cfg.system.robustness is not None else [])], cfg)
-    markdown = render_markdown(cfg, metrics, system.psi_eq, comparison)
+    markdown = render_markdown(cfg, metrics, system.psi_eq, comparison, runs)
     markdown += "".join("\n" + "\n".join(lines) + "\n" for lines in sections)
     if cfg.system.logs is not None:  # the hardware report's keys: move_forward.*, robustness.*
         metrics["move_forward"] = {"success": metrics["gp"]["success"],
                                    **{name: metrics.pop(name) for name in models}}
     write_outputs(cfg, metrics, markdown, runs, headline=headline(rows))
     log.info(f"report: {out}/")
+
+
+def _path_title(cfg) -> str:
+    """The path figure's title: where the closed loops ran (PyBullet, or the simulated hardware twin)."""
+    if cfg.system.twin is not None:
+        return "Goal reaching on the simulated hardware twin"
+    return "Goal reaching on the hardware" if cfg.system.logs is not None else "Goal reaching in PyBullet"
+
+
+def _points_coinciding(rows: list[dict]) -> str:
+    """A caption sentence naming the models whose goals-reached curves over K are identical."""
+    series = {}
+    for r in rows:
+        series.setdefault(r["model"], []).append((r["n_train"], r["goals_reached"], r["fell"]))
+    groups = {}
+    for model, points in series.items():
+        groups.setdefault(tuple(points), []).append(model)
+    same = [g for g in groups.values() if len(g) > 1]
+    return "".join(f" {', '.join(g[:-1])} and {g[-1]} reach the same goals at every K: their lines lie on each "
+                   "other (the widest line and largest markers drawn first)." for g in same)
 
 
 def _twin_text(cfg) -> str:
@@ -206,7 +227,7 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
     return rows
 
 
-def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
+def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str], runs: dict | None = None) -> str:
     """The short report: numbers from ``m`` only; ``comparison``: the where-the-GP-helps section."""
     task = cfg.system.closed_loop
     ds = cfg.system.datasets[task.dataset]
@@ -259,9 +280,12 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
         "goals reached — " + outcome_list({name: f"{m[name]['goals_reached']}/{m['goals_total']}"
                                            + (", fell" if m[name]["fell"] else "")
                                            for name in (str(k).lower() for k in task.models) if name in m})
-        + " (left: the XY path of each MPC model with the goals and their 1 m circles; middle: the body pitch ψ "
-        "over time against ψ_eq (dashed); right: each MPC's one-step prediction error along its own run, "
-        "‖x̂ₜ₊₁|ₜ − xₜ₊₁‖₂ in state units: its plan's first predicted state against the plant's).")
+        + f" (left: the XY path of each MPC model with the goals and their {task.goal_radius:g} m reach circles; "
+        "middle: the body pitch ψ over time against the nominal model's ψ_eq (dashed); right: each MPC's one-step "
+        f"prediction error along its own run (lines: its {ONE_STEP_WINDOW_S:g} s rolling median; faint: the raw "
+        "trace), ‖x̂ₜ₊₁|ₜ − xₜ₊₁‖₂, the unweighted 2-norm over the states in their own units (m, rad, m/s, "
+        "rad/s): its plan's first predicted state against the plant's)."
+        + coinciding_text(runs or {}))
     if "points_sweep" in m:
         rows, least = m["points_sweep"], m["min_points_all_goals"]
         models = list(dict.fromkeys(r["model"] for r in rows))
@@ -278,7 +302,7 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str]) -> str:
         if len({r["n_train"] for r in rows}) > 1:
             lines += figure_lines([(f"fig{n}d_points.png", "points")], NOT_IN_PAPER,
                                   "goals reached against the training-set size K, one run per K and model "
-                                  "(a red ×: it fell).")
+                                  "(a black ×: it fell)." + _points_coinciding(rows))
     p = m["prediction_rms"]
     names = list(p["nominal_all"])
     lines += ["## PyBullet plant against the nominal model", "",

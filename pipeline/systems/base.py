@@ -48,6 +48,12 @@ class Coordinates(NamedCoordinates):
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     angle_states: tuple[str, ...] = ()
+    units: tuple[str, ...] = ()  # optional: the unit of each state, then of each input ("m", "rad/s"), for figures
+
+    def unit(self, name: str) -> str:
+        """The unit of state or input ``name`` ('' where none is known)."""
+        names = (*self.state_names, *self.input_names)
+        return self.units[names.index(name)] if len(self.units) == len(names) and name in names else ""
 
 
 class ControlSystem(NamedCoordinates, ABC):
@@ -68,7 +74,9 @@ class ControlSystem(NamedCoordinates, ABC):
 
     @property
     def coordinates(self) -> Coordinates:
-        return Coordinates(tuple(self.state_names), tuple(self.input_names), tuple(self.angle_states))
+        units = (*getattr(self, "state_units", ()), *getattr(self, "input_units", ()))
+        return Coordinates(tuple(self.state_names), tuple(self.input_names), tuple(self.angle_states),
+                           units if len(units) == self.nx + self.nu else ())
 
     @abstractmethod
     def f(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:

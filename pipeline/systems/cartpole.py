@@ -25,6 +25,8 @@ class CartPole(ControlSystem):
 
     state_names = ("p", "p_dot", "theta", "theta_dot")
     input_names = ("F",)
+    state_units = ("m", "m/s", "rad", "rad/s")  # for figures' axis labels
+    input_units = ("N",)
     angle_states = ("theta",)
     holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
 

@@ -15,6 +15,8 @@ class Pendulum(ControlSystem):
 
     state_names = ("theta", "theta_dot")
     input_names = ("u",)
+    state_units = ("rad", "rad/s")  # for figures' axis labels
+    input_units = ("N·m",)
     angle_states = ("theta",)
     holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
 

@@ -35,6 +35,8 @@ class Segway(ControlSystem):
 
     state_names = ("X", "Y", "theta", "v", "theta_dot", "psi", "psi_dot")
     input_names = ("u_left", "u_right")
+    state_units = ("m", "m", "rad", "m/s", "rad/s", "rad", "rad/s")  # for figures' axis labels
+    input_units = ("", "")  # wheel commands (torque K·u)
     angle_states = ("theta",)
     holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
     has_array_f = True  # f_array: the same f in numpy (the complex step and RK4 run there)
