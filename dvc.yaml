@@ -227,6 +227,25 @@ stages:
     outs:
       - data/segway_curve
 
+  segway_excitation_curve:
+    cmd: python -m pipeline +experiment=segway_excitation_data && python -m pipeline +experiment=segway_excitation_curve
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/segway_sim.yaml
+      - conf/segway/ninebot.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/segway_sim.yaml
+      - conf/hydra/launcher/local.yaml
+      - conf/experiment/segway_goal_data.yaml
+      - conf/experiment/segway_goal_curve.yaml
+      - conf/experiment/segway_excitation_data.yaml
+      - conf/experiment/segway_excitation_curve.yaml
+    outs:
+      - data/segway_excitation
+
   segway_report:
     cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_curve
     deps:
@@ -604,6 +623,7 @@ stages:
       - data/pendulum_designs
       - data/segway_hw_pushes
       - data/segway_curve
+      - data/segway_excitation
     params:
       - conf/config.yaml:
           - ablations

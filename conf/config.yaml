@@ -71,6 +71,7 @@ ablations:
   pendulum_designs: data/pendulum_designs  # <design>/ multiruns of +experiment=pendulum_design_curve (null: left out)
   segway_curve: data/segway_curve       # k_<K>/seed_<seed>/ of +experiment=segway_goal_curve (null: left out)
   segway_curve_system: segway_sim       # the system that goal curve ran
+  segway_excitation: data/segway_excitation  # k_<K>/seed_<seed>/ of +experiment=segway_excitation_curve (null: left out)
   push_sweep: data/segway_hw_pushes     # the multirun of +experiment=segway_hw_push_seeds (null: left out)
   push_system: segway_hw                # the system that push sweep ran
   success_target: 0.9                   # the rate the "smallest reliable n" (and the reliable impulse) must reach

@@ -182,6 +182,9 @@ class DatasetConfig:
     input_low: Optional[list[float]] = None
     input_high: Optional[list[float]] = None
     exploration_std: Optional[list[float]] = None
+    # method mpc_task: the exploration noise's correlation time [s] (a stationary AR(1) of std
+    # exploration_std: a designed excitation with its power at low frequency); null: white
+    exploration_correlation_s: Optional[float] = None
     gp_inputs: list[str] = MISSING  # names of the [x; u] coordinates the GP sees
     # States the GP learns (default: all). The others must be planar kinematics (X, Y).
     gp_outputs: Optional[list[str]] = None
@@ -441,6 +444,9 @@ class AblationsConfig:
     push_sweep: Optional[str] = "data/segway_hw_pushes"  # +experiment=segway_hw_push_seeds; null: left out
     segway_curve: Optional[str] = "data/segway_curve"  # +experiment=segway_goal_curve (k_<K>/seed_<s>); null: left out
     segway_curve_system: str = "segway_sim"  # the system that goal curve ran
+    # +experiment=segway_excitation_curve (k_<K>/seed_<s>: the goal curve on a designed excitation's data, set
+    # beside segway_curve); null: left out
+    segway_excitation: Optional[str] = "data/segway_excitation"
     push_system: str = "segway_hw"  # the system whose push sweep that is (its config's name; any robot with pushes)
     success_target: float = 0.9  # the rate the "smallest reliable n" (and the reliable impulse) must reach
 
@@ -686,6 +692,11 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
     if method == DatasetMethod.logs and sc["logs"] is None:
         _fail(f"{key}.method", "logs needs system.logs")
     _optional(shape.u, f"{key}.exploration_std", ds["exploration_std"], 0)
+    if ds["exploration_correlation_s"] is not None:
+        _positive(f"{key}.exploration_correlation_s", ds["exploration_correlation_s"])
+        if method != DatasetMethod.mpc_task or not ds["exploration_std"]:
+            _fail(f"{key}.exploration_correlation_s", "shapes the exploration noise of method: mpc_task "
+                                                      "(with exploration_std)")
     _names(f"{key}.gp_inputs", ds["gp_inputs"], shape.states + shape.inputs)
     if ds["gp_outputs"] is not None:
         _names(f"{key}.gp_outputs", ds["gp_outputs"], shape.states)

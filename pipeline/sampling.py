@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 import zlib
 
@@ -55,3 +56,29 @@ def sample_uniform_transitions(plant: Plant, n: int, period: float, state_low, s
         plant.reset(x[i])
         x_next[i] = plant.step(u[i], period)
     return x, u, x_next
+
+
+def exploration_noise(std, correlation_s: float | None, period: float, rng: np.random.Generator):
+    """The exploration noise added to each applied input, a function of no arguments returning (nu,),
+    or None where ``std`` is all zero.
+
+    ``correlation_s`` None: white, w_k ~ N(0, diag std²) independent per step. Else a stationary
+    AR(1) (an Ornstein–Uhlenbeck process sampled every ``period``): w_0 ~ N(0, diag std²),
+    w_{k+1} = a w_k + √(1 − a²) ε_k with a = exp(−T/τ), ε_k ~ N(0, diag std²): the same std at every
+    step, correlation a^j between steps j apart, so the power sits below about 1/(2πτ) Hz.
+    """
+    std = np.asarray(std, dtype=np.float64)
+    if not np.any(std > 0):
+        return None
+    if correlation_s is None:
+        return lambda: rng.normal(0.0, std)
+    a = math.exp(-period / correlation_s)
+    state = {"w": None}
+
+    def correlated() -> np.ndarray:
+        w = state["w"]
+        w = rng.normal(0.0, std) if w is None else a * w + math.sqrt(1.0 - a * a) * rng.normal(0.0, std)
+        state["w"] = w
+        return w.copy()
+
+    return correlated

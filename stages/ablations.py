@@ -35,7 +35,7 @@ from pipeline.errors import ArtifactError
 from pipeline.figures.ablations import success_curve_figure
 from pipeline.figures.common import model_style
 from pipeline.metrics import wilson_interval
-from pipeline.records import PushSweep, Rollout
+from pipeline.records import PushSweep, Rollout, Transitions
 from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, settings_yaml, write_plot_csv
 from stages.report_models import SWEPT, TaskRow, comparison_section, headline
 
@@ -193,6 +193,15 @@ def run(cfg) -> None:
             "nominal_mpc_drive": segway["smallest_reliable_K"]}
         flat["segway_goals"] = flat_success_rows(segway["curves"], "nominal_mpc_drive", "K")
         rows.append(segway_row)
+        if ab.segway_excitation is not None:
+            by_excitation, excitation_lines = excitation_section(cfg, segway["curves"], Path(ab.segway_excitation),
+                                                                 target, out, dpi)
+            metrics["segway_goals_by_excitation"] = by_excitation
+            metrics[f"min_count_{round(100 * target)}"][segway["system"]]["nominal_mpc_drive_correlated"] = \
+                by_excitation["correlated"]["smallest_reliable_K"]
+            flat["segway_goals"] += flat_success_rows(by_excitation["correlated"]["curves"],
+                                                      "nominal_mpc_drive_correlated", "K")
+            segway_lines += excitation_lines
     if ab.push_sweep is not None:
         pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
         metrics[f"{ab.push_system}_push_margin"] = pushes
@@ -347,6 +356,62 @@ def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -
     metrics = {"system": system, "grid_K": grid, "seeds": seeds, "success_target": target, "curves": curves,
                "smallest_reliable_K": least}
     return metrics, row, lines
+
+
+def exploration(collect_root: Path, system: str, seed: int) -> str:
+    """How the collection under ``collect_root/seed_<seed>`` explored (its ``goals`` data's meta)."""
+    meta = Transitions.read(Catalog(collect_root / f"seed_{seed}", Path("."), system).transitions("goals")).meta
+    std, tau = meta.get("exploration_std"), meta.get("exploration_correlation_s")
+    if tau is None:
+        return f"white, std {std} per step"
+    return (f"a stationary AR(1) of std {std} and correlation time {fmt(tau)} s "
+            f"(`exploration_correlation_s`; its power below ~{fmt(1 / (2 * math.pi * tau))} Hz)")
+
+
+def excitation_section(cfg, white: dict[str, list[dict]], sweep: Path, target: float, out: Path,
+                       dpi: int) -> tuple[dict, list[str]]:
+    """The goal curve on the designed excitation's data (``ablations.segway_excitation``,
+    +experiment=segway_excitation_curve) beside the white-noise curve ``white`` of the same
+    system, at the K both ran: metrics, figure, CSV ``segway_excitation`` and the Markdown section."""
+    system = cfg.ablations.segway_curve_system
+    correlated = {m: curve_rows(o, "K") for m, o in
+                  sweep_outcomes(sweep, system, "k_", "segway_excitation_curve").items()}
+    curves = {"white": white, "correlated": correlated}
+    grid = sorted({r["K"] for rows in correlated.values() for r in rows})
+    common = {name: {m: [r for r in rows if r["K"] in grid] for m, rows in c.items()} for name, c in curves.items()}
+    metrics = {name: {"curves": c, "smallest_reliable_K": {m: smallest_reliable_n(rows, target, "K")
+                                                          for m, rows in c.items()}} for name, c in common.items()}
+    models = [m for m in correlated if m in white]
+    seeds = sorted({s for rows in correlated.values() for r in rows for s in r["seeds"]})
+    series = {f"{m}, {name}": common[name][m] for m in models for name in curves}
+    styles = {f"{m}, {name}": {**model_style(m), **({"ls": ":", "marker": "s"} if name == "correlated" else {})}
+              for m in models for name in curves}
+    success_curve_figure(out / "segway_excitation.png", series, target, "training points K",
+                         f"{system}: white vs correlated exploration", dpi, x_key="K",
+                         legend_title="model, excitation", time_label="median time to the last goal [s]", styles=styles)
+    write_plot_csv(out / "segway_excitation.csv", "K", grid,
+                   {f"{m}_{name}": col for name, c in common.items() for m, col in _rates(c, "K", grid).items()})
+    lines = ["", f"## {system}: a designed excitation for the minute of driving", "",
+             f"The goal curve's chain on other data: per seed ({len(seeds)} seeds, {seeds[0]}–{seeds[-1]}) the "
+             "nominal MPC drives the same goal sequence for the same steps, its exploration noise "
+             f"{exploration(sweep / 'collect', system, seeds[0])} (`+experiment=segway_excitation_data`, then "
+             f"`+experiment=segway_excitation_curve`, `{sweep}`) instead of "
+             f"{exploration(Path(cfg.ablations.segway_curve) / 'collect', system, seeds[0])}. Both curves at the K "
+             "the designed one ran:", "",
+             "| K | " + " | ".join(f"{m}: white / correlated" for m in models) + " |",
+             "|---|" + "---|" * len(models)]
+    for k in grid:
+        lines.append(f"| {k} | " + " | ".join(f"{_rate_cell(_at(common['white'][m], 'K', k))} / "
+                                               f"{_rate_cell(_at(common['correlated'][m], 'K', k))}"
+                                               for m in models) + " |")
+    lines += figure_lines([("segway_excitation.png", "success against K by excitation")], NOT_IN_PAPER,
+                          f"the smallest K of {grid} from which every larger K succeeds on ≥ {target:.0%} of the "
+                          "seeds — white: " + outcome_list({m: fmt(metrics["white"]["smallest_reliable_K"][m])
+                                                            for m in models})
+                          + "; correlated: " + outcome_list({m: fmt(metrics["correlated"]["smallest_reliable_K"][m])
+                                                             for m in models})
+                          + " (dotted, squares: the correlated excitation).")
+    return metrics, lines
 
 
 def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:

@@ -59,9 +59,11 @@ def _by_variance(cfg, name, ds, plant, rng):
 
 
 def _mpc_task(cfg, name, ds, plant, rng):
-    """The nominal-model MPC doing the closed-loop task (goals cycled), input noise added."""
+    """The nominal-model MPC doing the closed-loop task (goals cycled), input noise added (white, or
+    correlated over ``exploration_correlation_s``)."""
     roll = factories.record_nominal_mpc(cfg, plant, ds.period, ds.n, factories.make_task(cfg, cycle=True),
-                                     ds.exploration_std, rng, "collect", "lower exploration_std or retune mpc")
+                                        ds.exploration_std, rng, "collect", "lower exploration_std or retune mpc",
+                                        correlation_s=ds.exploration_correlation_s)
     log.info(f"collect: nominal MPC reached {roll.goals_total_reached} goals while collecting")
     return roll.x, roll.u, roll.x_next
 
@@ -93,6 +95,9 @@ def run(cfg) -> None:
             if ds.method == "uniform":
                 meta["design"] = str(ds.design)
                 how = f", {ds.design} design"
+            if ds.method == "mpc_task":
+                meta["exploration_std"] = factories.plain(ds.exploration_std)
+                meta["exploration_correlation_s"] = ds.exploration_correlation_s
             out = catalog.transitions(name)
             Transitions(x, u, x_next, np.arange(len(x)), meta).write(out, config=read)
             log.info(f"collect: {name}: {len(x)} transitions of {ds.period} s{how} -> {out}")

@@ -24,6 +24,7 @@ from pipeline.plants.analytic import AnalyticPlant
 from pipeline.plants.base import Plant
 from pipeline.plugins import locate
 from pipeline.records import AffineModel, GPModel, Transitions
+from pipeline.sampling import exploration_noise
 from pipeline.systems import ControlSystem, Coordinates, system_coordinates
 from pipeline.tasks import GoalSequence, HoldTask, Task
 from pipeline.uncertainty import increment_variance
@@ -255,12 +256,14 @@ def controller_for(cfg: DictConfig, name: str, dataset: str, period: float, key:
 
 
 def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,
-                       rng: np.random.Generator, stage: str, hint: str) -> Rollout:
+                       rng: np.random.Generator, stage: str, hint: str,
+                       correlation_s: float | None = None) -> Rollout:
     """``steps`` of the nominal-model MPC on ``plant`` from ``closed_loop.x0``, doing ``task``, with
-    N(0, diag(exploration_std²)) added to every applied input; a fall, or a short run, is an error."""
+    exploration noise of std ``exploration_std`` added to every applied input, white or with
+    correlation time ``correlation_s`` (:func:`pipeline.sampling.exploration_noise`); a fall, or a
+    short run, is an error."""
     controller = make_controller(cfg, analytic_dynamics(cfg, period))
-    std = np.asarray(exploration_std or [0.0] * controller.nu, dtype=np.float64)
-    noise = (lambda: rng.normal(0.0, std)) if np.any(std > 0) else None
+    noise = exploration_noise(exploration_std or [0.0] * controller.nu, correlation_s, period, rng)
     roll = run_closed_loop(plant, controller, np.asarray(cfg.system.closed_loop.x0, dtype=np.float64), period,
                            steps, task=task, input_noise=noise)
     if roll.fell or len(roll.t) < steps:

@@ -243,6 +243,7 @@ def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
                       f"ablations.segway_curve={curve}", "ablations.push_sweep=null", "ablations.pendulum_designs=null",
+                      "ablations.segway_excitation=null",
                       f"paths.reports={reports}", "ablations.success_target=0.5")
     assert result.code == 0, result
     metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
@@ -261,6 +262,56 @@ def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
     md = (reports / "ablations" / "report.md").read_text()
     assert "## segway_sim: the goal task against the number of training points" in md
     assert "| 20 | 2/2 (" in md
+
+
+def _segway_curve(root, outcomes: dict, exploration_std, correlation_s):
+    """A goal curve's folders: each (K, seed)'s rollouts and seed 0's collected data, whose meta
+    names its exploration."""
+    from pipeline.records import Transitions
+
+    collect = Catalog(root / "collect" / "seed_0", root, "segway_sim")
+    x = np.zeros((3, 7))
+    Transitions(x, np.zeros((3, 2)), x, np.arange(3), {
+        "state_names": ["X", "Y", "theta", "v", "theta_dot", "psi", "psi_dot"], "input_names": ["u_left", "u_right"],
+        "angle_states": ["theta", "psi"], "period": 0.05, "exploration_std": exploration_std,
+        "exploration_correlation_s": correlation_s}).write(collect.transitions("goals"), config={})
+    for (k, seed), models in outcomes.items():
+        job = Catalog(root / f"k_{k}" / f"seed_{seed}", root, "segway_sim")
+        for model, t in models.items():
+            _goal_rollout(t is not None).write(job.rollout(model), config={}, meta={
+                "success": t is not None, "goals_total": 5, "goals_reached": 5 if t else 2,
+                "duration_s": 60.0, "time_to_last_goal_s": t})
+    return root
+
+
+def test_the_excitation_curve_is_set_beside_the_white_one_at_the_ks_it_ran(tmp_path):
+    """+experiment=segway_excitation_curve's folders beside the goal curve's: both at the designed
+    curve's K (8 only here), their smallest reliable K on that grid, the exploration each used read
+    from its data, and the correlated rows in curves.segway_goals."""
+    pend = _sweep(tmp_path / "pendulum")
+    white = _segway_curve(tmp_path / "segway_curve", SEGWAY, [0.3, 0.3], None)
+    designed = _segway_curve(tmp_path / "segway_excitation", {(8, 0): {"gp": 18.0, "affine": 20.0},
+                                                               (8, 1): {"gp": None, "affine": 20.0}}, [0.2, 0.2], 0.1)
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+                      f"ablations.segway_curve={white}", f"ablations.segway_excitation={designed}",
+                      "ablations.push_sweep=null", "ablations.pendulum_designs=null", f"paths.reports={reports}",
+                      "ablations.success_target=0.5")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    by = metrics["segway_goals_by_excitation"]
+    assert [r["K"] for r in by["white"]["curves"]["gp"]] == [8]  # the white curve cut to the designed grid
+    assert by["white"]["smallest_reliable_K"] == {"gp": None, "affine": 8}
+    assert by["correlated"]["smallest_reliable_K"] == {"gp": 8, "affine": 8}  # gp 1/2 at 8 reaches 0.5
+    assert metrics["min_count_50"]["segway_sim"]["nominal_mpc_drive_correlated"] == {"gp": 8, "affine": 8}
+    rows = [r for r in metrics["curves"]["segway_goals"] if r["design"] == "nominal_mpc_drive_correlated"]
+    assert {(r["model"], r["count"], r["success_rate"]) for r in rows} == {("gp", 8, 0.5), ("affine", 8, 1.0)}
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "white, std [0.3, 0.3] per step" in md and "AR(1) of std [0.2, 0.2] and correlation time 0.1 s" in md
+    assert "| 8 | 0/2 (0.00–0.66) / 1/2 (" in md
+    assert (reports / "ablations" / "segway_excitation.png").is_file()
+    csv = (reports / "ablations" / "segway_excitation.csv").read_text().splitlines()
+    assert csv[0] == "K,gp_white,affine_white,gp_correlated,affine_correlated" and csv[1] == "8,0.0,1.0,0.5,1.0"
 
 
 def test_the_segway_reports_k_sweep_reads_this_seeds_jobs_of_a_curve(tmp_path):

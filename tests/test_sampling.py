@@ -61,3 +61,41 @@ def test_designs_are_deterministic_per_seed_and_differ_across_seeds():
 def test_an_unknown_design_is_refused():
     with pytest.raises(ValueError, match="uniform \\| sobol \\| lhs"):
         sample_box(4, LOW, HIGH, U_LOW, U_HIGH, "halton", np.random.default_rng(0))
+
+
+def test_correlated_exploration_has_its_std_and_an_ar1_correlation():
+    """exploration_noise with a correlation time τ: every step's std is the given one (stationary
+    from the first step), the lag-j correlation a^j with a = exp(−T/τ); without τ: white, the
+    very draws of rng.normal(0, std) (the collections before the option, bit for bit)."""
+    from pipeline.sampling import exploration_noise
+
+    std, T, tau = np.array([0.2, 0.5]), 0.05, 0.1
+    a = np.exp(-T / tau)
+    def path(seed: int) -> np.ndarray:
+        noise = exploration_noise(std, tau, T, np.random.default_rng(seed))
+        return np.array([noise() for _ in range(40)])
+
+    paths = np.array([path(s) for s in range(3000)])  # (runs, steps, nu)
+    np.testing.assert_allclose(paths[:, 0].std(0), std, rtol=0.05)  # the first step already stationary
+    np.testing.assert_allclose(paths[:, 30].std(0), std, rtol=0.05)
+    for lag in (1, 3):
+        corr = np.mean(paths[:, 10] * paths[:, 10 + lag], axis=0) / std**2
+        np.testing.assert_allclose(corr, a**lag, atol=0.05)
+    white = exploration_noise(std, None, T, np.random.default_rng(4))
+    np.testing.assert_array_equal([white() for _ in range(5)], np.random.default_rng(4).normal(0.0, std, (5, 2)))
+    assert exploration_noise([0.0, 0.0], tau, T, np.random.default_rng(0)) is None
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["system=pendulum", "system.datasets.swingup.exploration_correlation_s=0.1"], "of method: mpc_task"),
+    (["system=segway_sim", "system.datasets.goals.exploration_correlation_s=-0.1"], "exploration_correlation_s"),
+])
+def test_a_correlation_time_needs_positive_seconds_and_an_mpc_collection(overrides, message):
+    from conftest import compose_config
+
+    from pipeline.config import check
+    from pipeline.errors import ConfigError
+
+    with compose_config(overrides) as cfg:
+        with pytest.raises(ConfigError, match=message):
+            check(cfg)
