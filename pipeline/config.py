@@ -547,7 +547,7 @@ def check(cfg: DictConfig) -> None:
         _need_model("system.robustness.models", sc["robustness"]["models"], model, c["model"], sc,
                     sc["robustness"]["dataset"], c["mpc"])
     if sc["robot"] is not None:
-        _robot(sc["robot"], shape)
+        _robot(sc, shape)
     if sc["residual_gp"] and model is None:
         _fail("system.residual_gp", "a residual GP corrects the analytic model, and system.model is null")
     _model(c["model"])
@@ -561,12 +561,14 @@ def check(cfg: DictConfig) -> None:
     _count("report.dpi", c["report"]["dpi"])
 
 
-def _robot(robot: dict, shape) -> None:
-    from pipeline.robot_description import check_mapping
+def _robot(system: dict, shape) -> None:
+    """The robot resolves: its URDF reads (or its function runs) and its map names its joints and states."""
+    from pipeline.robot_description import robot_for
 
+    robot = system["robot"]
     if robot["pose"] is not None and (robot["base"] or robot["joints"]):
         _fail("system.robot", "set either pose (a function) or base and joints (a map of states), not both")
-    check_mapping(robot["base"], robot["joints"], shape.states)
+    robot_for(system, shape.states)
 
 
 class _Shape:
@@ -683,8 +685,13 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
         _count(f"{key}.variance_initial", ds["variance_initial"])
         if ds["variance_initial"] > ds["n"]:
             _fail(f"{key}.variance_initial", f"{ds['variance_initial']} exceeds n = {ds['n']}")
-        if sc["closed_loop"] is None:
-            _fail(f"{key}.design", "variance needs system.closed_loop (the task whose plans it samples along)")
+        task = sc["closed_loop"]
+        if task is None or task["kind"] != TaskKind.hold:
+            _fail(f"{key}.design", "variance needs a hold task in system.closed_loop (the task whose plans it "
+                                   "samples along, imagined from x0)")
+        if task["dataset"] != name:
+            _fail(f"{key}.design", f"variance samples along the plans of the MPC of closed_loop.dataset "
+                                   f"'{task['dataset']}', not of '{name}'")
         if ds["variance_rollout_s"] is not None:
             _positive(f"{key}.variance_rollout_s", ds["variance_rollout_s"])
     if method == DatasetMethod.mpc_task and sc["closed_loop"] is None:
@@ -694,9 +701,9 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
     _optional(shape.u, f"{key}.exploration_std", ds["exploration_std"], 0)
     if ds["exploration_correlation_s"] is not None:
         _positive(f"{key}.exploration_correlation_s", ds["exploration_correlation_s"])
-        if method != DatasetMethod.mpc_task or not ds["exploration_std"]:
+        if method != DatasetMethod.mpc_task or not any(v > 0 for v in ds["exploration_std"] or []):
             _fail(f"{key}.exploration_correlation_s", "shapes the exploration noise of method: mpc_task "
-                                                      "(with exploration_std)")
+                                                      "(with a non-zero exploration_std)")
     _names(f"{key}.gp_inputs", ds["gp_inputs"], shape.states + shape.inputs)
     if ds["gp_outputs"] is not None:
         _names(f"{key}.gp_outputs", ds["gp_outputs"], shape.states)

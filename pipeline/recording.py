@@ -29,6 +29,7 @@ nothing in the DAG depends on the file.
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -45,15 +46,20 @@ REFERENCE_COLOR = [150, 150, 150]
 
 
 def record_closed_loops(path: Path, app_id: str, runs: dict, state_names, input_names, scene: Scene | None = None,
-                        pushed: dict | None = None, bands: dict | None = None) -> Path:
-    """Write ``runs`` (group ``closed_loop``) and ``pushed`` (group ``pushes``, if any) to ``path``;
-    ``bands[group][model]``: the GP's predictive std along each step's plan (n, N + 1, nx),
-    :func:`pipeline.uncertainty.plan_std`), drawn as the plan ± 2σ."""
+                        pushed: dict | None = None, bands: dict | None = None,
+                        pushed_scene: Scene | None = None) -> Path:
+    """Write ``runs`` (group ``closed_loop``, drawn in ``scene``) and ``pushed`` (group ``pushes``, if
+    any, in ``pushed_scene``, default ``scene``: its robot as the robustness plant builds it) to
+    ``path`` (complete or not at all: written beside it, then renamed); ``bands[group][model]``: the
+    GP's predictive std along each step's plan (n, N + 1, nx), :func:`pipeline.uncertainty.plan_std`),
+    drawn as the plan ± 2σ."""
     path.parent.mkdir(parents=True, exist_ok=True)
     scene = scene or Scene()
     groups = {"closed_loop": runs, **({"pushes": pushed} if pushed else {})}
+    scenes = {"closed_loop": scene, "pushes": pushed_scene or scene}
+    partial = path.with_name(path.name + ".partial")
     rec = rr.RecordingStream(app_id)
-    rec.save(str(path), default_blueprint=blueprint(groups, state_names, input_names, scene))
+    rec.save(str(partial), default_blueprint=blueprint(groups, state_names, input_names, scene))
     try:
         for group, group_runs in groups.items():
             world = f"{group}/world"
@@ -66,13 +72,18 @@ def record_closed_loops(path: Path, app_id: str, runs: dict, state_names, input_
                 _log_series(rec, f"{group}/{model}", model, run, state_names, input_names, color)
                 _log_plans(rec, f"{group}/{model}", run, state_names, color, ranges,
                            ((bands or {}).get(group) or {}).get(model))
-                log_robot(rec, group, model, k, run, state_names, scene, color, rr.TimeColumn("t", duration=run.t))
+                log_robot(rec, group, model, k, run, state_names, scenes[group], color,
+                          rr.TimeColumn("t", duration=run.t))
             planned = [r for r in group_runs.values() if r.plan_x is not None and r.plan_x.size]
             if planned:
                 _log_plan_axes(rec, group, state_names, ranges, (planned[0].plan_x.shape[1] - 1) * _period(planned[0]))
         rec.flush()
-    finally:
+    except BaseException:
         rec.disconnect()
+        partial.unlink(missing_ok=True)
+        raise
+    rec.disconnect()
+    os.replace(partial, path)
     return path
 
 

@@ -49,15 +49,16 @@ class Scene:
         return self.robot is not None or self.position is not None
 
 
-def scene_for(system: dict, state_names) -> Scene:
-    """The scene of a system config (``cfg.system`` as a plain dict): its ``robot``, the XY path
-    from ``closed_loop.position`` where both are states, the goals of ``closed_loop``."""
+def scene_for(system: dict, state_names, plant_args: dict | None = None) -> Scene:
+    """The scene of a system config (``cfg.system`` as a plain dict): its ``robot`` (its URDF as the
+    plant with ``plant_args`` builds it, default ``system.plant_args``), the XY path from
+    ``closed_loop.position`` where both are states, the goals of ``closed_loop``."""
     names = set(state_names)
     task = system.get("closed_loop") or {}
     pos = tuple(task.get("position") or ("X", "Y"))
     position = pos if len(pos) == 2 and set(pos) <= names else None
     goals = task.get("goals") if position else None
-    return Scene(robot=robot_for(system, state_names), position=position,
+    return Scene(robot=robot_for(system, state_names, plant_args), position=position,
                  goals=np.asarray(goals, dtype=np.float64).reshape(-1, 2) if goals else None,
                  goal_radius=float(task.get("goal_radius", 1.0)) if goals else None)
 
@@ -104,12 +105,16 @@ def log_robot(rec, group: str, model: str, k: int, run, state_names, scene: Scen
     if scene.robot is None or n == 0:
         return
     pose = scene.robot.pose(np.asarray(run.t, dtype=np.float64), x)
-    translation = pose.translation + ([0.0, k * SPACING, 0.0] if scene.position is None else 0.0)
+    shift = np.array([0.0, k * SPACING, 0.0]) if scene.position is None else np.zeros(3)
     tree = _log_urdf(rec, scene.robot, group, model)
-    frame = f"{group}/{model}/"
+    root = f"{group}/{model}/{tree.root_link().name}"
     rec.send_columns(f"{base}/robot/base", indexes=[t], strict=True, columns=rr.Transform3D.columns(
-        translation=translation, quaternion=pose.quaternion, parent_frame=[f"tf#/{world}"] * n,
-        child_frame=[frame + tree.root_link().name] * n))
+        translation=pose.translation + shift, quaternion=pose.quaternion, parent_frame=[f"tf#/{world}"] * n,
+        child_frame=[root] * n))
+    # the model's name, in its colour, on the robot (every model draws the same URDF)
+    rec.log(f"{urdf_entity(group, model)}/label", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.05, colors=[color],
+                                                             labels=[model], show_labels=True),
+            rr.CoordinateFrame(root), static=True)
     for name, values in pose.joints.items():
         joint = tree.get_joint_by_name(name)
         if joint is None:
@@ -117,7 +122,8 @@ def log_robot(rec, group: str, model: str, k: int, run, state_names, scene: Scen
                               f"(it has {[j.name for j in tree.joints()]})")
         rec.send_columns(f"{base}/robot/joints/{name}", indexes=[t], strict=True,
                          columns=joint.compute_transform_columns(np.asarray(values, dtype=np.float64), clamp=False))
-    _log_pushes(rec, f"{base}/push", run, translation, _heading(pose.quaternion))
+    at = pose.push_point if pose.push_point is not None else pose.translation
+    _log_pushes(rec, f"{base}/push", run, at + shift, _heading(pose.quaternion))
 
 
 def _log_urdf(rec, robot: Robot, group: str, model: str) -> UrdfTree:
@@ -126,12 +132,13 @@ def _log_urdf(rec, robot: Robot, group: str, model: str) -> UrdfTree:
                   static_transform_entity_path=f"{group}/world/{model}/robot/tf_static")
     if robot.urdf_path is not None:
         tree = UrdfTree.from_file_path(robot.urdf_path, **kwargs)
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "robot.urdf"
-            path.write_text(robot.urdf_text)
-            tree = UrdfTree.from_file_path(path, **kwargs)
-    tree.log_urdf_to_recording(rec)
+        tree.log_urdf_to_recording(rec)
+        return tree
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "robot.urdf"
+        path.write_text(robot.urdf_text)
+        tree = UrdfTree.from_file_path(path, **kwargs)
+        tree.log_urdf_to_recording(rec)
     return tree
 
 

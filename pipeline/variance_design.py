@@ -8,7 +8,8 @@ From ``initial`` uniform draws of the state-input box, repeat until there are n 
    (imagined: no plant interaction), keeping every step's plan (x_k, u_k), k = 0 … N − 1;
 3. score each plan point inside the box (angle states wrapped into it) by its relative
    posterior variance Σ_i σ_i²(s) / σ_f,i², σ_f,i² output i's prior variance (so outputs of
-   different units weigh alike; 0 at a training point without noise, n_out far from the data);
+   different units weigh alike; 0 at a training point without noise, n_out far from the data;
+   the kernel's variance: with an affine prior mean its weights' share is left out of both);
 4. hold the best point's input from its state for one period on the plant: one new transition.
 
 The plant is touched only for the n transitions kept, as the box designs touch it, so the
@@ -69,7 +70,8 @@ def imagined_plans(controller, model, x0: np.ndarray, steps: int) -> tuple[np.nd
         step = controller.step(x)
         xs.append(step.plan_x[:-1])
         us.append(step.plan_u)
-        x = model.predict(x, step.u)[0]
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging imagined run ends here, said by the NaN
+            x = model.predict(x, step.u)[0]
         if not np.isfinite(x).all():
             break
     return np.concatenate(xs), np.concatenate(us)

@@ -20,13 +20,14 @@ log = logging.getLogger(__name__)
 
 
 def _uniform(cfg, name, ds, plant, rng):
+    """(x, u, x_next, meta of the design) of the box's design."""
     for key in ("state_low", "state_high", "input_low", "input_high"):
         if ds[key] is None:
             raise ConfigError(f"dataset method 'uniform' needs {key}")
     if ds.design == SampleDesign.variance:
         return _by_variance(cfg, name, ds, plant, rng)
-    return sample_uniform_transitions(plant, ds.n, ds.period, ds.state_low, ds.state_high, ds.input_low,
-                                      ds.input_high, rng, str(ds.design))
+    return (*sample_uniform_transitions(plant, ds.n, ds.period, ds.state_low, ds.state_high, ds.input_low,
+                                        ds.input_high, rng, str(ds.design)), {})
 
 
 def _by_variance(cfg, name, ds, plant, rng):
@@ -55,7 +56,8 @@ def _by_variance(cfg, name, ds, plant, rng):
     log.info(f"collect: {name}: variance design, {ds.variance_initial} uniform draws then {len(chosen)} chosen "
              f"along {steps}-step imagined closed loops (relative variance at the choice: "
              f"{np.round(chosen, 3).tolist()})")
-    return x, u, x_next
+    design = {"variance_initial": int(ds.variance_initial), "variance_rollout_steps": steps, "variance_sources": sources}
+    return x, u, x_next, design
 
 
 def _mpc_task(cfg, name, ds, plant, rng):
@@ -65,7 +67,8 @@ def _mpc_task(cfg, name, ds, plant, rng):
                                         ds.exploration_std, rng, "collect", "lower exploration_std or retune mpc",
                                         correlation_s=ds.exploration_correlation_s)
     log.info(f"collect: nominal MPC reached {roll.goals_total_reached} goals while collecting")
-    return roll.x, roll.u, roll.x_next
+    return roll.x, roll.u, roll.x_next, {"exploration_std": factories.plain(ds.exploration_std),
+                                         "exploration_correlation_s": ds.exploration_correlation_s}
 
 
 METHODS = {"uniform": _uniform, "mpc_task": _mpc_task}
@@ -80,7 +83,7 @@ def run(cfg) -> None:
                 continue  # filled by stage=ingest
             if ds.method not in METHODS:
                 raise ConfigError(f"dataset '{name}': unknown method '{ds.method}' ({' | '.join(METHODS)})")
-            x, u, x_next = METHODS[ds.method](cfg, name, ds, plant, dataset_rng(cfg.seed, name))
+            x, u, x_next, how_meta = METHODS[ds.method](cfg, name, ds, plant, dataset_rng(cfg.seed, name))
             read = {"seed": cfg.seed, "system": {k: factories.plain(cfg.system[k]) for k in
                                                  ("name", "model", "plant", "plant_args", "sensor_noise_std",
                                                   "physics_dt", "params")},
@@ -95,9 +98,7 @@ def run(cfg) -> None:
             if ds.method == "uniform":
                 meta["design"] = str(ds.design)
                 how = f", {ds.design} design"
-            if ds.method == "mpc_task":
-                meta["exploration_std"] = factories.plain(ds.exploration_std)
-                meta["exploration_correlation_s"] = ds.exploration_correlation_s
+            meta.update(how_meta)
             out = catalog.transitions(name)
             Transitions(x, u, x_next, np.arange(len(x)), meta).write(out, config=read)
             log.info(f"collect: {name}: {len(x)} transitions of {ds.period} s{how} -> {out}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 from omegaconf import OmegaConf
@@ -95,9 +96,14 @@ def write_outputs(cfg, metrics: dict, markdown: str, runs: dict, headline: dict 
         bands = {"closed_loop": plan_bands(cfg, runs, cfg.system.closed_loop.dataset)}
         if pushed:
             bands["pushes"] = plan_bands(cfg, pushed, rb.dataset)
+        system = factories.plain(cfg.system)
+        pushed_scene = None
+        if pushed:  # the pushes ran on the robustness plant: system.plant_args updated by its plant_args
+            pushed_scene = scene_for(system, coords.state_names, {**(system.get("plant_args") or {}),
+                                                                 **factories.plain(rb.plant_args)})
         rrd = record_closed_loops(catalog.recording(), f"diffgp_{cfg.system.name}", timed, coords.state_names,
-                                  coords.input_names, scene=scene_for(factories.plain(cfg.system), coords.state_names),
-                                  pushed=pushed, bands=bands)
+                                  coords.input_names, scene=scene_for(system, coords.state_names),
+                                  pushed=pushed, bands=bands, pushed_scene=pushed_scene)
         log.info(f"report: rerun recording {rrd} (not tracked; open with `rerun {rrd}`)")
     artifacts.write_bytes_atomic(out / "config.yaml", settings_yaml(cfg).encode())
     artifacts.write_json_atomic(out / "metrics.json", metrics)
@@ -150,3 +156,30 @@ def outcome_list(outcomes: dict[str, str]) -> str:
 
 def fmt(v, spec=".3g") -> str:
     return "—" if v is None else (format(v, spec) if isinstance(v, float) else str(v))
+
+
+def exploration_text(meta: dict) -> str:
+    """How a ``method: mpc_task`` collection explored, from its data's meta: white noise or a
+    stationary AR(1) (``exploration_correlation_s``), with its std per input."""
+    std, tau = meta.get("exploration_std"), meta.get("exploration_correlation_s")
+    if tau is None:
+        return f"white Gaussian noise of std {std} per step"
+    return (f"a stationary AR(1) of std {std} and correlation time {fmt(tau)} s "
+            f"(`exploration_correlation_s`: its power below ~{fmt(1 / (2 * math.pi * tau))} Hz)")
+
+
+def identical_series(rows: list[dict], x_key: str, fields: tuple[str, ...]) -> list[list[str]]:
+    """The groups (two or more) of models whose rows agree in ``fields`` at every ``x_key``: the
+    curves that lie on each other in a figure."""
+    series: dict[str, list] = {}
+    for r in sorted(rows, key=lambda r: r[x_key]):
+        series.setdefault(r["model"], []).append((r[x_key], *(r[f] for f in fields)))
+    groups: dict[tuple, list[str]] = {}
+    for model, points in series.items():
+        groups.setdefault(tuple(points), []).append(model)
+    return [g for g in groups.values() if len(g) > 1]
+
+
+def names_and(names: list[str]) -> str:
+    """'a', 'a and b', 'a, b and c'."""
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]

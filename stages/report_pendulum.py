@@ -134,6 +134,7 @@ def render_markdown(cfg, m: dict, comparison: list[str], runs: dict | None = Non
     """The short report: numbers from ``m`` only, no hand-written results; ``comparison``: the
     where-the-GP-helps section."""
     ph, sw = m["phase"], m["swingup"]
+    swing = cfg.system.datasets[cfg.system.closed_loop.dataset]
     lines = [
         "# Pendulum: reproduction of the paper's Figs. 2 and 3",
         "",
@@ -164,8 +165,10 @@ def render_markdown(cfg, m: dict, comparison: list[str], runs: dict | None = Non
                       "left; right: the error ‖ẋ − ẋ̂‖₂ over the grid with the samples)."),
         "## Swing-up (Fig. 3)",
         "",
-        f"{m['n_train']['swingup']} actuated transitions, u ~ U(−0.6, 0.6), at the control period "
-        f"T = {m['control_period_s']} s; LTV-MPC by Algorithm 1, horizon {cfg.mpc.horizon}, |u| ≤ 0.6, "
+        f"{m['n_train']['swingup']} actuated transitions, u ∈ [{_fmt(swing.input_low[0])}, "
+        f"{_fmt(swing.input_high[0])}] N·m by the {swing.design} design, at the control period "
+        f"T = {m['control_period_s']} s; LTV-MPC by Algorithm 1, horizon {cfg.mpc.horizon}, "
+        f"u ∈ [{_fmt(cfg.mpc.u_lo[0])}, {_fmt(cfg.mpc.u_hi[0])}] N·m, "
         "in PyBullet from (−π, 0). Upright: |wrap(θ)| < 0.05 rad and |θ̇| < 0.2 rad/s held to the end.",
         "",
         "| MPC model | success | time to upright [s] | mean one-step error | QP not solved |",

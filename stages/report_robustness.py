@@ -10,7 +10,7 @@ from pipeline.figures import segway as figs
 from pipeline.figures.common import coinciding_text
 from pipeline.records import PushSweep, Rollout
 from stages import factories
-from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, outcome_list, write_plot_csv
+from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, identical_series, names_and, outcome_list, write_plot_csv
 from stages.report_models import TaskRow, success_cell
 
 
@@ -27,8 +27,10 @@ def _args(args: dict) -> str:
 def _push_title(cfg) -> str:
     """The push figure's title: the test plant and its arguments, the pushes."""
     rb = cfg.system.robustness
-    plant = "the simulated hardware twin" if cfg.system.twin is not None else "the robustness test plant"
-    return f"Pushes of {rb.push_impulse:g} N·s on {plant}\n({_args(factories.plain(rb.plant_args))})"
+    args = factories.plain(rb.plant_args)
+    plant = cfg.system.plant.rsplit(".", 1)[-1]
+    return (f"Pushes of {rb.push_impulse:g} N·s on the robustness test plant: {plant}\n"
+            + (f"with {_args(args)} (system.robustness.plant_args)" if args else "as in the closed loops"))
 
 
 def sweep_cell(row: dict) -> str:
@@ -101,14 +103,8 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
 
 def _sweep_coinciding(rows: list[dict]) -> str:
     """A caption sentence naming the controllers with the same survival at every impulse."""
-    series = {}
-    for r in sorted(rows, key=lambda r: r["impulse"]):
-        series.setdefault(r["model"], []).append((r["impulse"], r["pushes_survived"]))
-    groups = {}
-    for model, points in series.items():
-        groups.setdefault(tuple(points), []).append(model)
-    return "".join(f" {', '.join(g[:-1])} and {g[-1]} survive the same pushes at every impulse: their lines lie "
-                   "on each other." for g in groups.values() if len(g) > 1)
+    return "".join(f" {names_and(g)} survive the same pushes at every impulse: their lines lie on each other."
+                   for g in identical_series(rows, "impulse", ("pushes_survived",)))
 
 
 def comparison_rows(cfg, metrics: dict) -> list[TaskRow]:

@@ -13,8 +13,8 @@ from pipeline.figures import segway as figs
 from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
 from pipeline.records import Rollout, Transitions
 from stages import factories
-from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, load_run, outcome_list, write_outputs,
-                                  write_plot_csv)
+from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, exploration_text, figure_lines, fmt, identical_series,
+                                  load_run, names_and, outcome_list, write_outputs, write_plot_csv)
 from stages.report_models import SWEPT, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)
@@ -121,6 +121,7 @@ def build(cfg) -> None:
     figs.one_step_error_figure(out / f"fig{fig}c_one_step_error.png", runs, dpi)
     period = collected.meta["period"]
     metrics = {"goals_total": len(goals), "n_transitions": len(collected), "n_train": len(train),
+               "exploration": {k: collected.meta.get(k) for k in ("exploration_std", "exploration_correlation_s")},
                "data_seconds": len(collected) * period, "control_period_s": period,
                **{name: _run_metrics(run) for name, run in runs.items()},
                "prediction_rms": _prediction_errors(cfg, task.dataset)}
@@ -167,23 +168,18 @@ def build(cfg) -> None:
 
 
 def _path_title(cfg) -> str:
-    """The path figure's title: where the closed loops ran (PyBullet, or the simulated hardware twin)."""
+    """The path figure's title: the plant the closed loops ran on (a simulated twin of logged hardware,
+    or the simulator ``system.plant``)."""
     if cfg.system.twin is not None:
         return "Goal reaching on the simulated hardware twin"
-    return "Goal reaching on the hardware" if cfg.system.logs is not None else "Goal reaching in PyBullet"
+    return f"Goal reaching on {cfg.system.plant.rsplit('.', 1)[-1]}"
 
 
 def _points_coinciding(rows: list[dict]) -> str:
     """A caption sentence naming the models whose goals-reached curves over K are identical."""
-    series = {}
-    for r in rows:
-        series.setdefault(r["model"], []).append((r["n_train"], r["goals_reached"], r["fell"]))
-    groups = {}
-    for model, points in series.items():
-        groups.setdefault(tuple(points), []).append(model)
-    same = [g for g in groups.values() if len(g) > 1]
-    return "".join(f" {', '.join(g[:-1])} and {g[-1]} reach the same goals at every K: their lines lie on each "
-                   "other (the widest line and largest markers drawn first)." for g in same)
+    return "".join(f" {names_and(g)} reach the same goals at every K: their lines lie on each other (the widest "
+                   "line and largest markers drawn first)." for g in identical_series(rows, "n_train",
+                                                                                     ("goals_reached", "fell")))
 
 
 def _twin_text(cfg) -> str:
@@ -242,8 +238,8 @@ def render_markdown(cfg, m: dict, psi_eq: float, comparison: list[str], runs: di
                  f"# Segway simulation (`{cfg.system.name}`): the paper's Fig. 4 task, {m['n_transitions']} "
                  "transitions")
         source = (f"{m['n_transitions']} transitions ({m['data_seconds']:.0f} s at T = {m['control_period_s']} s) of "
-                  f"the nominal-model MPC driving the goal sequence in PyBullet, with Gaussian input noise "
-                  f"(std {list(ds.exploration_std)}) for exploration; ")
+                  f"the nominal-model MPC driving the goal sequence on {cfg.system.plant.rsplit('.', 1)[-1]}, "
+                  f"with {exploration_text(m['exploration'])} added to its inputs for exploration; ")
     lines = [
         title,
         "",

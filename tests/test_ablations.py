@@ -303,11 +303,15 @@ def test_the_excitation_curve_is_set_beside_the_white_one_at_the_ks_it_ran(tmp_p
     assert [r["K"] for r in by["white"]["curves"]["gp"]] == [8]  # the white curve cut to the designed grid
     assert by["white"]["smallest_reliable_K"] == {"gp": None, "affine": 8}
     assert by["correlated"]["smallest_reliable_K"] == {"gp": 8, "affine": 8}  # gp 1/2 at 8 reaches 0.5
-    assert metrics["min_count_50"]["segway_sim"]["nominal_mpc_drive_correlated"] == {"gp": 8, "affine": 8}
+    assert by["correlated"]["grid_K"] == [8] and by["correlated"]["exploration"] == {
+        "exploration_std": [0.2, 0.2], "exploration_correlation_s": 0.1}
+    assert set(metrics["min_count_50"]["segway_sim"]) == {"nominal_mpc_drive"}  # a count on another grid is not set beside it
     rows = [r for r in metrics["curves"]["segway_goals"] if r["design"] == "nominal_mpc_drive_correlated"]
     assert {(r["model"], r["count"], r["success_rate"]) for r in rows} == {("gp", 8, 0.5), ("affine", 8, 1.0)}
     md = (reports / "ablations" / "report.md").read_text()
-    assert "white, std [0.3, 0.3] per step" in md and "AR(1) of std [0.2, 0.2] and correlation time 0.1 s" in md
+    assert "white Gaussian noise of std [0.3, 0.3] per step" in md
+    assert "AR(1) of std [0.2, 0.2] and correlation time 0.1 s" in md
+    assert "| K | gp: white σ 0.3 / AR(1) σ 0.2, τ 0.1 s |" in md
     assert "| 8 | 0/2 (0.00–0.66) / 1/2 (" in md
     assert (reports / "ablations" / "segway_excitation.png").is_file()
     csv = (reports / "ablations" / "segway_excitation.csv").read_text().splitlines()

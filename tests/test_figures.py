@@ -111,6 +111,9 @@ def test_the_ablation_nudge_is_additive_and_leaves_the_time_panel_on_the_grid(tm
     xs = [line.get_xdata() for line in rate_ax.get_lines() if line.get_transform() == rate_ax.transData]
     shifts = {round(float(x[1] - x[0]), 9) for x in xs}
     assert shifts == {50.0}  # the same offset at every x: additive
+    starts = sorted({round(float(x[0]), 9) for x in xs})  # (each series: its line and its bars)
+    step = 0.008 * 50  # 0.8 % of the grid's span between neighbours, centred on the grid value
+    np.testing.assert_allclose(starts, [10 - step, 10.0, 10 + step])
     for line in time_ax.get_lines():
         np.testing.assert_array_equal(line.get_xdata(), [10, 60])
     plt.close(captured["fig"])

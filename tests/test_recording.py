@@ -183,6 +183,17 @@ def test_recording_round_trips_every_series_on_timeline_t(tmp_path):
     assert len(arrow["Arrows3D:vectors"]) == 1 and any(k.startswith("Clear:") for k in arrow)
     heading = np.array([np.cos(run.x[10, 2]), np.sin(run.x[10, 2]), 0.0])  # step 10 is t = 0.5 s
     np.testing.assert_allclose(arrow["Arrows3D:vectors"][0][0], 0.02 * 30.0 * heading, atol=1e-6)
+    # at the body's COM, where the plant pushes: (a₂, 0, c₂) in the body frame R_z(θ) R_y(ψ) at (X, Y, r)
+    p = SEGWAY_SYSTEM["params"]
+    theta, psi = run.x[10, 2], run.x[10, 5]
+    com = np.array([run.x[10, 0], run.x[10, 1], R]) + np.array([
+        np.cos(theta) * (p["a2"] * np.cos(psi) + p["c2"] * np.sin(psi)),
+        np.sin(theta) * (p["a2"] * np.cos(psi) + p["c2"] * np.sin(psi)), -p["a2"] * np.sin(psi) + p["c2"] * np.cos(psi)])
+    np.testing.assert_allclose(arrow["Arrows3D:origins"][0][0], com, atol=1e-6)
+    # each model's robot carries its name, in the root link's frame, so identical URDFs can be told apart
+    for model in runs:
+        label = data[(f"/{urdf_entity('closed_loop', model)}/label", True)]
+        assert label["Points3D:labels"] == [[model]] and label["CoordinateFrame:frame"] == [[f"closed_loop/{model}/body"]]
 
 
 @pytest.mark.parametrize("yaw, pitch, roll", [(0.0, 0.3, 0.0), (1.2, 0.3, 0.0), (-2.0, -0.4, 0.0), (0.7, 0.0, 0.0),
@@ -221,6 +232,45 @@ def test_segway_wheels_roll_as_the_plants_wheels_turn():
     pose = segway_pose(np.arange(len(x)) * 0.05, x, SEGWAY, SEGWAY_SYSTEM["params"])
     np.testing.assert_allclose(pose.joints["left_wheel_joint"], q[:, 0], atol=0.02)
     np.testing.assert_allclose(pose.joints["right_wheel_joint"], q[:, 1], atol=0.02)
+
+
+def test_the_pushes_tab_draws_the_robustness_plants_payload(tmp_path):
+    """segway_hw: the closed loops ran on the twin (a 2 kg weight fixed off centre), the pushes on the
+    robustness plant (4 kg swinging): each group's URDF is the one its plant loaded."""
+    from pipeline.plants.pybullet_segway import segway_urdf
+
+    system = system_config("segway_hw")
+    p, rb = system["params"], system["robustness"]
+    closed = scene_for(system, SEGWAY)
+    pushed = scene_for(system, SEGWAY, {**system["plant_args"], **rb["plant_args"]})
+    keys = ("m_b", "m_w", "J_w", "a2", "c2", "A2", "B2", "C2", "r", "L")
+    payload = {k: v for k, v in system["plant_args"].items() if k.startswith("payload")}
+    assert closed.robot.urdf_text == segway_urdf(*(p[k] for k in keys), **payload)
+    swing = {**payload, **{k: v for k, v in rb["plant_args"].items() if k.startswith("payload")}}
+    assert pushed.robot.urdf_text == segway_urdf(*(p[k] for k in keys), **swing) != closed.robot.urdf_text
+    assert 'type="continuous"' in pushed.robot.urdf_text.split('name="payload_joint"')[1][:40]
+    data, _ = read_rrd(record_closed_loops(tmp_path / "r.rrd", "diffgp_test", {"gp": rollout(12, 7, 2)}, SEGWAY,
+                                           SEGWAY_INPUTS, scene=closed, pushed={"gp": rollout(12, 7, 2, seed=3)},
+                                           pushed_scene=pushed))
+    for group in ("closed_loop", "pushes"):
+        assert (f"/{urdf_entity(group, 'gp')}/segway/visual_geometries/payload/visual_0", True) in data
+    assert not (tmp_path / "r.rrd.partial").exists()
+
+
+def test_a_robot_the_config_cannot_build_is_refused_before_any_stage_runs(tmp_path):
+    """config.check resolves system.robot: a URDF function short of parameters, a joint its URDF
+    lacks, a file that is not URDF: one ConfigError naming it (nothing is recorded half-way)."""
+    from pipeline.config import check
+
+    cases = [(["system.robot.urdf=pipeline.plants.pybullet_segway.segway_urdf"],  # the pendulum has no r, L, …
+              "cannot be called with system.params"),
+             (["~system.robot.joints.hinge", "+system.robot.joints.pivot=theta"], "has no joint 'pivot'")]
+    (tmp_path / "robot.xml").write_text("<mujoco/>")
+    cases.append(([f"system.robot.urdf={tmp_path / 'robot.xml'}"], "is not URDF XML"))
+    for overrides, message in cases:
+        with compose_config(["system=pendulum", *overrides]) as cfg:
+            with pytest.raises(ConfigError, match=message):
+                check(cfg)
 
 
 def test_the_pendulum_from_its_urdf(tmp_path):

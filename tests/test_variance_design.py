@@ -70,15 +70,33 @@ def test_the_choice_is_the_least_known_point_inside_the_box():
     the box (θ̇ = 9), it takes the one in the box; none inside: None."""
     x, u, x_next = _data(12)
     record = _fit(x, u, x_next)
-    far_in = np.array([4.9, 4.9]) if np.linalg.norm(x - [3.0, 4.9], axis=1).min() > 1.0 else np.array([-3.0, -4.9])
+    grid = np.stack(np.meshgrid(np.linspace(-3.0, 3.0, 13), np.linspace(-4.8, 4.8, 13)), -1).reshape(-1, 2)
+    far_in = grid[np.argmax(np.linalg.norm(grid[:, None] - x[None], axis=2).min(1))]  # the grid point farthest from data
+    assert np.linalg.norm(x - far_in, axis=1).min() > 1.0
     cand_x = np.vstack([x[3], far_in, [0.0, 9.0]])
     cand_u = np.array([u[3], [0.55], [0.5]])
     assert most_uncertain(record, BOX, cand_x, cand_u) == 1
     assert most_uncertain(record, BOX, cand_x[2:], cand_u[2:]) is None
 
 
+class _CountingPlant(AnalyticPlant):
+    """The analytic pendulum, counting its resets and holds."""
+
+    def __init__(self):
+        super().__init__(pendulum(), 1e-3)
+        self.resets = self.holds = 0
+
+    def reset(self, x):
+        self.resets += 1
+        super().reset(x)
+
+    def step(self, u, period):
+        self.holds += 1
+        return super().step(u, period)
+
+
 def test_sample_by_variance_starts_uniform_then_adds_the_plans_least_known_points():
-    plant = AnalyticPlant(pendulum(), 1e-3)
+    plant = _CountingPlant()
     grid = np.stack(np.meshgrid(np.linspace(-3.0, 3.0, 7), np.linspace(-4.5, 4.5, 5)), -1).reshape(-1, 2)
     grid_u = np.tile([[0.3]], (len(grid), 1))
     chosen_scores = []
@@ -92,6 +110,7 @@ def test_sample_by_variance_starts_uniform_then_adds_the_plans_least_known_point
         return record
 
     runs = [sample_by_variance(plant, 9, T, BOX, 4, np.random.default_rng(7), fit, plans) for _ in range(2)]
+    assert plant.resets == plant.holds == 2 * 9  # the plant: one reset and one hold per kept sample, nothing else
     (x, u, x_next, sources), again = runs
     for a, b in zip(runs[0][:3], again[:3]):
         np.testing.assert_array_equal(a, b)  # deterministic
@@ -104,30 +123,34 @@ def test_sample_by_variance_starts_uniform_then_adds_the_plans_least_known_point
 
 
 def test_the_collect_stage_runs_the_design(tmp_path):
-    """design: variance in collect: n transitions, the same ones on a second run, the design in
-    the artifact's meta."""
+    """design: variance in collect: n transitions, the same ones with the fits in two worker
+    processes, the design and its settings in the artifact's meta."""
     from pipeline.records import Transitions
     from stages import collect, factories
 
     overrides = ["stage=collect", "system=pendulum", f"paths.data={tmp_path}", "~system.datasets.phase",
                  "system.phase=null", "system.datasets.swingup.design=variance", "system.datasets.swingup.n=6",
-                 "system.datasets.swingup.variance_rollout_s=1.0", "model.workers=1", "model.restarts=2"]
+                 "system.datasets.swingup.variance_rollout_s=1.0", "model.restarts=2"]
     results = []
-    for _ in range(2):
-        with compose_config(overrides) as cfg:
+    for workers in (1, 2):  # the fits in one process, then in two: the same samples
+        with compose_config([*overrides, f"model.workers={workers}"]) as cfg:
             check(cfg)
             collect.run(cfg)
             data = Transitions.read(factories.catalog(cfg).transitions("swingup"))
         results.append(data)
-    assert len(results[0].x) == 6 and results[0].meta["design"] == "variance"
+    meta = results[0].meta
+    assert len(results[0].x) == 6 and meta["design"] == "variance"
+    assert meta["variance_initial"] == 4 and meta["variance_rollout_steps"] == 20
+    assert meta["variance_sources"][:4] == ["uniform"] * 4 and all(isinstance(v, float) for v in meta["variance_sources"][4:])
     np.testing.assert_array_equal(results[0].x, results[1].x)
     np.testing.assert_array_equal(results[0].u, results[1].u)
 
 
 @pytest.mark.parametrize("override, message", [
     ("system.datasets.swingup.variance_initial=40", "variance_initial: 40 exceeds n = 34"),
-    ("system.closed_loop=null", "variance needs system.closed_loop"),
+    ("system.closed_loop=null", "variance needs a hold task in system.closed_loop"),
     ("system.datasets.swingup.variance_rollout_s=-1", "variance_rollout_s"),
+    ("system.closed_loop.dataset=phase", "not of 'swingup'"),
 ])
 def test_design_settings_are_checked(override, message):
     extra = ["system.phase=null", "~system.datasets.phase"] if "closed_loop" in override else []

@@ -11,11 +11,7 @@ paths:
   data: data/segway_excitation/k_${system.datasets.goals.n_clusters}/seed_${seed}
   collect_from: data/segway_excitation/collect/seed_${seed}
 
-system:
-  datasets:
-    goals:   # as in segway_excitation_data.yaml (the data these jobs read)
-      exploration_std: [0.2, 0.2]
-      exploration_correlation_s: 0.1
+system:   # (the exploration is the data's, segway_excitation_data.yaml; its meta names it in the report)
   closed_loop:
     models: [gp, gp_affine, affine]
 

@@ -13,7 +13,7 @@ paths:
 
 system:
   datasets:
-    goals:   # the same two keys in segway_excitation_curve.yaml: the curve's jobs read this data
+    goals:
       exploration_std: [0.2, 0.2]
       exploration_correlation_s: 0.1
 

@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.ticker import NullLocator, ScalarFormatter
 
+from pipeline.records import NONFINITE_PREDICTION
 from pipeline.figures.common import (coinciding, draw_order, legend_outside, log_ticks, model_style,
                                      one_step_error_figure, save as _save)  # noqa: F401 (re-export)
 
@@ -155,11 +156,11 @@ def sweep_figure(path: Path, rows: list[dict], dpi: int) -> None:
         style = model_style(model)
         ax.plot([r["impulse"] for r in mine], [r["pushes_survived"] / r["pushes"] for r in mine], marker="o",
                 label=model, **style)
-        odd = [r for r in mine if r["pushes_survived"] < r["pushes"] and "non-finite" in str(r.get("stop_reason"))]
+        odd = [r for r in mine if r["pushes_survived"] < r["pushes"] and r.get("stop_reason") == NONFINITE_PREDICTION]
         if odd:
             ax.plot([r["impulse"] for r in odd], [r["pushes_survived"] / r["pushes"] for r in odd], ls="none",
                     marker="o", ms=9, mfc="white", mec=style.get("color", "k"), mew=1.5, zorder=3)
-    if any("non-finite" in str(r.get("stop_reason")) for r in rows if r["pushes_survived"] < r["pushes"]):
+    if any(r.get("stop_reason") == NONFINITE_PREDICTION for r in rows if r["pushes_survived"] < r["pushes"]):
         ax.plot([], [], ls="none", marker="o", ms=9, mfc="white", mec="k", label="stopped: non-finite prediction")
     ax.set_xticks(sorted({r["impulse"] for r in rows}))
     ax.set(xlabel="push impulse [N·s]", ylabel="fraction of pushes survived", ylim=(-0.05, 1.05),

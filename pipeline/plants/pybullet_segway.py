@@ -70,6 +70,10 @@ _WHEEL = """
       <geometry><cylinder radius="{r}" length="0.06"/></geometry>
       <material name="tyre"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
+    <visual>
+      <geometry><box size="{spoke} 0.064 0.03"/></geometry>
+      <material name="spoke"><color rgba="0.85 0.85 0.85 1"/></material>
+    </visual>
   </link>
   <joint name="{name}_joint" type="continuous">
     <parent link="body"/>
@@ -116,10 +120,11 @@ def segway_urdf(m_b, m_w, J_w, a2, c2, A2, B2, C2, r, L, *, payload_mass: float 
     ``body`` (its frame at the axle centre, x forward, z up the body), the continuous joints
     ``left_wheel_joint`` (at y = +L/2) and ``right_wheel_joint`` about ŷ_body, and the payload
     link when ``payload_mass`` > 0. Collision geometry as the module says; visuals (a box body,
-    disc wheels, a sphere payload) for the rerun recordings."""
+    disc wheels with a light spoke, so that they are seen to turn, a sphere payload) for the rerun
+    recordings."""
     # The model neglects the wheels' transverse inertia; J_w/2 (a thin disc) is the least a
     # rigid body allows (ixx + izz ≥ iyy), so the build carries that much extra yaw inertia.
-    wheels = "".join(_WHEEL.format(name=n, y=y, m_w=m_w, J_w=J_w, it=J_w / 2, r=r)
+    wheels = "".join(_WHEEL.format(name=n, y=y, m_w=m_w, J_w=J_w, it=J_w / 2, r=r, spoke=1.8 * r)
                      for n, y in (("left_wheel", L / 2), ("right_wheel", -L / 2)))
     if payload_mass > 0:
         x0, y0, z0 = payload_offset
@@ -135,7 +140,8 @@ def segway_pose(t: np.ndarray, x: np.ndarray, state_names, params: dict) -> Robo
     """The pose of :func:`segway_urdf` along a run, x = [X, Y, θ, v, θ̇, ψ, ψ̇] (by name) at times t:
     the body frame at (X, Y, r) turned by R_z(θ) R_y(ψ); each wheel's joint angle
     q = s/r − (ψ − ψ₀), with s = ∫ (v ∓ θ̇ L/2) dt the travel of its contact point (trapezoidal;
-    − for the left wheel at y = +L/2), so the wheels roll without slipping."""
+    − for the left wheel at y = +L/2), so the wheels roll without slipping; pushes act at the body's
+    COM, (a₂, 0, c₂) in the body frame (as :meth:`PyBulletSegway.push` applies them)."""
     i = {s: k for k, s in enumerate(state_names)}
     r, L = float(params["r"]), float(params["L"])
     X, Y, theta, v, theta_dot, psi = (x[:, i[s]] for s in ("X", "Y", "theta", "v", "theta_dot", "psi"))
@@ -145,9 +151,14 @@ def segway_pose(t: np.ndarray, x: np.ndarray, state_names, params: dict) -> Robo
         return np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
 
     spin = psi - psi[0] if len(psi) else psi
+    a2, c2 = float(params["a2"]), float(params["c2"])
+    forward = a2 * np.cos(psi) + c2 * np.sin(psi)  # R_y(ψ) (a₂, 0, c₂): the COM, then turned by θ
+    com = np.column_stack([X + forward * np.cos(theta), Y + forward * np.sin(theta),
+                           r - a2 * np.sin(psi) + c2 * np.cos(psi)])
     return RobotPose(translation=np.column_stack([X, Y, np.full(len(X), r)]), quaternion=quat_zyx(theta, psi),
                      joints={"left_wheel_joint": travel(v - 0.5 * L * theta_dot) / r - spin,
-                             "right_wheel_joint": travel(v + 0.5 * L * theta_dot) / r - spin})
+                             "right_wheel_joint": travel(v + 0.5 * L * theta_dot) / r - spin},
+                     push_point=com)
 
 
 def _rot(theta: float, psi: float) -> np.ndarray:
