@@ -27,6 +27,8 @@ system:
       period: 0.05
       method: uniform
       design: uniform
+      variance_initial: 4
+      variance_rollout_s: null
       state_low:
       - -2.0
       - -3.0
@@ -42,6 +44,7 @@ system:
       input_high:
       - 10.0
       exploration_std: null
+      exploration_correlation_s: null
       gp_inputs:
       - p_dot
       - theta
@@ -92,6 +95,13 @@ system:
   twin: null
   robustness: null
   offline: null
+  robot:
+    urdf: pipeline.plants.pybullet_cartpole.cartpole_urdf
+    pose: null
+    base: {}
+    joints:
+      slider: p
+      hinge: theta
 model:
   restarts: 5
   max_iter: 200
@@ -172,6 +182,7 @@ ablations:
   push_sweep: data/segway_hw_pushes
   segway_curve: data/segway_curve
   segway_curve_system: segway_sim
+  segway_excitation: data/segway_excitation
   push_system: segway_hw
   success_target: 0.9
 seed: 0

@@ -25,6 +25,8 @@ system:
       period: 0.01
       method: uniform
       design: uniform
+      variance_initial: 4
+      variance_rollout_s: null
       state_low:
       - -3.141592653589793
       - -5.0
@@ -36,6 +38,7 @@ system:
       input_high:
       - 0.0
       exploration_std: null
+      exploration_correlation_s: null
       gp_inputs:
       - theta
       - theta_dot
@@ -48,6 +51,8 @@ system:
       period: 0.05
       method: uniform
       design: uniform
+      variance_initial: 4
+      variance_rollout_s: 3.0
       state_low:
       - -3.141592653589793
       - -5.0
@@ -59,6 +64,7 @@ system:
       input_high:
       - 0.6
       exploration_std: null
+      exploration_correlation_s: null
       gp_inputs:
       - theta
       - theta_dot
@@ -112,6 +118,13 @@ system:
   twin: null
   robustness: null
   offline: null
+  robot:
+    urdf: pipeline.plants.pybullet_pendulum.pendulum_urdf
+    pose: null
+    base:
+      z: 0.6
+    joints:
+      hinge: theta
 model:
   restarts: 5
   max_iter: 200
@@ -188,6 +201,7 @@ ablations:
   push_sweep: data/segway_hw_pushes
   segway_curve: data/segway_curve
   segway_curve_system: segway_sim
+  segway_excitation: data/segway_excitation
   push_system: segway_hw
   success_target: 0.9
 seed: 0

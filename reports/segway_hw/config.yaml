@@ -50,11 +50,14 @@ system:
       period: 0.05
       method: logs
       design: uniform
+      variance_initial: 4
+      variance_rollout_s: null
       state_low: null
       state_high: null
       input_low: null
       input_high: null
       exploration_std: null
+      exploration_correlation_s: null
       gp_inputs:
       - theta
       - v
@@ -77,11 +80,14 @@ system:
       period: 0.05
       method: logs
       design: uniform
+      variance_initial: 4
+      variance_rollout_s: null
       state_low: null
       state_high: null
       input_low: null
       input_high: null
       exploration_std: null
+      exploration_correlation_s: null
       gp_inputs:
       - theta
       - v
@@ -296,6 +302,11 @@ system:
     - 1
     - 5
     - 20
+  robot:
+    urdf: pipeline.plants.pybullet_segway.segway_urdf
+    pose: pipeline.plants.pybullet_segway.segway_pose
+    base: {}
+    joints: {}
 model:
   restarts: 5
   max_iter: 200
@@ -399,6 +410,7 @@ ablations:
   push_sweep: data/segway_hw_pushes
   segway_curve: data/segway_curve
   segway_curve_system: segway_sim
+  segway_excitation: data/segway_excitation
   push_system: segway_hw
   success_target: 0.9
 seed: 0

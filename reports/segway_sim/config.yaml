@@ -35,6 +35,8 @@ system:
       period: 0.05
       method: mpc_task
       design: uniform
+      variance_initial: 4
+      variance_rollout_s: null
       state_low: null
       state_high: null
       input_low: null
@@ -42,6 +44,7 @@ system:
       exploration_std:
       - 0.3
       - 0.3
+      exploration_correlation_s: null
       gp_inputs:
       - theta
       - v
@@ -113,6 +116,11 @@ system:
   twin: null
   robustness: null
   offline: null
+  robot:
+    urdf: pipeline.plants.pybullet_segway.segway_urdf
+    pose: pipeline.plants.pybullet_segway.segway_pose
+    base: {}
+    joints: {}
 model:
   restarts: 5
   max_iter: 200
@@ -216,6 +224,7 @@ ablations:
   push_sweep: data/segway_hw_pushes
   segway_curve: data/segway_curve
   segway_curve_system: segway_sim
+  segway_excitation: data/segway_excitation
   push_system: segway_hw
   success_target: 0.9
 seed: 0
