@@ -132,3 +132,26 @@ def test_condensed_answer_failing_its_kkt_check_falls_back_to_the_reference(monk
     assert sol.status == condensed.FALLBACK and sol.status in SOLVED
     np.testing.assert_allclose(sol.u, exact.u, atol=1e-6)
     assert sol.objective == pytest.approx(exact.objective, rel=1e-8)
+
+
+def test_a_horizon_that_overflows_is_refused_data_without_numpy_warnings():
+    """Condensing multiplies the A_k over the horizon: along a plan far past anything physical the
+    products overflow. The solve then says so (``data rejected``, a NaN plan, no input applied from
+    it) and numpy warns of nothing; the next good data is solved as on a fresh object."""
+    import warnings
+
+    nx, nu, N = 2, 1, 40
+    qp = CondensedLTVQP(nx, nu, N, np.eye(2), np.eye(1), np.eye(2))
+    B, C, ref = np.ones((N, nx, nu)), np.zeros((N, nx)), np.zeros((N + 1, nx))
+    inf = np.full((N + 1, nx), np.inf)
+    bounds = (-inf, inf, -np.ones((N, 1)), np.ones((N, 1)))
+    wild = np.tile(np.array([[1e9, 1.0], [0.0, 1e9]]), (N, 1, 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = qp.solve(np.ones(2), wild, B, C, ref, *bounds)
+    assert sol.status.startswith("data rejected: the states' responses over the horizon overflow")
+    assert np.isnan(sol.u).all()
+    calm = np.tile(np.array([[1.0, 0.05], [0.0, 1.0]]), (N, 1, 1))
+    again = qp.solve(np.ones(2), calm, B, C, ref, *bounds)
+    fresh = CondensedLTVQP(nx, nu, N, np.eye(2), np.eye(1), np.eye(2)).solve(np.ones(2), calm, B, C, ref, *bounds)
+    assert again.status == fresh.status and np.array_equal(again.u, fresh.u)

@@ -114,9 +114,13 @@ class CondensedLTVQP:
         forcing[self._b_block] = B
         forcing[:, :, -1] = C
         aug[0, :, -1] = x0
-        for k in range(N):
-            np.matmul(A[k], aug[k], out=aug[k + 1])
-            aug[k + 1] += forcing[k]
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below: an overflow is refused data
+            for k in range(N):
+                np.matmul(A[k], aug[k], out=aug[k + 1])
+                aug[k + 1] += forcing[k]
+        if not np.isfinite(aug).all():
+            raise QPDataRejected("the states' responses over the horizon overflow (the products of the A_k: an "
+                                 "unstable linearisation along a plan far past anything physical)")
         n_x = (N + 1) * nx
         flat = aug.reshape(n_x, N * nu + 1)
         G_all, s_flat = flat[:, :-1], flat[:, -1]
