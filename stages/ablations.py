@@ -33,7 +33,7 @@ from pipeline import artifacts
 from pipeline.catalog import Catalog
 from pipeline.errors import ArtifactError
 from pipeline.figures.ablations import success_curve_figure
-from pipeline.figures.common import model_style
+from pipeline.figures.common import model_style, save
 from pipeline.metrics import wilson_interval
 from pipeline.records import PushSweep, Rollout, Transitions
 from stages.report_common import (NOT_IN_PAPER, exploration_text, figure_lines, fmt, outcome_list, settings_yaml,
@@ -212,8 +212,9 @@ def run(cfg) -> None:
     metrics["curves"] = flat
     comparison, section = comparison_section(rows, list(dict.fromkeys(m for r in rows for m in r.cells)), cfg)
     metrics["where_gp_helps"] = comparison
-    success_curve_figure(out / "pendulum_data_curve.png", curves, target, "random actuated samples n",
-                         f"Pendulum swing-up from (−π, 0), |u| ≤ {fmt(float(cfg.mpc.u_hi[0]))} N·m", dpi)
+    save(success_curve_figure(curves, target, "random actuated samples n",
+                              f"Pendulum swing-up from (−π, 0), |u| ≤ {fmt(float(cfg.mpc.u_hi[0]))} N·m"),
+         out / "pendulum_data_curve.png", dpi)
     write_plot_csv(out / "pendulum_data_curve.csv", "n", grid, _rates(curves, "n", grid))
     artifacts.write_json_atomic(out / "metrics.json", metrics)
     artifacts.write_json_atomic(out / "headline.json", headline(rows))
@@ -302,9 +303,8 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
     series = {f"{lead}, {d}": c[lead] for d, c in designs.items() if lead in c}
     dashes, marks = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # one model's colour, a dash and marker per design
     styles = {name: {**model_style(lead), "ls": dashes[k % 4], "marker": marks[k % 4]} for k, name in enumerate(series)}
-    success_curve_figure(out / "pendulum_designs.png", series, target, "actuated samples n",
-                         f"Pendulum swing-up by sampling design ({lead})", dpi, legend_title="model, design",
-                         styles=styles)
+    save(success_curve_figure(series, target, "actuated samples n", f"Pendulum swing-up by sampling design ({lead})",
+                              legend_title="model, design", styles=styles), out / "pendulum_designs.png", dpi)
     write_plot_csv(out / "pendulum_designs.csv", "n", grid,
                    {f"{m}_{d}": col for d, c in designs.items() for m, col in _rates(c, "n", grid).items()})
     lines = ["", "## Pendulum swing-up by sampling design", "",
@@ -344,9 +344,8 @@ def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -
                   "every larger K of the grid", cells={m: fmt(least[m]) for m in curves},
                   score={m: (math.inf if least[m] is None else float(least[m])) for m in curves},
                   better="lower", runs=f"{len(seeds)} seeds per K (data, clustering, fit and closed loop each)")
-    success_curve_figure(out / "segway_goal_curve.png", curves, target, "training points K",
-                         f"{system}: every goal from K clustered points", dpi, x_key="K",
-                         time_label="median time to the last goal [s]")
+    save(success_curve_figure(curves, target, "training points K", f"{system}: every goal from K clustered points",
+                              x_key="K", time_label="median time to the last goal [s]"), out / "segway_goal_curve.png", dpi)
     write_plot_csv(out / "segway_goal_curve.csv", "K", grid, _rates(curves, "K", grid))
     models = list(curves)
     lines = [f"## {system}: the goal task against the number of training points", "",
@@ -402,9 +401,9 @@ def excitation_section(cfg, white: dict[str, list[dict]], sweep: Path, target: f
     series = {f"{m}, {labels[name]}": common[name][m] for m in models for name in common}
     styles = {f"{m}, {labels[name]}": {**model_style(m), **({"ls": ":", "marker": "s"} if name == "correlated" else {})}
               for m in models for name in common}
-    success_curve_figure(out / "segway_excitation.png", series, target, "training points K",
-                         f"{system}: by exploration noise", dpi, x_key="K", legend_title="model, exploration",
-                         time_label="median time to the last goal [s]", styles=styles)
+    save(success_curve_figure(series, target, "training points K", f"{system}: by exploration noise", x_key="K",
+                              legend_title="model, exploration", time_label="median time to the last goal [s]",
+                              styles=styles), out / "segway_excitation.png", dpi)
     write_plot_csv(out / "segway_excitation.csv", "K", grid,
                    {f"{m}_{name}": col for name, c in common.items() for m, col in _rates(c, "K", grid).items()})
     lines = ["", f"## {system}: a designed excitation for the minute of driving", "",
@@ -445,8 +444,8 @@ def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[
                   score={m: (0.0 if largest[m] is None else float(largest[m])) for m in curves},
                   better="higher", runs=runs)
     name = f"{system}_push_margin"
-    success_curve_figure(out / f"{name}.png", curves, target, "push impulse [N·s]",
-                         f"{system}: every push survived, over seeds", dpi, x_key="impulse")
+    save(success_curve_figure(curves, target, "push impulse [N·s]", f"{system}: every push survived, over seeds",
+                              x_key="impulse"), out / f"{name}.png", dpi)
     write_plot_csv(out / f"{name}.csv", "impulse_Ns", impulses, _rates(curves, "impulse", impulses))
     models = list(curves)
     lines = [f"## {system}: the push margin over seeds", "",

@@ -13,7 +13,7 @@ import numpy as np
 
 from pipeline.figures import common as common_figs
 from pipeline.figures import generic as figs
-from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, save
 from pipeline.records import GPModel, Rollout, Transitions
 from stages import factories
 from stages.report_common import NOT_IN_PAPER, TIMING_NOTE, figure_lines, fmt, outcome_list, write_outputs
@@ -103,10 +103,10 @@ def build(cfg) -> None:
             closed.append(f"| {name} | {m.get('success')} | {fmt(m.get('time_to_target_s'))} | {m['stop_reason']} | "
                           f"{fmt(m['mean_one_step_error'])} | {m['qp_not_solved']} |")
         hold = task.kind == "hold" and task.get("tolerance") is not None
-        figs.trajectory_figure(out / "closed_loop.png", runs, coords, list(task.target),
-                               f"{cfg.system.name}: closed loop from x0 = [{', '.join(f'{v:.3g}' for v in task.x0)}]",
-                               dpi, tolerance=list(task.tolerance) if hold else None)
-        common_figs.one_step_error_figure(out / "one_step_error.png", runs, dpi)
+        title = f"{cfg.system.name}: closed loop from x0 = [{', '.join(f'{v:.3g}' for v in task.x0)}]"
+        save(figs.trajectory_figure(runs, coords, list(task.target), title,
+                                    tolerance=list(task.tolerance) if hold else None), out / "closed_loop.png", dpi)
+        save(common_figs.one_step_error_figure(runs), out / "one_step_error.png", dpi)
         closed += [*figure_lines(
             [("closed_loop.png", "closed loop"), ("one_step_error.png", "one-step error")], NOT_IN_PAPER,
             "reached the target — " + outcome_list({name: (f"at {fmt(m.get('time_to_target_s'))} s" if m.get("success")

@@ -9,7 +9,7 @@ import numpy as np
 
 from pipeline import artifacts
 from pipeline.figures import pendulum as figs
-from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, save
 from pipeline.metrics import phase_errors
 from pipeline.records import Rollout
 from stages import factories
@@ -73,16 +73,17 @@ def build(cfg) -> None:
                                                                    artifacts.AFFINE_GRID).meta["rel_rms_error"]
                                         for m in LEARNED if catalog.derived("phase", m).exists()}}
     px, sx = data_phase.x, data_swing.x
-    figs.dataset_figure(out / "fig2a_dataset.png", px, sx, data_swing.u, dpi)
-    figs.phase_figure(out / "fig2b_phase_portrait.png", gx, est, true, px, phase["grid"], dpi)
-    figs.error_figure(out / "fig2c_error_map.png", gx, grid.frame["error"].to_numpy(), px, phase["grid"],
-                      phase["rel_rms_error"], dpi)
+    save(figs.dataset_figure(px, sx, data_swing.u), out / "fig2a_dataset.png", dpi)
+    save(figs.phase_figure(gx, est, true, px, phase["grid"]), out / "fig2b_phase_portrait.png", dpi)
+    save(figs.error_figure(gx, grid.frame["error"].to_numpy(), px, phase["grid"], phase["rel_rms_error"]),
+         out / "fig2c_error_map.png", dpi)
 
     models = [str(m).lower() for m in task.models]
     runs = {name: load_run(cfg, name) for name in models}
-    figs.swingup_figure(out / "fig3a_swingup.png", runs, dpi, u_max=float(cfg.mpc.u_hi[0]),
-                        upright={name: run.meta["time_to_target_s"] for name, run in runs.items()})
-    figs.one_step_error_figure(out / "fig3b_one_step_error.png", runs, dpi)
+    save(figs.swingup_figure(runs, u_max=float(cfg.mpc.u_hi[0]),
+                             upright={name: run.meta["time_to_target_s"] for name, run in runs.items()}),
+         out / "fig3a_swingup.png", dpi)
+    save(figs.one_step_error_figure(runs), out / "fig3b_one_step_error.png", dpi)
     swingup = {name: _run_metrics(run) for name, run in runs.items()}
     if "gp" in swingup and "true" in swingup:
         tg, tt = swingup["gp"]["time_to_upright_s"], swingup["true"]["time_to_upright_s"]
@@ -97,10 +98,11 @@ def build(cfg) -> None:
         sweep = _seed_sweep(cfg, Path(cfg.report.sweep))
         if sweep is not None:
             metrics["seeds"] = sweep
-            figs.seed_figure(out / "seeds.png", [r["seed"] for r in sweep["per_seed"]],
-                             [r["phase_rel_rms_error"] for r in sweep["per_seed"]],
-                             {n: [r[f"{n}_time_to_upright_s"] for r in sweep["per_seed"]]
-                              for n in SWEPT if f"{n}_time_to_upright_s" in sweep["per_seed"][0]}, dpi)
+            save(figs.seed_figure([r["seed"] for r in sweep["per_seed"]],
+                                  [r["phase_rel_rms_error"] for r in sweep["per_seed"]],
+                                  {n: [r[f"{n}_time_to_upright_s"] for r in sweep["per_seed"]]
+                                   for n in SWEPT if f"{n}_time_to_upright_s" in sweep["per_seed"][0]}),
+                 out / "seeds.png", dpi)
     rows = _comparison_rows(metrics, models)
     metrics["where_gp_helps"], comparison = comparison_section(rows, models, cfg)
     write_outputs(cfg, metrics, render_markdown(cfg, metrics, comparison, runs), runs, headline=headline(rows))

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from pipeline.figures import segway as figs
-from pipeline.figures.common import coinciding_text
+from pipeline.figures.common import coinciding_text, save
 from pipeline.records import PushSweep, Rollout
 from stages import factories
 from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, identical_series, names_and, outcome_list, write_plot_csv
@@ -45,11 +45,11 @@ def section(cfg, out, dpi: int) -> tuple[dict, list[str]]:
     models = [str(m).lower() for m in rb.models]
     runs = {name: Rollout.read(catalog.pushed_rollout(name)) for name in models}
     K = float(cfg.system.params.K)
-    figs.push_figure(out / "fig6_7_pushes.png", runs, list(system.state_names).index("psi"), system.psi_eq, K,
-                     list(rb.push_times), dpi, title=_push_title(cfg))
+    save(figs.push_figure(runs, list(system.state_names).index("psi"), system.psi_eq, K, list(rb.push_times),
+                          title=_push_title(cfg)), out / "fig6_7_pushes.png", dpi)
     rows = PushSweep.read(catalog.push_sweep()).rows
     if rows:
-        figs.sweep_figure(out / "fig7b_impulse_sweep.png", rows, dpi)
+        save(figs.sweep_figure(rows), out / "fig7b_impulse_sweep.png", dpi)
         impulses = sorted({r["impulse"] for r in rows})
         write_plot_csv(out / "impulse_sweep.csv", "impulse_Ns", impulses,
                        {m: [next((r["pushes_survived"] / r["pushes"] for r in rows

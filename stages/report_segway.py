@@ -10,7 +10,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from pipeline.figures import segway as figs
-from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, save
 from pipeline.records import Rollout, Transitions
 from stages import factories
 from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, exploration_text, figure_lines, fmt, identical_series,
@@ -116,9 +116,9 @@ def build(cfg) -> None:
     goals = np.asarray(OmegaConf.to_container(task.goals), dtype=np.float64)
     psi_index = list(system.state_names).index("psi")
     fig = figure_number(cfg)
-    figs.path_figure(out / f"fig{fig}a_path.png", runs, goals, task.goal_radius, dpi, title=_path_title(cfg))
-    figs.pitch_figure(out / f"fig{fig}b_pitch.png", runs, psi_index, system.psi_eq, dpi)
-    figs.one_step_error_figure(out / f"fig{fig}c_one_step_error.png", runs, dpi)
+    save(figs.path_figure(runs, goals, task.goal_radius, title=_path_title(cfg)), out / f"fig{fig}a_path.png", dpi)
+    save(figs.pitch_figure(runs, psi_index, system.psi_eq), out / f"fig{fig}b_pitch.png", dpi)
+    save(figs.one_step_error_figure(runs), out / f"fig{fig}c_one_step_error.png", dpi)
     period = collected.meta["period"]
     metrics = {"goals_total": len(goals), "n_transitions": len(collected), "n_train": len(train),
                "exploration": {k: collected.meta.get(k) for k in ("exploration_std", "exploration_correlation_s")},
@@ -136,7 +136,7 @@ def build(cfg) -> None:
                        {m: [next((r["goals_reached"] for r in rows if r["model"] == m and r["n_train"] == k), None)
                             for k in ks] for m in dict.fromkeys(r["model"] for r in rows)})
         if len({r["n_train"] for r in rows}) > 1:
-            figs.points_figure(out / f"fig{fig}d_points.png", rows, len(goals), dpi)
+            save(figs.points_figure(rows, len(goals)), out / f"fig{fig}d_points.png", dpi)
     sections, rows = [], _comparison_rows(cfg, metrics, models)
     if cfg.system.robustness is not None:
         from stages import report_robustness

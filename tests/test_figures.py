@@ -78,18 +78,12 @@ def test_failed_swing_ups_are_not_plotted_as_a_time(tmp_path):
 
     from pipeline.figures import pendulum
 
-    captured = {}
-    original = pendulum._save
-    pendulum._save = lambda fig, path, dpi: captured.setdefault("fig", fig)
-    try:
-        pendulum.seed_figure(tmp_path / "s.png", [1, 2], [2e-4, 3e-4], {"gp": [2.3, 2.4], "affine": [None, None]}, 50)
-    finally:
-        pendulum._save = original
-    ax = captured["fig"].axes[1]
+    fig = pendulum.seed_figure([1, 2], [2e-4, 3e-4], {"gp": [2.3, 2.4], "affine": [None, None]})
+    ax = fig.axes[1]
     ys = np.concatenate([line.get_ydata() for line in ax.get_lines() if line.get_transform() == ax.transData
                          and line.get_marker() in ("o", "x")])
     assert not np.any(ys[np.isfinite(ys)] == 0.0)  # no failure at t = 0
-    plt.close(captured["fig"])
+    plt.close(fig)
 
 
 def test_the_ablation_nudge_is_additive_and_leaves_the_time_panel_on_the_grid(tmp_path):
@@ -99,15 +93,8 @@ def test_the_ablation_nudge_is_additive_and_leaves_the_time_panel_on_the_grid(tm
 
     rows = [{"n": n, "rate": 0.5, "wilson_95": [0.2, 0.8], "median_time_s": 2.0, "successes": 5, "trials": 10}
             for n in (10, 60)]
-    captured = {}
-    original = ablations.save
-    ablations.save = lambda fig, path, dpi: captured.setdefault("fig", fig)
-    try:
-        ablations.success_curve_figure(tmp_path / "c.png", {m: rows for m in ("gp", "gp_affine", "affine")}, 0.9,
-                                       "n", "t", 50)
-    finally:
-        ablations.save = original
-    rate_ax, time_ax = captured["fig"].axes[:2]
+    fig = ablations.success_curve_figure({m: rows for m in ("gp", "gp_affine", "affine")}, 0.9, "n", "t")
+    rate_ax, time_ax = fig.axes[:2]
     xs = [line.get_xdata() for line in rate_ax.get_lines() if line.get_transform() == rate_ax.transData]
     shifts = {round(float(x[1] - x[0]), 9) for x in xs}
     assert shifts == {50.0}  # the same offset at every x: additive
@@ -116,7 +103,7 @@ def test_the_ablation_nudge_is_additive_and_leaves_the_time_panel_on_the_grid(tm
     np.testing.assert_allclose(starts, [10 - step, 10.0, 10 + step])
     for line in time_ax.get_lines():
         np.testing.assert_array_equal(line.get_xdata(), [10, 60])
-    plt.close(captured["fig"])
+    plt.close(fig)
 
 
 def test_axis_labels_carry_the_coordinates_units():

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
-from pipeline.figures.common import draw_order, model_style, save
+from pipeline.figures.common import draw_order, model_style
 
 
 def _nudges(names: list[str], grid: np.ndarray) -> dict[str, float]:
@@ -16,9 +16,10 @@ def _nudges(names: list[str], grid: np.ndarray) -> dict[str, float]:
     return {name: (k - (len(names) - 1) / 2) * step for k, name in enumerate(names)}
 
 
-def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: float, x_label: str, title: str,
-                         dpi: int, x_key: str = "n", legend_title: str = "MPC model",
-                         time_label: str = "median time to upright [s]", styles: dict[str, dict] | None = None) -> None:
+def success_curve_figure(curves: dict[str, list[dict]], target: float, x_label: str, title: str,
+                         x_key: str = "n", legend_title: str = "MPC model",
+                         time_label: str = "median time to upright [s]",
+                         styles: dict[str, dict] | None = None) -> Figure:
     """Left: each model's success rate against ``x_key`` (a data count n, an impulse) with its
     95 % Wilson interval (``curves[model]`` rows: x_key, rate, wilson_95, and median_time_s where
     a success has a time), the target rate dashed, the bars of one x a little apart; right, where
@@ -55,4 +56,4 @@ def success_curve_figure(path: Path, curves: dict[str, list[dict]], target: floa
         time_ax.set(xlabel=x_label, ylabel=time_label,
                     title="Among the seeds that succeeded\n(marker area: how many)")
         time_ax.set_xticks(grid)
-    save(fig, path, dpi)
+    return fig

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogFormatterSciNotation, LogLocator, NullFormatter
 
 from pipeline.artifacts import write_atomic
@@ -135,7 +136,8 @@ def without_wraps(t: np.ndarray, angle: np.ndarray, period: float = 2 * np.pi) -
 
 
 def save(fig, path: Path, dpi: int) -> None:
-    """Write ``fig`` as PNG atomically and close it."""
+    """The one writer of the figures (the figure functions return theirs): ``fig`` as PNG,
+    atomically, then closed."""
     write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png", metadata=_META))
     plt.close(fig)
 
@@ -150,7 +152,7 @@ def rolling_median(values: np.ndarray, window: int) -> np.ndarray:
     return np.array([np.median(values[max(0, i - half):i + half + 1]) for i in range(len(values))])
 
 
-def one_step_error_figure(path: Path, runs: dict[str, dict], dpi: int, window_s: float = ONE_STEP_WINDOW_S) -> None:
+def one_step_error_figure(runs: dict[str, dict], window_s: float = ONE_STEP_WINDOW_S) -> Figure:
     """‖x̂_{t+1|t} − x_{t+1}‖₂ over time for each controller's model: each raw trace thin and faint,
     its rolling median over ``window_s`` seconds in the model's line style."""
     fig, ax = plt.subplots(figsize=(7.5, 3.2))
@@ -164,4 +166,4 @@ def one_step_error_figure(path: Path, runs: dict[str, dict], dpi: int, window_s:
            title="One-step prediction error")
     log_ticks(ax)
     legend_outside(ax, runs, title=f"MPC model\n(lines: {window_s:g} s\nrolling median;\nfaint: raw)")
-    save(fig, path, dpi)
+    return fig

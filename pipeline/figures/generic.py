@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import re
 import unicodedata
-from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
-from pipeline.figures.common import draw_order, legend_outside, model_style, save, without_wraps
+from pipeline.figures.common import draw_order, legend_outside, model_style, without_wraps
 from pipeline.systems.base import Coordinates, wrap_angle
 
 _GREEK = {"theta": "θ", "psi": "ψ", "phi": "φ", "alpha": "α", "beta": "β", "omega": "ω", "gamma": "γ"}
@@ -32,8 +32,7 @@ def axis_label(coords: Coordinates, name: str, wrapped: bool = False) -> str:
     return f"{text} [{unit}]" if unit else text
 
 
-def trajectory_figure(path: Path, runs: dict, coords: Coordinates, target, title: str, dpi: int,
-                      tolerance=None) -> None:
+def trajectory_figure(runs: dict, coords: Coordinates, target, title: str, tolerance=None) -> Figure:
     """One panel per state (angles wrapped, the target dashed, ``tolerance`` about it shaded where
     it fits the panel) and per input, each model a line (the widest first); the legend beside."""
     rows = coords.nx + coords.nu
@@ -61,4 +60,4 @@ def trajectory_figure(path: Path, runs: dict, coords: Coordinates, target, title
     axes[-1].set_xlabel("t [s]")
     legend_outside(axes[0], runs, title="MPC model")
     axes[0].set_title(title)
-    save(fig, path, dpi)
+    return fig

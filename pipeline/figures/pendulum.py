@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.colors import Normalize
 from matplotlib.transforms import blended_transform_factory
 
 from pipeline.figures.common import (draw_order, legend_outside, log_ticks, model_style,  # noqa: F401 (re-export)
-                                     one_step_error_figure, without_wraps, save as _save)
+                                     one_step_error_figure, without_wraps)
 from pipeline.systems.base import wrap_angle
 
-def dataset_figure(path: Path, phase_x: np.ndarray, swing_x: np.ndarray, swing_u: np.ndarray, dpi: int) -> None:
+def dataset_figure(phase_x: np.ndarray, swing_x: np.ndarray, swing_u: np.ndarray) -> Figure:
     """Fig. 2a: the training states (phase set, unactuated; swing-up set coloured by u)."""
     fig, ax = plt.subplots(figsize=(5.8, 4.8))
     ax.scatter(phase_x[:, 0], phase_x[:, 1], marker="o", facecolors="none", edgecolors="k",
@@ -26,11 +26,11 @@ def dataset_figure(path: Path, phase_x: np.ndarray, swing_x: np.ndarray, swing_u
     ax.set(xlabel="θ [rad]", ylabel="θ̇ [rad/s]", title="Training data", xlim=(-np.pi - 0.25, np.pi + 0.25),
            ylim=(-5.4, 5.4))
     ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.08), ncol=2, borderaxespad=0.0)
-    _save(fig, path, dpi)
+    return fig
 
 
-def phase_figure(path: Path, grid_x: np.ndarray, xdot_est: np.ndarray, xdot_true: np.ndarray,
-                 data_x: np.ndarray, n: int, dpi: int) -> None:
+def phase_figure(grid_x: np.ndarray, xdot_est: np.ndarray, xdot_true: np.ndarray,
+                 data_x: np.ndarray, n: int) -> Figure:
     """Fig. 2b: streamlines of the estimated field A_c x + B_c u + C_c next to the true field."""
     th = grid_x[:, 0].reshape(n, n)
     td = grid_x[:, 1].reshape(n, n)
@@ -47,11 +47,11 @@ def phase_figure(path: Path, grid_x: np.ndarray, xdot_est: np.ndarray, xdot_true
     axes[0].set_ylabel("θ̇ [rad/s]")
     axes[0].legend(loc="upper right")
     fig.colorbar(stream.lines, ax=axes, label="‖ẋ‖₂ (θ̇ in rad/s, θ̈ in rad/s²)")
-    _save(fig, path, dpi)
+    return fig
 
 
-def error_figure(path: Path, grid_x: np.ndarray, error: np.ndarray, data_x: np.ndarray, n: int,
-                 rel_rms: float, dpi: int) -> None:
+def error_figure(grid_x: np.ndarray, error: np.ndarray, data_x: np.ndarray, n: int,
+                 rel_rms: float) -> Figure:
     """Fig. 2c: heat map of ‖ẋ_true − ẋ_est‖₂ with the data overlaid."""
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     th, td = grid_x[:, 0].reshape(n, n), grid_x[:, 1].reshape(n, n)
@@ -60,11 +60,11 @@ def error_figure(path: Path, grid_x: np.ndarray, error: np.ndarray, data_x: np.n
     ax.scatter(data_x[:, 0], data_x[:, 1], s=14, c="c", edgecolors="k", label="training data")
     ax.set(xlabel="θ [rad]", ylabel="θ̇ [rad/s]", title=f"Phase-plot error (relative RMS {rel_rms:.1e})")
     ax.legend(loc="upper right")
-    _save(fig, path, dpi)
+    return fig
 
 
-def swingup_figure(path: Path, runs: dict[str, dict], dpi: int, u_max: float | None = None,
-                   upright: dict[str, float | None] | None = None) -> None:
+def swingup_figure(runs: dict[str, dict], u_max: float | None = None,
+                   upright: dict[str, float | None] | None = None) -> Figure:
     """Fig. 3a: θ (wrapped), θ̇ and u over time for each model's closed loop (widest line first);
     ``upright``: each model's time to upright, marked on the θ panel."""
     fig, axes = plt.subplots(3, 1, figsize=(7.8, 7), sharex=True)
@@ -88,11 +88,10 @@ def swingup_figure(path: Path, runs: dict[str, dict], dpi: int, u_max: float | N
                      label=f"upright at {time:.3g} s: {', '.join(names)}")
     legend_outside(axes[0], runs, title="MPC model")
     axes[0].set_title("Swing-up from (−π, 0)" + (f", |u| ≤ {u_max:g} N·m" if u_max is not None else ""))
-    _save(fig, path, dpi)
+    return fig
 
 
-def seed_figure(path: Path, seeds: list[int], rel_errors: list[float], times: dict[str, list], dpi: int,
-                target: float = 0.01) -> None:
+def seed_figure(seeds: list[int], rel_errors: list[float], times: dict[str, list], target: float = 0.01) -> Figure:
     """Spread across seeds: phase-plot relative error and swing-up time per seed; a model's seeds
     side by side (a small offset each), a failed swing-up as a × on the "failed" row below the times."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
@@ -126,4 +125,4 @@ def seed_figure(path: Path, seeds: list[int], rel_errors: list[float], times: di
     ax.text(-0.01, 0.06, "failed", transform=ax.transAxes, ha="right", va="center")
     ax.set(xlabel="seed", ylabel="time to upright [s]", title="Swing-up per seed (×: failed)", xticks=seeds)
     legend_outside(ax, names)
-    _save(fig, path, dpi)
+    return fig

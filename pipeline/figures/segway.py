@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import NullLocator, ScalarFormatter
 
 from pipeline.records import NONFINITE_PREDICTION
 from pipeline.figures.common import (coinciding, draw_order, legend_outside, log_ticks, model_style,
-                                     one_step_error_figure, save as _save)  # noqa: F401 (re-export)
+                                     one_step_error_figure)  # noqa: F401 (re-export)
 
 PUSH_STYLE = dict(color="0.45", lw=0.8, ls=":")  # the push instants: grey, no model's colour
 FELL_STYLE = dict(marker="x", color="k", ls="none", ms=9, mew=1.5)  # where a run fell
@@ -23,8 +23,8 @@ def _equal_aspect(x: np.ndarray, y: np.ndarray) -> bool:
     return np.ptp(y) >= 0.3 * np.ptp(x)
 
 
-def path_figure(path: Path, runs: dict[str, dict], goals: np.ndarray, radius: float, dpi: int,
-                title: str = "Goal reaching in PyBullet") -> None:
+def path_figure(runs: dict[str, dict], goals: np.ndarray, radius: float,
+                title: str = "Goal reaching in PyBullet") -> Figure:
     """(X, Y) of each closed loop, the goals with their reach radius; equal axes where the path's
     Y spread allows it (else stretched, and the title says so); the legend beside the axes."""
     fig, ax = plt.subplots(figsize=(7.6, 4.8))
@@ -51,10 +51,10 @@ def path_figure(path: Path, runs: dict[str, dict], goals: np.ndarray, radius: fl
     names = [f"{n}: {runs[n].meta['goals_reached']}/{len(goals)} goals" + (" (fell)" if runs[n].meta["fell"] else "")
              for n in runs]
     legend_outside(ax, names)
-    _save(fig, path, dpi)
+    return fig
 
 
-def pitch_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: float, dpi: int) -> None:
+def pitch_figure(runs: dict[str, dict], psi_index: int, psi_eq: float) -> Figure:
     """ψ over time for each controller, with the nominal model's equilibrium pitch."""
     fig, ax = plt.subplots(figsize=(7.8, 3.2))
     for name in draw_order(runs):
@@ -63,10 +63,10 @@ def pitch_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: floa
     ax.axhline(psi_eq, color="k", lw=0.6, ls="--", label="ψ_eq (nominal model)")
     ax.set(xlabel="t [s]", ylabel="ψ [rad]", title="Body pitch")
     legend_outside(ax, runs)
-    _save(fig, path, dpi)
+    return fig
 
 
-def points_figure(path: Path, rows: list[dict], goals_total: int, dpi: int) -> None:
+def points_figure(rows: list[dict], goals_total: int) -> Figure:
     """Goals reached against the number of training points K, one line per MPC model (rows carry
     ``model``; ×: the run fell), the widest line and largest markers first; ticks at the grid's K."""
     fig, ax = plt.subplots(figsize=(7.2, 3.2))
@@ -86,7 +86,7 @@ def points_figure(path: Path, rows: list[dict], goals_total: int, dpi: int) -> N
     ax.set(xlabel="training points K (clusters of the collected transitions)", ylabel="goals reached",
            title="Goals reached against training-set size")
     legend_outside(ax, models)
-    _save(fig, path, dpi)
+    return fig
 
 
 def _columns(runs: dict) -> list[list[str]]:
@@ -96,8 +96,8 @@ def _columns(runs: dict) -> list[list[str]]:
     return [groups.get(n, [n]) for n in runs if n not in merged]
 
 
-def push_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: float, torque_constant: float,
-                push_times: list[float], dpi: int, title: str = "") -> None:
+def push_figure(runs: dict[str, dict], psi_index: int, psi_eq: float, torque_constant: float,
+                push_times: list[float], title: str = "") -> Figure:
     """Figs. 6-7: wheel torques T_l, T_r, pitch and one-step error of each controller under pushes,
     up to three controllers a row (identical runs share a column), each row's y axis shared."""
     columns = _columns(runs)
@@ -143,10 +143,10 @@ def push_figure(path: Path, runs: dict[str, dict], psi_index: int, psi_eq: float
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles))
     if title:
         fig.suptitle(title)
-    _save(fig, path, dpi)
+    return fig
 
 
-def sweep_figure(path: Path, rows: list[dict], dpi: int) -> None:
+def sweep_figure(rows: list[dict]) -> Figure:
     """Fraction of the pushes each controller survives against the push impulse; an open marker
     where a lost push ended on a non-finite prediction (not a fall)."""
     fig, ax = plt.subplots(figsize=(7.2, 3.4))
@@ -166,4 +166,4 @@ def sweep_figure(path: Path, rows: list[dict], dpi: int) -> None:
     ax.set(xlabel="push impulse [N·s]", ylabel="fraction of pushes survived", ylim=(-0.05, 1.05),
            title="Pushes on the robustness test plant (one run per impulse)")
     legend_outside(ax, models)
-    _save(fig, path, dpi)
+    return fig
