@@ -26,6 +26,7 @@ import numpy as np
 
 from pipeline.plants.base import Plant
 from pipeline.records import GPModel
+from pipeline.sampling import sample_uniform_transitions
 
 
 @dataclass(frozen=True)
@@ -77,14 +78,16 @@ def imagined_plans(controller, model, x0: np.ndarray, steps: int) -> tuple[np.nd
     return np.concatenate(xs), np.concatenate(us)
 
 
-def most_uncertain(record: GPModel, box: Box, x: np.ndarray, u: np.ndarray) -> int | None:
+def most_uncertain(record: GPModel, box: Box, x: np.ndarray, u: np.ndarray) -> tuple[int, float] | None:
     """The index of the plan point inside ``box`` with the largest :func:`relative_variance`
-    (the first of equals), None if none is inside."""
+    (the first of equals) and that variance, None if none is inside."""
     x = box.wrap(x)
     ok = np.flatnonzero(box.inside(x, u) & np.isfinite(x).all(1))
     if ok.size == 0:
         return None
-    return int(ok[np.argmax(relative_variance(record, x[ok], u[ok]))])
+    score = relative_variance(record, x[ok], u[ok])
+    best = int(np.argmax(score))
+    return int(ok[best]), float(score[best])
 
 
 def sample_by_variance(plant: Plant, n: int, period: float, box: Box, initial: int, rng: np.random.Generator,
@@ -96,28 +99,24 @@ def sample_by_variance(plant: Plant, n: int, period: float, box: Box, initial: i
     imagined plan points (:func:`imagined_plans`). Where no plan point is inside the box, the next
     sample is a uniform draw. Returns x (n, nx), u (n, nu), x_next (n, nx) and per sample its
     source: ``"uniform"`` or the relative variance it was chosen at."""
-    x = rng.uniform(box.state_low, box.state_high, size=(initial, len(box.state_low)))
-    u = rng.uniform(box.input_low, box.input_high, size=(initial, len(box.input_low)))
-    x_next = np.array([_hold(plant, xi, ui, period) for xi, ui in zip(x, u)]).reshape(x.shape)
+    x, u, x_next = sample_uniform_transitions(plant, initial, period, box.state_low, box.state_high,
+                                              box.input_low, box.input_high, rng)
     sources: list[str | float] = ["uniform"] * initial
     while len(x) < n:
         record = fit(x, u, x_next)
         px, pu = plans(record)
         best = most_uncertain(record, box, px, pu)
         if best is None:
-            xi = rng.uniform(box.state_low, box.state_high)
-            ui = rng.uniform(box.input_low, box.input_high)
+            (xi,), (ui,), (xi_next,) = sample_uniform_transitions(plant, 1, period, box.state_low, box.state_high,
+                                                                  box.input_low, box.input_high, rng)
             sources.append("uniform")
         else:
-            xi, ui = box.wrap(px[best:best + 1])[0], pu[best]
-            sources.append(float(relative_variance(record, xi, ui)[0]))
-        x, u = np.vstack([x, xi]), np.vstack([u, ui])
-        x_next = np.vstack([x_next, _hold(plant, xi, ui, period)])
+            k, score = best
+            xi, ui = box.wrap(px[k:k + 1])[0], pu[k]
+            plant.reset(xi)
+            xi_next = plant.step(ui, period)
+            sources.append(score)
+        x, u, x_next = np.vstack([x, xi]), np.vstack([u, ui]), np.vstack([x_next, xi_next])
         if progress is not None:
             progress(len(x))
     return x, u, x_next, sources
-
-
-def _hold(plant: Plant, x: np.ndarray, u: np.ndarray, period: float) -> np.ndarray:
-    plant.reset(x)
-    return plant.step(u, period)

@@ -178,8 +178,3 @@ def identical_series(rows: list[dict], x_key: str, fields: tuple[str, ...]) -> l
     for model, points in series.items():
         groups.setdefault(tuple(points), []).append(model)
     return [g for g in groups.values() if len(g) > 1]
-
-
-def names_and(names: list[str]) -> str:
-    """'a', 'a and b', 'a, b and c'."""
-    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]

@@ -7,10 +7,10 @@ import math
 import numpy as np
 
 from pipeline.figures import segway as figs
-from pipeline.figures.common import coinciding_text, save
+from pipeline.figures.common import coinciding_text, names_and, save
 from pipeline.records import PushSweep, Rollout
 from stages import factories
-from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, identical_series, names_and, outcome_list, write_plot_csv
+from stages.report_common import NOT_IN_PAPER, figure_lines, fmt, identical_series, outcome_list, write_plot_csv
 from stages.report_models import TaskRow, success_cell
 
 

@@ -10,11 +10,11 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from pipeline.figures import segway as figs
-from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, save
+from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, names_and, save
 from pipeline.records import Rollout, Transitions
 from stages import factories
 from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, exploration_text, figure_lines, fmt, identical_series,
-                                  load_run, names_and, outcome_list, write_outputs, write_plot_csv)
+                                  load_run, outcome_list, write_outputs, write_plot_csv)
 from stages.report_models import SWEPT, TaskRow, comparison_section, headline, success_cell
 
 log = logging.getLogger(__name__)

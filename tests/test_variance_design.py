@@ -75,7 +75,9 @@ def test_the_choice_is_the_least_known_point_inside_the_box():
     assert np.linalg.norm(x - far_in, axis=1).min() > 1.0
     cand_x = np.vstack([x[3], far_in, [0.0, 9.0]])
     cand_u = np.array([u[3], [0.55], [0.5]])
-    assert most_uncertain(record, BOX, cand_x, cand_u) == 1
+    index, score = most_uncertain(record, BOX, cand_x, cand_u)
+    assert index == 1
+    assert score == pytest.approx(relative_variance(record, BOX.wrap(cand_x[1:2]), cand_u[1:2])[0], rel=1e-12)
     assert most_uncertain(record, BOX, cand_x[2:], cand_u[2:]) is None
 
 

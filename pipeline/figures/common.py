@@ -114,16 +114,17 @@ def coinciding(runs: dict, rel_tol: float = 1e-3) -> list[tuple[list[str], float
 def coinciding_text(runs: dict, exact: float = 1e-3, overlap: float = 0.05) -> str:
     """A caption sentence naming the runs whose curves lie on each other: to within ``exact`` of
     each state's range ("coincide"), or within ``overlap`` ("overlap at this scale"); '' where none do."""
-    parts = [f"{_and(g)} are identical" if worst == 0 else f"{_and(g)} coincide (largest state difference {worst:.1g})"
+    parts = [f"{names_and(g)} are identical" if worst == 0 else f"{names_and(g)} coincide (largest state difference {worst:.1g})"
              for g, worst, _ in coinciding(runs, exact)]
     close = [(g, rel) for g, _, rel in coinciding(runs, overlap) if not any(set(g) <= set(e) for e, _, _ in
                                                                           coinciding(runs, exact))]
-    parts += [f"{_and(g)} differ by at most {rel:.0%} of a state's range, so their curves overlap at this scale"
+    parts += [f"{names_and(g)} differ by at most {rel:.0%} of a state's range, so their curves overlap at this scale"
               for g, rel in close]
     return (" " + "; ".join(parts) + " (the widest line drawn first).") if parts else ""
 
 
-def _and(names: list[str]) -> str:
+def names_and(names: list[str]) -> str:
+    """'a', 'a and b', 'a, b and c'."""
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
