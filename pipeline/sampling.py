@@ -7,7 +7,6 @@ import warnings
 import zlib
 
 import numpy as np
-from scipy.stats import qmc
 
 from pipeline.plants.base import Plant
 
@@ -32,6 +31,9 @@ def sample_box(n: int, state_low, state_high, input_low, input_high, design: str
     nx = len(state_low)
     if design == "uniform":
         return (rng.uniform(lo[:nx], hi[:nx], size=(n, nx)), rng.uniform(lo[nx:], hi[nx:], size=(n, len(lo) - nx)))
+    # scipy.stats loads in 0.7 s, a sixth of every stage's start-up: only the designs that need it pay it
+    from scipy.stats import qmc
+
     if design == "sobol":
         with warnings.catch_warnings():  # n need not be a power of 2: the first n points are still space-filling
             warnings.filterwarnings("ignore", message="The balance properties of Sobol' points", category=UserWarning)

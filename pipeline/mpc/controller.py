@@ -227,11 +227,11 @@ class LTVMPC:
         x_bar, u_bar = self._candidate(x0)
         iterations = self.s.first_step_iterations if self._plan is None else 1
         lin_s = solve_s = 0.0
-        for _ in range(iterations):
+        for iteration in range(iterations):
             sol, lin, slv, std = self._solve_once(x0, x_bar, u_bar, ref)
             lin_s, solve_s = lin_s + lin, solve_s + slv
-            if sol.status not in SOLVED:
-                break
+            if sol.status not in SOLVED or iteration == iterations - 1:
+                break  # (a solved last iteration's plan is sol itself: no next candidate to build)
             u_bar = sol.u
             x_bar = self._rollout(x0, u_bar) if self.s.candidate == "rollout" else np.vstack([x0, sol.x[1:]])
         if sol.status in SOLVED:

@@ -44,7 +44,23 @@ with c_output_silenced():
     from pybullet_utils.bullet_client import BulletClient
 
 
+class _BoundClient(BulletClient):
+    """A :class:`BulletClient` that binds each pybullet function to its client id once.
+
+    ``BulletClient.__getattr__`` builds a new ``functools.partial`` on every lookup (through
+    ``inspect.isbuiltin``): about 1.5 µs, paid twice per physics step, which was a third of a
+    1 kHz plant step's cost. The first lookup of a name is kept on the instance (the same partial,
+    so the same calls), except ``disconnect``, which also resets the client id.
+    """
+
+    def __getattr__(self, name):
+        attribute = super().__getattr__(name)
+        if name != "disconnect":
+            self.__dict__[name] = attribute
+        return attribute
+
+
 def direct_client() -> BulletClient:
     """A new physics server in this process (``pybullet.DIRECT``), without the connect message."""
     with c_output_silenced():
-        return BulletClient(connection_mode=pybullet.DIRECT)
+        return _BoundClient(connection_mode=pybullet.DIRECT)
