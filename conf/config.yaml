@@ -7,6 +7,7 @@ defaults:
   - _self_
   - override hydra/job_logging: diffgp
   - override hydra/hydra_logging: disabled
+  - override hydra/sweeper: diffgp   # hydra_plugins/diffgp_sweeper/: the basic sweeper, validating once per kind of job
 
 seed: 0
 workers: 2   # forked processes for a stage's independent closed loops (one per model / impulse); same result for any count

@@ -67,11 +67,15 @@ def run(cfg) -> None:
             "sensor_noise_std": factories.plain(cfg.system.sensor_noise_std)}
     model_path = catalog.gp_model(rb.dataset)
     models = [str(m).lower() for m in rb.models]
-    jobs = [(cfg, name, rb.push_impulse) for name in models]
-    jobs += [(cfg, name, float(impulse)) for impulse in rb.impulse_sweep for name in models]
-    results = forked_map(_push_job, jobs, cfg.workers, progress=f"robustness {cfg.system.name}: pushed runs")
-    held, swept = results[:len(models)], results[len(models):]
-    for name, (roll, pushes, survived) in zip(models, held):
+    # Every (model, impulse) run once: the held runs at push_impulse are the sweep's own runs at that
+    # impulse where the sweep has it (the same config, plant and noise: the same rollout).
+    sweep = [float(impulse) for impulse in rb.impulse_sweep]
+    impulses = list(dict.fromkeys([float(rb.push_impulse), *sweep]))
+    runs = [(name, impulse) for impulse in impulses for name in models]
+    results = dict(zip(runs, forked_map(_push_job, [(cfg, name, impulse) for name, impulse in runs], cfg.workers,
+                                        progress=f"robustness {cfg.system.name}: pushed runs")))
+    for name in models:
+        roll, pushes, survived = results[(name, float(rb.push_impulse))]
         meta = {"model": name, "impulse": rb.push_impulse, "pushes": len(rb.push_times),
                 "pushes_applied": len(pushes.applied), "pushes_survived": survived,
                 "input_asymmetry_Nm": input_asymmetry(roll, pushes, rb.recovery_window_s, K),
@@ -82,8 +86,10 @@ def run(cfg) -> None:
         log.info(f"robustness: {name}: survived {survived}/{len(rb.push_times)} pushes of {rb.push_impulse} N*s, "
                  f"fell={roll.fell}, |T_l - T_r| {meta['input_asymmetry_Nm']:.3f} N*m")
     rows = []
-    for (_, name, impulse), (roll, _, survived) in zip(jobs[len(models):], swept):
-        rows.append({"impulse": impulse, "model": name, "pushes": len(rb.push_times),
-                     "pushes_survived": survived, "fell": roll.fell, "stop_reason": roll.stop_reason})
-        log.info(f"robustness: sweep {impulse} N*s {name}: {survived}/{len(rb.push_times)} ({roll.stop_reason})")
+    for impulse in sweep:
+        for name in models:
+            roll, _, survived = results[(name, impulse)]
+            rows.append({"impulse": impulse, "model": name, "pushes": len(rb.push_times),
+                         "pushes_survived": survived, "fell": roll.fell, "stop_reason": roll.stop_reason})
+            log.info(f"robustness: sweep {impulse} N*s {name}: {survived}/{len(rb.push_times)} ({roll.stop_reason})")
     PushSweep(rows, {"models": models}).write(catalog.push_sweep(), config=read, inputs=[model_path])

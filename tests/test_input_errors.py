@@ -103,6 +103,37 @@ def test_multirun_still_runs_and_its_errors_are_one_line(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
+def test_a_sweep_validates_one_job_per_kind_and_a_bad_value_still_fails_it(tmp_path, monkeypatch):
+    """The sweeper (hydra_plugins/diffgp_sweeper) composes one job per kind before launching: a
+    sweep over seeds composes once there, a sweep over two systems twice; a value only one job
+    carries is refused by that job's own composition, and the sweep exits 2 with its one line."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra_plugins.diffgp_sweeper import DiffgpSweeper, job_kind
+
+    groups = {"system", "experiment", "hydra/launcher"}
+    same = [job_kind([f"seed={k}", "system=pendulum", "mpc.horizon=9"], groups.__contains__) for k in range(3)]
+    assert same[0] == same[1] == same[2]
+    assert job_kind(["seed=0", "system=segway_sim"], groups.__contains__) != same[0]
+    assert job_kind(["seed=0", "system=pendulum"], groups.__contains__) != same[0]  # another key set
+    assert job_kind(["+experiment=pendulum_seeds", "~system.datasets.phase"], groups.__contains__) == (
+        "+experiment=pendulum_seeds", "~system.datasets.phase")
+
+    composed = []
+    monkeypatch.setattr(BasicSweeper, "validate_batch_is_legal", lambda self, batch: composed.extend(batch))
+    sweeper = DiffgpSweeper(max_batch_size=None)
+    sweeper.hydra_context = type("Context", (), {"config_loader": type("Loader", (), {
+        "repository": type("Repo", (), {"group_exists": staticmethod(groups.__contains__)})()})()})()
+    sweeper.validate_batch_is_legal([["seed=0", "system=pendulum"], ["seed=1", "system=pendulum"],
+                                     ["seed=0", "system=segway_sim"], ["seed=1", "system=segway_sim"]])
+    assert composed == [["seed=0", "system=pendulum"], ["seed=0", "system=segway_sim"]]
+
+    bad = run_cli("-m", *_args(f"{tmp_path}/s" + "${seed}"), "seed=0,1", "system.datasets.swingup.n=12,abc",
+                  f"hydra.sweep.dir={tmp_path}/sweep")
+    assert bad.returncode == 2
+    assert_one_error_line(bad.stderr, "error: system.datasets.swingup.n: Value 'abc' of type 'str' could not be "
+                                      "converted to Integer")
+
+
 @pytest.mark.parametrize(("good", "bad", "line"), [
     ("restarts: 5", "restart: 5", "model.restart: Key 'restart' not in 'ModelConfig' (in model/gp)"),
     ("max_iter: 200", "max_iter: lots", "model.max_iter: Value 'lots' of type 'str' could not be converted"),

@@ -138,3 +138,30 @@ def test_complex_step_equals_reverse_mode(name, monkeypatch):
     reverse = system.discrete_affine(x, u, 0.05, 5)
     for a, b, label in zip(fast, reverse, "ABC"):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * max(1.0, np.abs(b).max()), err_msg=label)
+
+
+@pytest.mark.parametrize("name", _system_configs())
+def test_inert_states_are_not_read_and_keep_the_jacobian(name, monkeypatch):
+    """A state declared inert is one f does not read: ẋ is unchanged when it moves, and the complex
+    step that skips its direction gives the (A, B, C) of the one that spends a direction on every
+    coordinate, bit for bit."""
+    from omegaconf import OmegaConf
+
+    from conftest import compose_config
+
+    with compose_config([f"system={name}"]) as cfg:
+        if cfg.system.model is None:
+            pytest.skip(f"system '{name}' has no analytic model")
+        system = make_system(cfg.system.model, OmegaConf.to_container(cfg.system.params, resolve=True))
+    inert = [system.state_names.index(s) for s in system.inert_states]
+    rng = np.random.default_rng(3)
+    x = rng.normal(0.0, 1.0, (9, system.nx))
+    u = rng.normal(0.0, 2.0, (9, system.nu))
+    moved = x.copy()
+    moved[:, inert] += rng.normal(0.0, 5.0, (9, len(inert)))
+    np.testing.assert_array_equal(system.f_numpy(moved, u), system.f_numpy(x, u))
+    skipping = system.discrete_affine(x, u, 0.05, 5)
+    monkeypatch.setattr(system, "inert_states", ())
+    full = system.discrete_affine(x, u, 0.05, 5)
+    for a, b, label in zip(skipping, full, "ABC"):
+        np.testing.assert_array_equal(a, b, err_msg=label)

@@ -71,6 +71,9 @@ class ControlSystem(NamedCoordinates, ABC):
     # complex): the RK4 map, its complex-step Jacobians and the numpy helpers then run in numpy,
     # without torch's per-call overhead on these small batches (the segway: about 6x faster).
     has_array_f: bool = False
+    # States f does not read (ẋ does not depend on them: the segway's X, Y; a cart's position):
+    # ∂F/∂x_j = e_j for them, so the complex step spends no direction there (2 of the segway's 9).
+    inert_states: tuple[str, ...] = ()
 
     @property
     def coordinates(self) -> Coordinates:
@@ -135,8 +138,10 @@ class ControlSystem(NamedCoordinates, ABC):
         real part of the first direction's (Re F(z̄ + i h e) = F(z̄) − O(h²): equal up to the
         rounding of complex arithmetic). x (n, nx), u (n, nu): float64, as discrete_affine passes them."""
         n, nx, nu = x.shape[0], x.shape[1], u.shape[1]
-        step = 1j * self.COMPLEX_STEP * np.eye(nx + nu)  # (d, d): direction j in row j
-        z = np.concatenate([x, u], axis=1)[None, :, :] + step[:, None, :]  # (d, n, d)
+        inert = [self.state_names.index(name) for name in self.inert_states]
+        live = [j for j in range(nx + nu) if j not in inert]
+        step = 1j * self.COMPLEX_STEP * np.eye(nx + nu)[live]  # (d', d): direction live[i] in row i
+        z = np.concatenate([x, u], axis=1)[None, :, :] + step[:, None, :]  # (d', n, d)
         z = z.reshape(-1, nx + nu)
         if self._array_path:
             out = rk4(self.f_array, z[:, :nx], z[:, nx:], period, substeps)
@@ -144,8 +149,10 @@ class ControlSystem(NamedCoordinates, ABC):
             zt = torch.as_tensor(z)
             with torch.no_grad():
                 out = self.step(zt[:, :nx], zt[:, nx:], period, substeps).numpy()
-        out = out.reshape(nx + nu, n, nx)
-        jac = (out.imag / self.COMPLEX_STEP).transpose(1, 2, 0)  # (n, nx, d)
+        out = out.reshape(len(live), n, nx)
+        jac = np.zeros((n, nx, nx + nu))
+        jac[:, :, live] = (out.imag / self.COMPLEX_STEP).transpose(1, 2, 0)
+        jac[:, inert, inert] = 1.0  # x_j⁺ = x_j + ∫ (terms free of every inert state)
         return (np.ascontiguousarray(out[0].real), np.ascontiguousarray(jac[:, :, :nx]),
                 np.ascontiguousarray(jac[:, :, nx:]))
 

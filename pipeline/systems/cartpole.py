@@ -28,6 +28,7 @@ class CartPole(ControlSystem):
     state_units = ("m", "m/s", "rad", "rad/s")  # for figures' axis labels
     input_units = ("N",)
     angle_states = ("theta",)
+    inert_states = ("p",)  # f reads ṗ, θ, θ̇ and the force only
     holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
 
     def __init__(self, cart_mass: float, pole_mass: float, pole_length: float, friction: float, gravity: float):

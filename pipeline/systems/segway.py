@@ -38,6 +38,7 @@ class Segway(ControlSystem):
     state_units = ("m", "m", "rad", "m/s", "rad/s", "rad", "rad/s")  # for figures' axis labels
     input_units = ("", "")  # wheel commands (torque K·u)
     angle_states = ("theta",)
+    inert_states = ("X", "Y")  # f reads θ, v, θ̇, ψ, ψ̇ and the inputs only
     holomorphic = True  # f: sums, products, quotients, powers, sin and cos only (complex-step Jacobians)
     has_array_f = True  # f_array: the same f in numpy (the complex step and RK4 run there)
 
