@@ -63,6 +63,42 @@ def test_pybullet_error_is_first_order_in_physics_dt():
     assert 1.8 < errors[1] / errors[0] < 2.2
 
 
+def _per_step_reference(x0, holds, physics_dt=1e-4):
+    """The pendulum stepped as it was before the one-call holds: one stepSimulation of physics_dt
+    (PyBullet's default variable step) per physics step, the torque re-sent at each."""
+    from pipeline.plants.bullet import pybullet
+
+    with PyBulletPendulum(physics_dt=physics_dt, **PARAMS) as p:
+        p.reset(np.array(x0))
+        out = []
+        for u, period in holds:
+            for _ in range(substeps_for(period, physics_dt)):
+                p._client.setJointMotorControl2(p._body, 0, pybullet.TORQUE_CONTROL, force=float(u))
+                p._client.stepSimulation()
+            out.append(p.state())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("one_call", [True, False])
+def test_a_hold_in_one_call_is_the_per_step_loop_bit_for_bit(one_call, monkeypatch):
+    """Holds of 0.05 s and 0.01 s, interleaved, through the real swing-up's range of states: the
+    plant's trajectory (one stepSimulation of n substeps per hold, or one substep per call where
+    :func:`one_call_holds` refuses) equals the per-physics-step loop's exactly, over 120 holds."""
+    import pipeline.plants.pybullet_pendulum as module
+
+    assert module.one_call_holds(500, 1e-4) and module.one_call_holds(100, 1e-4)
+    if not one_call:
+        monkeypatch.setattr(module, "one_call_holds", lambda n, dt: False)
+    rng = np.random.default_rng(5)
+    holds = [(float(rng.uniform(-0.6, 0.6)), 0.05 if k % 7 else 0.01) for k in range(120)]
+    with PyBulletPendulum(physics_dt=1e-4, **PARAMS) as p:
+        p.reset(np.array([-3.0, 0.0]))
+        got = np.array([p.step(np.array([u]), period) for u, period in holds])
+    expected = _per_step_reference([-3.0, 0.0], holds)
+    assert np.ptp(expected[:, 0]) > 1.0  # the holds swing it
+    np.testing.assert_array_equal(got, expected)
+
+
 def test_pybullet_state_and_reset(plant):
     plant.reset(np.array([0.7, -1.3]))
     np.testing.assert_array_equal(plant.state(), [0.7, -1.3])

@@ -61,7 +61,12 @@ class PyBulletPendulum(Plant):
 
     Gravity −g ẑ gives a torque +m g l sin θ about +y, so the plant obeys
     θ̈ = (g/l) sin θ + u/(m l²), the model in :class:`pipeline.systems.Pendulum`.
-    Physics steps of ``physics_dt`` (semi-implicit Euler); the torque is re-sent every step.
+    Physics steps of ``physics_dt`` (semi-implicit Euler) under the held torque. A hold of n steps
+    is one ``stepSimulation`` call of n internal substeps (Bullet's fixed-step mode, substep
+    fixedTimeStep / numSubSteps, the torque applied at each), where that division and Bullet's
+    step count are exact in floating point (:func:`one_call_holds`; the trajectory is the
+    per-step loop's bit for bit, tests/test_plant.py); otherwise n calls of one step, the torque
+    re-sent at each. (500 Python-level calls per 0.05 s hold were two thirds of the plant's time.)
     """
 
     nx, nu = 2, 1
@@ -80,6 +85,7 @@ class PyBulletPendulum(Plant):
         self._client.changeDynamics(self._body, 0, linearDamping=0.0, angularDamping=0.0,
                                     jointDamping=0.0, maxJointVelocity=1e4)
         self._client.setJointMotorControl2(self._body, 0, pybullet.VELOCITY_CONTROL, force=0.0)
+        self._substeps_per_call = None  # the numSubSteps the engine is set to (None: not set yet)
 
     def reset(self, x: np.ndarray) -> None:
         self._client.resetJointState(self._body, 0, float(x[0]), float(x[1]))
@@ -90,7 +96,12 @@ class PyBulletPendulum(Plant):
 
     def step(self, u: np.ndarray, period: float) -> np.ndarray:
         torque = float(np.asarray(u).reshape(-1)[0])
-        for _ in range(substeps_for(period, self.physics_dt)):
+        n = substeps_for(period, self.physics_dt)
+        per_call = n if one_call_holds(n, self.physics_dt) else 1
+        if per_call != self._substeps_per_call:
+            self._client.setPhysicsEngineParameter(fixedTimeStep=per_call * self.physics_dt, numSubSteps=per_call)
+            self._substeps_per_call = per_call
+        for _ in range(n // per_call):
             self._client.setJointMotorControl2(self._body, 0, pybullet.TORQUE_CONTROL, force=torque)
             self._client.stepSimulation()
         return self.state()
@@ -99,3 +110,14 @@ class PyBulletPendulum(Plant):
         if self._client is not None:
             self._client.disconnect()
             self._client = None
+
+
+def one_call_holds(n: int, physics_dt: float) -> bool:
+    """Whether one ``stepSimulation`` of n substeps integrates exactly n steps of ``physics_dt``:
+    Bullet's fixed-step mode takes the substep h = (n·dt)/n, adds n·dt to its clock t, runs
+    int(t / h) substeps and keeps t − int(t / h)·h for the next call. That is n steps of dt with the
+    clock back at exactly 0 when h == dt, t / h == n and t − n·h == 0 in double precision (true for
+    this project's holds; a hold failing it is stepped one substep per call, the clock at 0 too)."""
+    held = n * physics_dt
+    h = held / n
+    return h == physics_dt and held / h == n and held - n * h == 0.0
