@@ -283,16 +283,18 @@ class PyBulletSegway(Plant):
     # --- stepping --------------------------------------------------------------------------
     def step(self, u: np.ndarray, period: float) -> np.ndarray:
         u = np.asarray(u, dtype=np.float64).reshape(2)
-        cl = self._client
+        cl, body, wheels = self._client, self._body, list(self._wheels)
+        damping = self.b * self.r
         for _ in range(substeps_for(period, self.physics_dt)):
             applied = u
             if self._delay_steps:
                 self._pending.append(u)
                 applied = self._pending.popleft()
-            for j, command in zip(self._wheels, applied):
-                q_dot = cl.getJointState(self._body, j)[1]
-                torque = self.K * command - self.b * self.r * q_dot
-                cl.setJointMotorControl2(self._body, j, pybullet.TORQUE_CONTROL, force=float(torque))
+            # torque = K·command − b·r·q̇ per wheel, both wheels' states read and commands sent in one call each
+            (_, q_dot_left, _, _), (_, q_dot_right, _, _) = cl.getJointStates(body, wheels)
+            torques = [float(self.K * applied[0] - damping * q_dot_left),
+                       float(self.K * applied[1] - damping * q_dot_right)]
+            cl.setJointMotorControlArray(body, wheels, pybullet.TORQUE_CONTROL, forces=torques)
             if self._pushes:
                 self._apply_pushes()
             cl.stepSimulation()
