@@ -134,6 +134,25 @@ def test_a_sweep_validates_one_job_per_kind_and_a_bad_value_still_fails_it(tmp_p
                                       "converted to Integer")
 
 
+def test_the_installed_entry_point_finds_the_sweeper_from_anywhere(tmp_path):
+    """`diffgp -m` (the console script) from outside the checkout, with no PYTHONPATH: the
+    sweeper of conf/config.yaml is found through the installed package (hydra_plugins/), and a
+    two-job sweep writes both jobs' data."""
+    import os
+    import subprocess
+    import sys
+
+    script = Path(sys.executable).parent / "diffgp"
+    assert script.is_file(), f"{script}: the console script is missing (reinstall: pip install -e .)"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run([str(script), "-m", *_args(f"{tmp_path}/s" + "${seed}"), "seed=0,1",
+                           f"hydra.sweep.dir={tmp_path}/sweep"], cwd=tmp_path, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for seed in (0, 1):
+        assert (tmp_path / f"s{seed}" / "data" / "pendulum" / "collect" / "phase.parquet").is_file()
+
+
 @pytest.mark.parametrize(("good", "bad", "line"), [
     ("restarts: 5", "restart: 5", "model.restart: Key 'restart' not in 'ModelConfig' (in model/gp)"),
     ("max_iter: 200", "max_iter: lots", "model.max_iter: Value 'lots' of type 'str' could not be converted"),

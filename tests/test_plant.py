@@ -86,14 +86,19 @@ def test_a_hold_in_one_call_is_the_per_step_loop_bit_for_bit(one_call, monkeypat
     :func:`one_call_holds` refuses) equals the per-physics-step loop's exactly, over 120 holds."""
     import pipeline.plants.pybullet_pendulum as module
 
-    assert module.one_call_holds(500, 1e-4) and module.one_call_holds(100, 1e-4)
+    import platform
+
+    x86 = platform.machine().lower() in ("x86_64", "amd64")
+    assert module.one_call_holds(500, 1e-4) == x86 and module.one_call_holds(100, 1e-4) == x86
     if not one_call:
         monkeypatch.setattr(module, "one_call_holds", lambda n, dt: False)
     rng = np.random.default_rng(5)
     holds = [(float(rng.uniform(-0.6, 0.6)), 0.05 if k % 7 else 0.01) for k in range(120)]
     with PyBulletPendulum(physics_dt=1e-4, **PARAMS) as p:
         p.reset(np.array([-3.0, 0.0]))
-        got = np.array([p.step(np.array([u]), period) for u, period in holds])
+        got = [p.step(np.array([u]), period) for u, period in holds[:60]]
+        p.reset(got[-1])  # a reset between holds (the collect stage resets before every sample)
+        got = np.array(got + [p.step(np.array([u]), period) for u, period in holds[60:]])
     expected = _per_step_reference([-3.0, 0.0], holds)
     assert np.ptp(expected[:, 0]) > 1.0  # the holds swing it
     np.testing.assert_array_equal(got, expected)
@@ -169,3 +174,20 @@ def test_a_plant_prints_nothing_of_pybullet_s_own():
                           cwd=Path(__file__).resolve().parents[1])
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == "own line\n" and proc.stderr == "", (proc.stdout, proc.stderr)
+
+
+def test_a_disconnected_client_keeps_no_bound_function():
+    """The client binds each PyBullet function to its id once; after disconnect none is kept, so
+    a stale call is refused as not connected instead of reaching whichever client got the id next."""
+    from pipeline.plants.bullet import direct_client, pybullet
+
+    client = direct_client()
+    assert client.getNumBodies() == 0 and "getNumBodies" in client.__dict__
+    other_before = direct_client()
+    client.disconnect()
+    assert "getNumBodies" not in client.__dict__
+    reuser = direct_client()  # may get the freed id
+    with pytest.raises(pybullet.error):
+        client.getNumBodies()
+    reuser.disconnect()
+    other_before.disconnect()

@@ -153,10 +153,14 @@ def test_inert_states_are_not_read_and_keep_the_jacobian(name, monkeypatch):
         if cfg.system.model is None:
             pytest.skip(f"system '{name}' has no analytic model")
         system = make_system(cfg.system.model, OmegaConf.to_container(cfg.system.params, resolve=True))
+    if not system.inert_states:
+        pytest.skip(f"system '{name}' declares no inert states")
     inert = [system.state_names.index(s) for s in system.inert_states]
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.0, (9, system.nx))
     u = rng.normal(0.0, 2.0, (9, system.nu))
+    x[:3], u[:2] = 0.0, 0.0  # at rest: exact zeros, where a real part could pick up O(h²) terms
+    x[3, 1:] = 0.0
     moved = x.copy()
     moved[:, inert] += rng.normal(0.0, 5.0, (9, len(inert)))
     np.testing.assert_array_equal(system.f_numpy(moved, u), system.f_numpy(x, u))

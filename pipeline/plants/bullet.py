@@ -50,12 +50,17 @@ class _BoundClient(BulletClient):
     ``BulletClient.__getattr__`` builds a new ``functools.partial`` on every lookup (through
     ``inspect.isbuiltin``): about 1.5 µs, paid twice per physics step, which was a third of a
     1 kHz plant step's cost. The first lookup of a name is kept on the instance (the same partial,
-    so the same calls), except ``disconnect``, which also resets the client id.
+    so the same calls), except ``disconnect``, which resets the client id and drops the kept ones.
     """
+
+    _OWN = ("_client", "_shapes", "_pid")
 
     def __getattr__(self, name):
         attribute = super().__getattr__(name)
-        if name != "disconnect":
+        if name == "disconnect":  # the kept functions carry the old client id, which PyBullet reuses
+            for kept in [k for k in self.__dict__ if k not in self._OWN]:
+                del self.__dict__[kept]
+        else:
             self.__dict__[name] = attribute
         return attribute
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import platform
 import tempfile
 from pathlib import Path
 
@@ -89,6 +90,7 @@ class PyBulletPendulum(Plant):
 
     def reset(self, x: np.ndarray) -> None:
         self._client.resetJointState(self._body, 0, float(x[0]), float(x[1]))
+        self._substeps_per_call = None  # the engine's step settings are set again at the next hold
 
     def state(self) -> np.ndarray:
         position, velocity, _, _ = self._client.getJointState(self._body, 0)
@@ -116,8 +118,15 @@ def one_call_holds(n: int, physics_dt: float) -> bool:
     """Whether one ``stepSimulation`` of n substeps integrates exactly n steps of ``physics_dt``:
     Bullet's fixed-step mode takes the substep h = (n·dt)/n, adds n·dt to its clock t, runs
     int(t / h) substeps and keeps t − int(t / h)·h for the next call. That is n steps of dt with the
-    clock back at exactly 0 when h == dt, t / h == n and t − n·h == 0 in double precision (true for
-    this project's holds; a hold failing it is stepped one substep per call, the clock at 0 too)."""
+    clock back at exactly 0 when h == dt and t / h == n in double precision (true for this
+    project's holds) and Bullet computes t − n·h as a rounded product and a subtraction: then n·h is
+    the very product n·dt that made t. A build that fuses it into one multiply-add (FMA is
+    baseline on arm64, where compilers contract by default) keeps the product's rounding residual,
+    and a negative one makes a later hold run n − 1 substeps. PyBullet's x86-64 wheels target the
+    baseline instruction set, without FMA, so only there is a hold one call; elsewhere, and for a
+    hold failing the check, one substep per call (exact anywhere: t = dt, int(t / dt) = 1, t − dt = 0)."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return False
     held = n * physics_dt
     h = held / n
-    return h == physics_dt and held / h == n and held - n * h == 0.0
+    return h == physics_dt and held / h == n

@@ -72,7 +72,8 @@ class ControlSystem(NamedCoordinates, ABC):
     # without torch's per-call overhead on these small batches (the segway: about 6x faster).
     has_array_f: bool = False
     # States f does not read (ẋ does not depend on them: the segway's X, Y; a cart's position):
-    # ∂F/∂x_j = e_j for them, so the complex step spends no direction there (2 of the segway's 9).
+    # ∂F/∂x_j = e_j for them, so the complex step spends no direction there (but on state 0, whose
+    # direction gives F: 1 of the segway's 9).
     inert_states: tuple[str, ...] = ()
 
     @property
@@ -138,7 +139,8 @@ class ControlSystem(NamedCoordinates, ABC):
         real part of the first direction's (Re F(z̄ + i h e) = F(z̄) − O(h²): equal up to the
         rounding of complex arithmetic). x (n, nx), u (n, nu): float64, as discrete_affine passes them."""
         n, nx, nu = x.shape[0], x.shape[1], u.shape[1]
-        inert = [self.state_names.index(name) for name in self.inert_states]
+        # Direction 0 is always taken (F is its real part, as before inert states were skipped).
+        inert = [j for j in (self.state_names.index(name) for name in self.inert_states) if j != 0]
         live = [j for j in range(nx + nu) if j not in inert]
         step = 1j * self.COMPLEX_STEP * np.eye(nx + nu)[live]  # (d', d): direction live[i] in row i
         z = np.concatenate([x, u], axis=1)[None, :, :] + step[:, None, :]  # (d', n, d)
