@@ -56,6 +56,7 @@ stages:
       - pipeline
       - stages
       - data/pendulum/cluster
+      - data/pendulum/collect          # gp_select scores on the rows the clustering left out
     params:
       - conf/config.yaml:
           - seed
@@ -187,6 +188,7 @@ stages:
       - pipeline
       - stages
       - data/segway_sim/cluster
+      - data/segway_sim/collect          # gp_select scores on the rows the clustering left out
     params:
       - conf/config.yaml:
           - seed
@@ -343,6 +345,7 @@ stages:
       - pipeline
       - stages
       - data/segway_hw/cluster
+      - data/segway_hw/collect          # gp_select scores on the rows the clustering left out
     params:
       - conf/config.yaml:
           - seed
@@ -480,7 +483,8 @@ stages:
 
   cartpole_fit:
     cmd: python -m pipeline stage=fit system=cartpole
-    deps: [pipeline, stages, conf/config.yaml, conf/model/gp.yaml, conf/system/cartpole.yaml, data/cartpole/cluster]
+    deps: [pipeline, stages, conf/config.yaml, conf/model/gp.yaml, conf/system/cartpole.yaml, data/cartpole/collect,
+           data/cartpole/cluster]
     outs:
       - data/cartpole/fit
 

@@ -348,16 +348,9 @@ def check_widths(art: Artifact, widths: Mapping[str, int], owner: str) -> Artifa
     return art
 
 
-def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:
-    """Read an artifact, checking that it exists, parses, and carries ``schema``."""
-    path = Path(path)
-    if not path.is_file():
-        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
-    try:
-        table = pq.read_table(path)
-    except Exception as exc:  # pyarrow raises several types for corrupt files
-        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
-    raw = (table.schema.metadata or {}).get(METADATA_KEY)
+def _provenance(path: Path, metadata, schema: Schema) -> dict:
+    """The diffgp provenance of ``path`` from its Parquet key-value metadata, checked to carry ``schema``."""
+    raw = (metadata or {}).get(METADATA_KEY)
     if raw is None:
         raise ArtifactError(f"{path}: no diffgp provenance metadata; not a pipeline artifact")
     try:
@@ -372,6 +365,33 @@ def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:
         raise ArtifactError(
             f"{path}: expected schema '{schema.name}' v{schema.version}, found '{found[0]}' v{found[1]}"
         )
+    return provenance
+
+
+def read_meta(path: str | os.PathLike, schema: Schema) -> dict:
+    """The ``meta`` of an artifact carrying ``schema``, from its Parquet footer alone: no table is
+    read and polars is not touched (a process about to fork workers must not start polars'
+    thread pool: the forked children would wait on it forever)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
+    try:
+        metadata = pq.read_schema(path).metadata
+    except Exception as exc:  # pyarrow raises several types for corrupt files
+        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
+    return _provenance(path, metadata, schema).get("meta", {})
+
+
+def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:
+    """Read an artifact, checking that it exists, parses, and carries ``schema``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # pyarrow raises several types for corrupt files
+        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
+    provenance = _provenance(path, table.schema.metadata, schema)
     frame = pl.from_arrow(table)
     schema.check(frame, str(path))
     return Artifact(frame=frame, meta=provenance.get("meta", {}), provenance=provenance, path=path)

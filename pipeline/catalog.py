@@ -55,6 +55,10 @@ class Catalog:
         """GPModel with the affine prior mean (model.affine_mean_gp) on the same training set."""
         return self.stage_dir("fit") / f"{dataset}.gp_affine.parquet"
 
+    def gp_select_model(self, dataset: str) -> Path:
+        """GPModel: a copy of gp's or gp_affine's record, whichever model.gp_select chose (meta ``selection``)."""
+        return self.stage_dir("fit") / f"{dataset}.gp_select.parquet"
+
     def gp_residual_model(self, dataset: str) -> Path:
         """GPModel of the analytic model's residual (system.residual_gp) on the same training set."""
         return self.stage_dir("fit") / f"{dataset}.gp_residual.parquet"

@@ -80,6 +80,11 @@ class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them
     affine = "affine"  # affine in the non-angle inputs, first harmonic in the angles; weights integrated out
 
 
+class SelectFallback(StrEnum):  # SELECT_CANDIDATES (tests/test_model_selection.py ties them)
+    gp = "gp"
+    gp_affine = "gp_affine"
+
+
 class SparseHypers(StrEnum):  # pipeline.gp.sparse.HYPERS (tests/test_sparse_pipeline.py ties them)
     subset = "subset"  # the exact GP's fit on the inducing points, restandardised
     bound = "bound"  # L-BFGS on the collapsed (Titsias) bound from there, inducing points fixed
@@ -102,12 +107,14 @@ class CommandMode(StrEnum):  # pipeline.logs.resample.COMMAND_MODES
 # prior mean and bounded lengthscales (model.affine_mean_gp); affine: the least-squares baseline
 # on the GP's points; gp_residual: the analytic model plus a GP of its residual
 # (system.residual_gp); gp_sparse: a sparse GP on every transition with the clustered rows as
-# inducing points (the dataset's sparse_gp); true / nominal: the analytic model.
+# inducing points (the dataset's sparse_gp); gp_select: gp or gp_affine, whichever has the lower
+# one-step error on the collected transitions the clustering left out (model.gp_select,
+# pipeline/model_selection.py); true / nominal: the analytic model.
 # <gp model>_tight: that GP's uncertainty-aware MPC (mpc.tightened: state bounds tightened by the
 # GP's propagated σ along each plan); it reads the GP's own record.
-GP_MODEL_NAMES = ("gp", "gp_affine", "gp_sparse", "gp_residual")  # the models that are a GP record
+GP_MODEL_NAMES = ("gp", "gp_affine", "gp_select", "gp_sparse", "gp_residual")  # the models that are a GP record
 TIGHT_SUFFIX = "_tight"
-MODEL_NAMES = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual", "true", "nominal",
+MODEL_NAMES = ("gp", "gp_affine", "gp_select", "affine", "gp_sparse", "gp_residual", "true", "nominal",
                *(f"{m}{TIGHT_SUFFIX}" for m in GP_MODEL_NAMES))
 
 
@@ -116,9 +123,11 @@ def tightened_base(name: str) -> str | None:
     base = name.removesuffix(TIGHT_SUFFIX)
     return base if base != name and base in GP_MODEL_NAMES else None
 # learned from the same training points alone: what a verdict compares (gp_sparse has seen more
-# rows, gp_residual rests on the analytic model too: both are shown, never in a verdict)
-DATA_ONLY_MODELS = ("gp", "gp_affine", "affine")
-LEARNED_MODELS = ("gp", "gp_affine", "affine", "gp_sparse", "gp_residual")  # the models stage=fit writes
+# rows, gp_residual rests on the analytic model too: both are shown, never in a verdict;
+# gp_select is fitted on the training points and chosen on the collected rows left out of them)
+DATA_ONLY_MODELS = ("gp", "gp_affine", "gp_select", "affine")
+LEARNED_MODELS = ("gp", "gp_affine", "gp_select", "affine", "gp_sparse", "gp_residual")  # the models stage=fit writes
+SELECT_CANDIDATES = ("gp", "gp_affine")  # gp_select chooses between these fitted records
 
 
 @dataclass
@@ -355,6 +364,12 @@ class ModelConfig:
     affine_mean_gp: bool = True  # also fit the affine-mean GP (closed-loop model gp_affine) beside each GP
     residual_mean: GPMean = GPMean.affine  # the prior mean of the residual GP (system.residual_gp)
     mean_prior_std: float = 10.0  # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets
+    # gp_select (needs affine_mean_gp): gp or gp_affine by the one-step error on the collected rows
+    # the clustering left out (pipeline/model_selection.py); with fewer than select_min_left_out
+    # of them, select_fallback.
+    gp_select: bool = True
+    select_min_left_out: int = 20
+    select_fallback: SelectFallback = SelectFallback.gp_affine
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
@@ -866,6 +881,8 @@ def _need_model(key: str, models, model, fit: dict, sc: dict, dataset: str, mpc:
         _fail(key, f"{analytic} need system.model (the analytic model), which is null")
     if "gp_affine" in names and not fit["affine_mean_gp"]:
         _fail(key, "gp_affine needs model.affine_mean_gp=true (the fit stage fits it only then)")
+    if "gp_select" in names and not (fit["gp_select"] and fit["affine_mean_gp"]):
+        _fail(key, "gp_select needs model.gp_select=true and model.affine_mean_gp=true (the fit stage writes it only then)")
     if "gp_residual" in names and not sc["residual_gp"]:
         _fail(key, "gp_residual needs system.residual_gp=true (the fit stage fits it only then)")
     if "gp_sparse" in names and not sc["datasets"][dataset]["sparse_gp"]:
@@ -902,6 +919,7 @@ def _model(m: dict) -> None:
     for key in ("restarts", "max_iter", "threads", "workers", "sparse_max_iter"):
         _count(f"model.{key}", m[key])
     _count("model.sparse_exact_check", m["sparse_exact_check"], 0)
+    _count("model.select_min_left_out", m["select_min_left_out"], 1)
     for key in ("noise_floor", "noise_init", "periodic_period"):
         _positive(f"model.{key}", m[key])
     _nonneg("model.affine_ridge", m["affine_ridge"])

@@ -84,13 +84,18 @@ def run(cfg) -> None:
     period = factories.dataset_config(cfg, task.dataset).period
     steps = int(round(task.duration_s / period))
     models = [str(m).lower() for m in task.models]  # YAML may read true as a bool
-    results = forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in models], cfg.workers,
-                         progress=f"evaluate {cfg.system.name}: closed loops")
+    # A model whose closed loop repeats another's (gp_select: a copy of the record it chose) reuses that run.
+    shared = factories.shared_closed_loops(cfg, models, task.dataset)
+    distinct = [name for name in models if name not in shared]
+    ran = dict(zip(distinct, forked_map(_closed_loop_job, [(cfg, name, period, steps) for name in distinct],
+                                        cfg.workers, progress=f"evaluate {cfg.system.name}: closed loops")))
+    results = [ran[shared.get(name, name)] for name in models]
     for name, (roll, plugin) in zip(models, results):
         read = {"task": factories.plain(task), "mpc": factories.plain(cfg.mpc), "model": name,
                 "system": factories.plain(cfg.system.params), "plant": cfg.system.plant,
                 "plant_args": factories.plain(cfg.system.plant_args)}
-        own = {"model": name, "state_names": list(coords.state_names), "input_names": list(coords.input_names)}
+        own = {"model": name, "state_names": list(coords.state_names), "input_names": list(coords.input_names),
+               **({"same_run_as": shared[name]} if name in shared else {})}
         meta = {**(plugin if plugin is not None else outcome(cfg, roll, period)), **own}  # (a plug-in's keys never replace these)
         roll.write(catalog.rollout(name), config=read, inputs=factories.model_inputs(cfg, name, task.dataset),
                    meta=meta)

@@ -13,11 +13,13 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from pipeline import artifacts
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
-from pipeline.config import ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, TaskKind, lengthscale_bounds, tightened_base
+from pipeline.config import (ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, SELECT_CANDIDATES, TaskKind,
+                             lengthscale_bounds, tightened_base)
 from pipeline.dynamics import SystemDynamics
-from pipeline.errors import ConfigError, PipelineError
+from pipeline.errors import ArtifactError, ConfigError, PipelineError
 from pipeline.gp.fit import FitSettings
 from pipeline.mpc.controller import LTVMPC, MPCSettings, settings_from_config
 from pipeline.plants.analytic import AnalyticPlant
@@ -139,6 +141,8 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
         return read_gp_model(cfg, catalog(cfg).gp_model(dataset)).dynamics()
     if name == "gp_affine":
         return read_gp_model(cfg, catalog(cfg).gp_affine_model(dataset)).dynamics()
+    if name == "gp_select":
+        return read_gp_model(cfg, catalog(cfg).gp_select_model(dataset)).dynamics()
     if name == "gp_residual":
         return read_gp_model(cfg, catalog(cfg).gp_residual_model(dataset)).dynamics()
     if name == "gp_sparse":
@@ -148,7 +152,7 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
                                 f"system '{cfg.system.name}'").dynamics()
     if name in ANALYTIC_NAMES:
         return analytic_dynamics(cfg, period)
-    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | gp_residual | gp_sparse | affine | "
+    raise ConfigError(f"{key}: unknown model '{name}' (gp | gp_affine | gp_select | gp_residual | gp_sparse | affine | "
                       f"{' | '.join(ANALYTIC_NAMES)})")
 
 
@@ -158,9 +162,10 @@ ALL_ROWS_MODELS = ("gp_sparse",)  # fitted on every transition: no row is held o
 
 def fitted_models(cfg: DictConfig, dataset: str) -> list[str]:
     """The models stage=fit writes for ``dataset`` under this config, in LEARNED_MODELS order: gp,
-    gp_affine (model.affine_mean_gp), affine, gp_sparse (the dataset's sparse_gp), gp_residual
-    (system.residual_gp)."""
-    on = {"gp": True, "gp_affine": bool(cfg.model.affine_mean_gp), "affine": True,
+    gp_affine (model.affine_mean_gp), gp_select (model.gp_select with gp_affine), affine,
+    gp_sparse (the dataset's sparse_gp), gp_residual (system.residual_gp)."""
+    on = {"gp": True, "gp_affine": bool(cfg.model.affine_mean_gp),
+          "gp_select": bool(cfg.model.affine_mean_gp and cfg.model.gp_select), "affine": True,
           "gp_sparse": bool(dataset_config(cfg, dataset).sparse_gp), "gp_residual": bool(cfg.system.residual_gp)}
     return [m for m in LEARNED_MODELS if on[m]]
 
@@ -169,7 +174,7 @@ def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
     name = base_model(name)
     fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
-              "gp_residual": catalog(cfg).gp_residual_model, "gp_sparse": catalog(cfg).gp_sparse_model,
+              "gp_select": catalog(cfg).gp_select_model, "gp_residual": catalog(cfg).gp_residual_model, "gp_sparse": catalog(cfg).gp_sparse_model,
               "affine": catalog(cfg).affine_model}
     return [fitted[name](dataset)] if name in fitted else []
 
@@ -253,6 +258,26 @@ def controller_for(cfg: DictConfig, name: str, dataset: str, period: float, key:
     (path,) = model_inputs(cfg, name, dataset)
     record = read_gp_model(cfg, path)
     return make_controller(cfg, record.dynamics(), tightened=True, variance=increment_variance(record))
+
+
+def shared_closed_loops(cfg: DictConfig, names, dataset: str) -> dict[str, str]:
+    """{name: the name whose closed loop it repeats} for the names of ``names`` that run exactly
+    another's: ``gp_select`` (``gp_select_tight``) is a copy of the record of the model it chose,
+    so where that model (its ``_tight``) is in ``names`` too, its closed loop is that one's, bit for bit
+    (the controller reads nothing else of the record; tests/test_model_selection.py runs both)."""
+    names = list(names)
+    shared = {}
+    for name in names:
+        if base_model(name) != "gp_select":
+            continue
+        path = catalog(cfg).gp_select_model(dataset)
+        selection = artifacts.read_meta(path, artifacts.GP_MODEL).get("selection")
+        if not isinstance(selection, dict) or selection.get("chosen") not in SELECT_CANDIDATES:
+            raise ArtifactError(f"{path}: no gp_select choice in its meta (run stage=fit again)")
+        same = selection["chosen"] + name.removeprefix("gp_select")
+        if same in names:
+            shared[name] = same
+    return shared
 
 
 def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,

@@ -6,7 +6,10 @@ a sparse GP on every collected transition with the clustered rows as inducing po
 from the GP's hyperparameters (``gp_sparse``; ``model.sparse_hypers``, pipeline/gp/sparse.py). With ``system.residual_gp``, a GP
 of the analytic model's residual x_next − F(x, u) (``gp_residual``; prior mean ``model.residual_mean``). Beside them, the affine
 least-squares baseline Δx ≈ W s + b on the same points and layout
-(``model.affine_ridge``), so every experiment can say what a line already does.
+(``model.affine_ridge``), so every experiment can say what a line already does. With
+``model.gp_select`` (and the affine-mean GP), ``gp_select``: a copy of the GP or the affine-mean
+GP record, whichever has the lower one-step error on the collected transitions the clustering
+left out (pipeline/model_selection.py), its meta ``selection`` saying which and why.
 """
 
 from __future__ import annotations
@@ -16,12 +19,13 @@ import time
 
 import numpy as np
 
-from pipeline.config import GPMean, lengthscale_bounds
+from pipeline.config import SELECT_CANDIDATES, GPMean, lengthscale_bounds
 from pipeline.errors import ArtifactError
 from pipeline.gp.sparse import SparseSettings
 from pipeline.gp.training import LAYOUT_KEYS, fit_record, sparse_exact_check, sparse_record
 from pipeline.linear_model import fit_affine
-from pipeline.records import AffineModel
+from pipeline.model_selection import left_out_rows, select_model
+from pipeline.records import AffineModel, GPModel
 from stages import factories
 
 log = logging.getLogger(__name__)
@@ -36,18 +40,19 @@ def _residual_of(cfg) -> dict:
 def run(cfg) -> None:
     factories.pin_threads(cfg.model.threads)
     system, catalog = factories.coordinates(cfg), factories.catalog(cfg)
-    gps = [(catalog.gp_model, str(cfg.model.mean), None)]
+    gps = [("gp", catalog.gp_model, str(cfg.model.mean), None)]
     if cfg.model.affine_mean_gp:
-        gps.append((catalog.gp_affine_model, GPMean.affine.value, None))
+        gps.append(("gp_affine", catalog.gp_affine_model, GPMean.affine.value, None))
     if cfg.system.residual_gp:
-        gps.append((catalog.gp_residual_model, str(cfg.model.residual_mean), _residual_of(cfg)))
+        gps.append(("gp_residual", catalog.gp_residual_model, str(cfg.model.residual_mean), _residual_of(cfg)))
     for name in cfg.system.datasets:
         ds = factories.dataset_config(cfg, name)
         src = catalog.clustered(name)
         data = factories.read_transitions(cfg, src)
         x, u, x_next = data.x, data.u, data.x_next
         config = {"seed": cfg.seed, "gp_inputs": list(ds.gp_inputs), "gp_outputs": factories.plain(ds.gp_outputs)}
-        for path, mean, residual_of in gps:
+        by_model = {}  # the fitted GP records gp_select chooses from
+        for model, path, mean, residual_of in gps:
             record = fit_record(x, u, x_next, system, list(ds.gp_inputs), factories.plain(ds.gp_outputs), ds.period,
                                 factories.fit_settings(cfg, mean, name), name, residual_of)
             out = path(name)
@@ -59,6 +64,9 @@ def run(cfg) -> None:
                      f"-mll/pt {np.round(record.meta['neg_mll_per_point'], 3).tolist()} -> {out}")
             if residual_of is None and mean == str(cfg.model.mean):
                 s, y, meta, exact = record.s, record.y, record.meta, record
+            by_model[model] = record
+        if "gp_select" in factories.fitted_models(cfg, name):
+            _write_selection(cfg, catalog, name, data, by_model, config)
         layout = {k: meta[k] for k in LAYOUT_KEYS}
         affine = fit_affine(s, y, cfg.model.affine_ridge)
         out = catalog.affine_model(name)
@@ -67,6 +75,27 @@ def run(cfg) -> None:
         log.info(f"fit: {name}: affine least squares (ridge {cfg.model.affine_ridge:g}) -> {out}")
         if ds.sparse_gp:
             _fit_sparse(cfg, catalog, name, data, exact, config)
+
+
+def _write_selection(cfg, catalog, name: str, kept, records: dict, config: dict) -> None:
+    """gp_select of dataset ``name``: the record of gp or gp_affine with the lower one-step error on
+    the collected rows the clustering left out (pipeline/model_selection.py), meta ``selection``."""
+    m = cfg.model
+    src = catalog.transitions(name, reading=True)
+    collected = factories.read_transitions(cfg, src)
+    rows = left_out_rows(len(collected), _inducing_rows(collected, kept, src))
+    coords = factories.coordinates(cfg)
+    selection = select_model({n: records[n].dynamics() for n in SELECT_CANDIDATES}, collected.x[rows],
+                             collected.u[rows], collected.x_next[rows], coords.angle_indices,
+                             min_left_out=m.select_min_left_out, fallback=str(m.select_fallback))
+    chosen = records[selection.chosen]
+    record = GPModel(chosen.s, chosen.y, {**chosen.meta, "selection": selection.to_dict()})
+    out = catalog.gp_select_model(name)
+    record.write(out, config={"model": {**factories.plain(m), "mean": chosen.meta["mean"]}, **config},
+                 inputs=[catalog.clustered(name), src])
+    scores = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} —" for k, v in selection.scores.items())
+    log.info(f"fit: {name}: gp_select = {selection.chosen} ({selection.reason}; left-out one-step error over "
+             f"{selection.n_left_out} transitions: {scores}) -> {out}")
 
 
 def _inducing_rows(collected, kept, path) -> np.ndarray:

@@ -27,7 +27,7 @@ from stages.report_common import fmt
 
 LEARNED = DATA_ONLY_MODELS  # the models a verdict compares (gp_residual also rests on the analytic model)
 LINE = "affine"
-GPS = ("gp", "gp_affine")
+GPS = ("gp", "gp_affine", "gp_select")
 # what a sweep's jobs may have run: the learned models and their GPs' uncertainty-aware MPCs
 SWEPT = (*LEARNED, *(f"{m}{TIGHT_SUFFIX}" for m in LEARNED if m in GP_MODEL_NAMES))
 
@@ -47,6 +47,10 @@ def model_legend(cfg, models) -> list[str]:
                      "harmonic in the angles, weights integrated out) and every lengthscale ≥ "
                      f"{fmt(float(m.lengthscale_bounds['affine'][0]))} × its input's training std "
                      "(`model.affine_mean_gp`)",
+        "gp_select": "`gp_select`: `gp` or `gp_affine`, whichever has the lower one-step error on the collected "
+                     "transitions the clustering left out (`model.gp_select`; with fewer than "
+                     f"{m.select_min_left_out} of them, `{m.select_fallback}`): its closed loops are the chosen "
+                     "model's own",
         "affine": f"`affine`: Δx ≈ W s + b by ridge least squares (λ = {m.affine_ridge:g}) on the GP's training "
                   "points, in its layout",
         "gp_sparse": "`gp_sparse`: a sparse GP (constant mean) conditioned on every collected transition, with "

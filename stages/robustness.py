@@ -71,16 +71,19 @@ def run(cfg) -> None:
     # impulse where the sweep has it (the same config, plant and noise: the same rollout).
     sweep = [float(impulse) for impulse in rb.impulse_sweep]
     impulses = list(dict.fromkeys([float(rb.push_impulse), *sweep]))
-    runs = [(name, impulse) for impulse in impulses for name in models]
+    # A model whose run repeats another's (gp_select: a copy of the record it chose) reuses that run.
+    shared = factories.shared_closed_loops(cfg, models, rb.dataset)
+    runs = [(name, impulse) for impulse in impulses for name in models if name not in shared]
     results = dict(zip(runs, forked_map(_push_job, [(cfg, name, impulse) for name, impulse in runs], cfg.workers,
                                         progress=f"robustness {cfg.system.name}: pushed runs")))
+    results.update({(name, impulse): results[(same, impulse)] for name, same in shared.items() for impulse in impulses})
     for name in models:
         roll, pushes, survived = results[(name, float(rb.push_impulse))]
         meta = {"model": name, "impulse": rb.push_impulse, "pushes": len(rb.push_times),
                 "pushes_applied": len(pushes.applied), "pushes_survived": survived,
                 "input_asymmetry_Nm": input_asymmetry(roll, pushes, rb.recovery_window_s, K),
                 "push_times": pushes.applied, "state_names": list(coords.state_names),
-                "input_names": list(coords.input_names)}
+                "input_names": list(coords.input_names), **({"same_run_as": shared[name]} if name in shared else {})}
         roll.write(catalog.pushed_rollout(name), config={**read, "model": name},
                    inputs=factories.model_inputs(cfg, name, rb.dataset), meta=meta)
         log.info(f"robustness: {name}: survived {survived}/{len(rb.push_times)} pushes of {rb.push_impulse} N*s, "

@@ -66,7 +66,8 @@ def test_fit_equals_the_fit_stage(tmp_path, data, model):
         catalog = factories.catalog(cfg)
         phase = rk4_transitions(10, 0.01, np.random.default_rng(2), [-np.pi, -5.0], [np.pi, 5.0], [0.0], [0.0])
         for name, (x, u, x_next) in (("phase", phase), ("swingup", data)):
-            Transitions(x, u, x_next, np.arange(len(x))).write(catalog.clustered(name), config={})
+            for path in (catalog.transitions(name), catalog.clustered(name)):  # collected: what gp_select scores on
+                Transitions(x, u, x_next, np.arange(len(x))).write(path, config={})
         fit_stage.run(cfg)
         path = catalog.gp_model("swingup")
     stage = GPModel.read(path)

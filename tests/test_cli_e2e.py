@@ -162,14 +162,15 @@ def test_report_metrics(chain):
     assert (root / "reports" / "pendulum" / "report.md").is_file()
     # the comparison's verdict follows the swing-up flags of the learned models
     row = _get(metrics, "where_gp_helps.swingup")
-    flags = {m: _get(metrics, f"swingup.{m}.success") for m in ("gp", "gp_affine", "affine")}
+    flags = {m: _get(metrics, f"swingup.{m}.success") for m in ("gp", "gp_affine", "gp_select", "affine")}
     assert row["success"] == {**flags, "true": _get(metrics, "swingup.true.success")}
-    expected = ("a line already does this" if flags["affine"] else "needs the GP" if flags["gp"] or flags["gp_affine"]
+    expected = ("a line already does this" if flags["affine"]
+                else "needs the GP" if flags["gp"] or flags["gp_affine"] or flags["gp_select"]
                 else "no learned model does this")
     assert row["verdict"].startswith(expected)
     assert "## Where the GP helps" in (root / "reports" / "pendulum" / "report.md").read_text()
     phase = _get(metrics, "where_gp_helps.phase_accuracy")  # each fitted model's derived field, scored
-    assert set(phase["score"]) == {"gp", "gp_affine", "affine"}
+    assert set(phase["score"]) == {"gp", "gp_affine", "gp_select", "affine"}
     assert phase["score"]["gp"] == pytest.approx(_get(metrics, "phase.rel_rms_error"), rel=1e-12)
     headline = json.loads((root / "reports" / "pendulum" / "headline.json").read_text())
     assert headline["swingup"] == {m: row["success"][m] for m in row["success"]}

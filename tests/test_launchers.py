@@ -70,7 +70,7 @@ def test_a_sweep_on_a_local_ray_instance_equals_the_local_launchers(tmp_path):
         proc = _sweep(root, launcher)
         assert proc.returncode == 0, f"{launcher}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     a, b = _contents(local), _contents(ray)
-    assert len(a) == 2 * 11 - 2 * 3 and set(a) == set(b)  # per job 11 artifacts, less 3 timing files
+    assert len(a) == 2 * 14 - 2 * 4 and set(a) == set(b)  # per job 14 artifacts, less 4 timing files
     for name in a:
         assert a[name][0].equals(b[name][0]), f"{name}: data differ between the local and the Ray launcher"
         assert a[name][1] == b[name][1], f"{name}: recorded meta differ between the local and the Ray launcher"

@@ -492,12 +492,14 @@ COLLECTED: list[Path] = []  # set by the test from the fixture (the builders tak
 
 def artifact_case(stage: str, folder: str, edit, *keywords, dataset: str = "swingup", extra=()):
     """``stage`` on pendulum, reading ``<data>/pendulum/<folder>/`` (the collected transitions
-    copied there), with ``edit(path)`` applied to ``dataset``'s artifact."""
+    copied there, and into collect/ for fit: gp_select scores on the collected rows), with
+    ``edit(path)`` applied to ``dataset``'s artifact."""
     def build(d: Path) -> Case:
         target_dir = d / "data" / "pendulum" / folder
-        target_dir.mkdir(parents=True)
-        for src in COLLECTED[0].glob("*.parquet"):
-            shutil.copyfile(src, target_dir / src.name)
+        for copy_to in {target_dir, *([d / "data" / "pendulum" / "collect"] if stage == "fit" else [])}:
+            copy_to.mkdir(parents=True, exist_ok=True)
+            for src in COLLECTED[0].glob("*.parquet"):
+                shutil.copyfile(src, copy_to / src.name)
         target = target_dir / f"{dataset}.parquet"
         edit(target)
         args = [f"stage={stage}", "system=pendulum", f"paths.data={d}/data", f"paths.reports={d}/reports",

@@ -33,7 +33,7 @@ from pipeline.linear_model import fit_affine
 from pipeline.logs.transitions import transitions_from_logs
 from pipeline.logs.writers import write_csv
 from pipeline.prediction import horizon_errors, window_starts
-from pipeline.records import PredictionErrors
+from pipeline.records import GPModel, PredictionErrors
 from pipeline.systems.base import wrap_angle
 from stages import factories
 
@@ -286,8 +286,12 @@ def scored(fitted):
 def test_the_stage_writes_one_row_per_model_horizon_and_state(scored):
     root, _, proc, record = scored
     frame = pl.DataFrame(record.rows)
-    assert frame.height == 4 * 3 * 2
-    assert frame["model"].unique(maintain_order=True).to_list() == ["gp", "gp_affine", "affine", "nominal"]
+    assert frame.height == 5 * 3 * 2
+    assert frame["model"].unique(maintain_order=True).to_list() == ["gp", "gp_affine", "gp_select", "affine", "nominal"]
+    chosen = GPModel.read(root / "data" / "logpend" / "fit" / "swing.gp_select.parquet").meta["selection"]["chosen"]
+    errors = ["horizon", "state", "rmse", "normalised_rmse", "n"]
+    assert (frame.filter(pl.col("model") == "gp_select").select(errors)
+            .equals(frame.filter(pl.col("model") == chosen).select(errors)))  # a copy of the chosen record
     for H in (1, 3, 10):  # windows inside each of the three segments, none across a gap or a file
         n = frame.filter(pl.col("horizon") == H)["n"].unique().to_list()
         assert n == [sum(m - H + 1 for m in SEGMENTS)]
@@ -301,7 +305,7 @@ def test_the_stage_writes_one_row_per_model_horizon_and_state(scored):
     inputs = set(artifacts.read_artifact(path, artifacts.PREDICTION_ERRORS).provenance["inputs"])
     assert inputs == {(root / n).as_posix() for n in ("held_a.csv", "held_b.csv")} | {
         (root / "data" / "logpend" / "fit" / n).as_posix()
-        for n in ("swing.parquet", "swing.gp_affine.parquet", "swing.affine.parquet")}
+        for n in ("swing.parquet", "swing.gp_affine.parquet", "swing.gp_select.parquet", "swing.affine.parquet")}
     assert "offline: swing: 95 held-out transitions in 3 segment(s)" in proc.stdout
 
 
@@ -312,7 +316,7 @@ def test_a_robot_without_a_model_gets_the_learned_models_rows_only(fitted, tmp_p
     result = run_main("stage=offline", *common, f"paths.data={data}", "system.model=null")
     assert result.code == 0, result.stderr
     record = PredictionErrors.read(data / "logpend" / "offline" / "swing.parquet")
-    assert {r["model"] for r in record.rows} == {"gp", "gp_affine", "affine"}
+    assert {r["model"] for r in record.rows} == {"gp", "gp_affine", "gp_select", "affine"}
 
 
 def test_a_bad_held_out_log_is_one_error_line_and_nothing_is_written(fitted, tmp_path):
@@ -340,7 +344,7 @@ def test_the_report_section_tables_and_plots_the_record(scored, tmp_path):
         metrics, lines = section(cfg, tmp_path, 60)
     assert (tmp_path / "offline_swing.png").stat().st_size > 0
     m = metrics["swing"]
-    assert set(m["mean_normalised_rmse"]) == {"gp", "gp_affine", "affine", "nominal"}
+    assert set(m["mean_normalised_rmse"]) == {"gp", "gp_affine", "gp_select", "affine", "nominal"}
     assert m["windows"] == {f"H{h}": sum(s - h + 1 for s in SEGMENTS) for h in (1, 3, 10)}
     assert m["mean_normalised_rmse"]["nominal"]["H10"] < 1e-5
     table = [ln for ln in lines if ln.startswith("| nominal |")]

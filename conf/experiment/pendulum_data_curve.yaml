@@ -21,7 +21,7 @@ paths:
 system:
   phase: null
   closed_loop:
-    models: [gp, gp_affine, affine]   # the true model does not depend on the data
+    models: [gp, gp_affine, gp_select, affine]   # the true model does not depend on the data
 
 # Jobs run side by side (the local launcher: two at once): each job's fits and closed loops then stay in one process.
 workers: 1

@@ -26,4 +26,4 @@ hydra:
 # The true-model run does not depend on the seed (same x0, no data): run it once, in the main chain.
 system:
   closed_loop:
-    models: [gp, gp_affine, affine]
+    models: [gp, gp_affine, gp_select, affine]

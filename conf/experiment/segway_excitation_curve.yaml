@@ -13,7 +13,7 @@ paths:
 
 system:   # (the exploration is the data's, segway_excitation_data.yaml; its meta names it in the report)
   closed_loop:
-    models: [gp, gp_affine, affine]
+    models: [gp, gp_affine, gp_select, affine]
 
 hydra:
   sweep:

@@ -22,7 +22,7 @@ paths:
 
 system:
   closed_loop:
-    models: [gp, gp_affine, affine, gp_tight]   # the nominal model does not depend on the data
+    models: [gp, gp_affine, gp_select, affine, gp_tight]   # the nominal model does not depend on the data
 
 workers: 1
 model:

@@ -16,7 +16,7 @@ paths:
 
 system:
   closed_loop:
-    models: [gp, gp_affine, affine, gp_tight]
+    models: [gp, gp_affine, gp_select, affine, gp_tight]
 
 # Jobs run side by side (the local launcher: two at once): each job's fits and closed loops then stay in one process.
 workers: 1

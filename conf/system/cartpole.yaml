@@ -36,5 +36,5 @@ closed_loop:
   target: [0.0, 0.0, 0.0, 0.0]
   tolerance: [2.0, 100.0, 0.05, 0.2]   # upright (|wrap(theta)| < 0.05, |theta_dot| < 0.2) on the rail, held to the end
   duration_s: 6.0
-  models: [gp, gp_affine, affine, "true"]
+  models: [gp, gp_affine, gp_select, affine, "true"]
   true_model_substeps: 5

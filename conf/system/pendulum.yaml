@@ -52,5 +52,5 @@ closed_loop:
   duration_s: 6.0
   target: [0.0, 0.0]
   tolerance: [0.05, 0.2]     # upright: |wrap(theta)| < 0.05 rad, |theta_dot| < 0.2 rad/s, held to the end
-  models: [gp, gp_affine, affine, "true"]   # affine: least squares on the same points (the baseline the GP must beat)
+  models: [gp, gp_affine, gp_select, affine, "true"]   # affine: least squares on the same points (the baseline the GP must beat)
   true_model_substeps: 5

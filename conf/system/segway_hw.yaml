@@ -92,7 +92,7 @@ robustness:                    # test: a 4 kg weight off centre, free to swing; 
   duration_s: 17.0
   recovery_window_s: 1.0
   impulse_sweep: [10.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0, 60.0]
-  models: [gp, gp_affine, affine, gp_residual, gp_tight, nominal]
+  models: [gp, gp_affine, gp_select, affine, gp_residual, gp_tight, nominal]
 closed_loop:                   # move forward 3 m, stabilise there
   kind: goals
   dataset: move_forward
@@ -106,5 +106,5 @@ closed_loop:                   # move forward 3 m, stabilise there
   stop_at_last_goal: false
   final_radius: 0.3
   duration_s: 15.0
-  models: [gp, gp_affine, affine, gp_residual, gp_tight, nominal]
+  models: [gp, gp_affine, gp_select, affine, gp_residual, gp_tight, nominal]
   true_model_substeps: 5

@@ -33,5 +33,5 @@ closed_loop:
   pitch: psi                 # the fall is measured on the body pitch
   fall_pitch_limit: 0.6      # rad from psi_eq; the body touching the ground is a fall too
   duration_s: 60.0
-  models: [gp, gp_affine, affine, gp_tight, nominal]   # affine: least squares on the same points; gp_tight: mpc.tightened
+  models: [gp, gp_affine, gp_select, affine, gp_tight, nominal]   # affine: least squares on the same points; gp_tight: mpc.tightened
   true_model_substeps: 5

@@ -13,4 +13,4 @@ datasets:
     n_clusters: 180
     sparse_gp: true
 closed_loop:
-  models: [gp_sparse, gp, gp_affine, affine, nominal]
+  models: [gp_sparse, gp, gp_affine, gp_select, affine, nominal]

@@ -24,6 +24,7 @@ plt.rcParams.update(STYLE)
 # line under narrower dashed and dotted ones).
 _MODEL_STYLE = {"gp": dict(color="C0", ls="-", lw=2.6, alpha=0.75),
                 "gp_affine": dict(color="C2", ls="--", lw=1.8),
+                "gp_select": dict(color="C6", ls=(0, (2, 2)), lw=1.2),  # always coincides with gp or gp_affine
                 "affine": dict(color="C1", ls=":", lw=1.8),
                 "gp_residual": dict(color="C4", ls=(0, (5, 1, 1, 1)), lw=1.6),
                 "gp_sparse": dict(color="C3", ls=(0, (3, 1)), lw=1.6),

@@ -1,0 +1,139 @@
+"""gp_select: the one-step score against its formula, the choice and its fallbacks, and the
+production path (fit writes a copy of the chosen record; evaluate's shared closed loop is the one
+gp_select runs on its own, bit for bit)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import polars as pl
+import pytest
+
+from conftest import run_main
+
+from pipeline.config import SELECT_CANDIDATES, SelectFallback
+from pipeline.model_selection import left_out_rows, one_step_score, select_model
+from pipeline.records import GPModel, Rollout
+from pipeline.systems.base import wrap_angle
+
+
+class Linear:
+    """x⁺ = A x + B u: a model with ``predict``."""
+
+    def __init__(self, A, B):
+        self.A, self.B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+
+    def predict(self, x, u):
+        return x @ self.A.T + u @ self.B.T
+
+
+def _data(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    x, u = rng.normal(size=(n, 2)), rng.normal(size=(n, 1))
+    truth = Linear([[1.0, 0.05], [-0.3, 0.98]], [[0.0], [0.1]])
+    return x, u, truth.predict(x, u), truth
+
+
+def test_the_score_is_the_mean_normalised_one_step_rms_with_angles_wrapped():
+    x, u, x_next, truth = _data()
+    model = Linear(truth.A + 0.02, truth.B)
+    e = model.predict(x, u) - x_next
+    d = x_next - x
+    e[:, 0], d[:, 0] = wrap_angle(e[:, 0]), wrap_angle(d[:, 0])
+    expected = np.mean(np.sqrt(np.mean(e**2, axis=0)) / d.std(axis=0))
+    assert one_step_score(model, x, u, x_next, [0]) == pytest.approx(expected, rel=1e-12)
+    assert one_step_score(truth, x, u, x_next, [0]) < 1e-12
+
+
+def test_the_lower_left_out_error_is_chosen_and_scored():
+    x, u, x_next, truth = _data()
+    worse = Linear(truth.A + 0.05, truth.B)
+    for order in (("gp", "gp_affine"), ("gp_affine", "gp")):
+        candidates = dict(zip(order, (worse, truth)))
+        sel = select_model(candidates, x, u, x_next, min_left_out=20, fallback="gp")
+        assert sel.chosen == order[1] and sel.n_left_out == 200
+        assert sel.scores[order[0]] > 0.01 > 1e-12 > sel.scores[order[1]]
+        assert sel.reason == "lowest left-out one-step error"
+    tie = select_model({"gp": truth, "gp_affine": truth}, x, u, x_next, min_left_out=20, fallback="gp_affine")
+    assert tie.chosen == "gp"  # a tie keeps the first candidate
+
+
+def test_too_few_left_out_rows_or_no_finite_score_falls_back():
+    x, u, x_next, truth = _data(n=10)
+    sel = select_model({"gp": truth, "gp_affine": truth}, x, u, x_next, min_left_out=11, fallback="gp_affine")
+    assert sel.chosen == "gp_affine" and sel.scores == {"gp": None, "gp_affine": None}
+    assert sel.reason.startswith("fallback: 10 left-out transitions")
+    blown = Linear(np.full((2, 2), np.inf), truth.B)
+    sel = select_model({"gp": blown, "gp_affine": truth}, x, u, x_next, min_left_out=5, fallback="gp")
+    assert sel.chosen == "gp_affine"  # a non-finite score never wins
+    sel = select_model({"gp": blown, "gp_affine": blown}, x, u, x_next, min_left_out=5, fallback="gp")
+    assert sel.chosen == "gp" and sel.reason.startswith("fallback: no candidate")
+    with pytest.raises(ValueError, match="fallback 'affine'"):
+        select_model({"gp": truth}, x, u, x_next, min_left_out=1, fallback="affine")
+
+
+def test_left_out_rows_are_the_complement_of_the_training_rows():
+    assert left_out_rows(6, np.array([4, 1])).tolist() == [0, 2, 3, 5]
+    assert left_out_rows(3, np.array([0, 1, 2])).tolist() == []
+    with pytest.raises(ValueError, match="index the 3 collected"):
+        left_out_rows(3, np.array([3]))
+
+
+def test_the_fallback_choices_are_the_candidates():
+    assert tuple(m.value for m in SelectFallback) == SELECT_CANDIDATES
+
+
+@pytest.fixture(scope="module")
+def pendulum_run(tmp_path_factory):
+    """The pendulum's collect, cluster (34 -> 20 rows, 14 left out), fit and evaluate (gp,
+    gp_affine, gp_select) in a scratch folder, as the DAG runs them."""
+    root = tmp_path_factory.mktemp("select")
+    common = [f"paths.data={root / 'data'}", f"paths.reports={root / 'reports'}", "system=pendulum",
+              "model.restarts=2", "model.max_iter=60", "model.workers=1", "workers=1",
+              "system.datasets.swingup.cluster=agglomerative", "system.datasets.swingup.n_clusters=20",
+              "model.select_min_left_out=5", "system.closed_loop.duration_s=2.0",
+              "system.closed_loop.models=[gp,gp_affine,gp_select]"]
+    for stage in ("collect", "cluster", "fit", "evaluate"):
+        result = run_main(f"stage={stage}", *common)
+        assert result.code == 0, result.stderr
+    return root, common, result
+
+
+def test_fit_writes_a_copy_of_the_chosen_record_with_its_scores(pendulum_run):
+    root, _, _ = pendulum_run
+    fit = root / "data" / "pendulum" / "fit"
+    select = GPModel.read(fit / "swingup.gp_select.parquet")
+    sel = select.meta["selection"]
+    assert sel["n_left_out"] == 14 and sel["reason"] == "lowest left-out one-step error"
+    records = {m: GPModel.read(fit / f"swingup{'' if m == 'gp' else '.' + m}.parquet") for m in SELECT_CANDIDATES}
+    chosen = records[sel["chosen"]]
+    assert np.array_equal(select.s, chosen.s) and np.array_equal(select.y, chosen.y)
+    assert {k: v for k, v in select.meta.items() if k != "selection"} == chosen.meta
+    # the scores are each record's one-step error on the 14 collected rows the clustering left out
+    from pipeline.records import Transitions
+
+    collected = Transitions.read(root / "data" / "pendulum" / "collect" / "swingup.parquet")
+    kept = Transitions.read(root / "data" / "pendulum" / "cluster" / "swingup.parquet")
+    rows = np.setdiff1d(np.arange(len(collected)), kept.source_row)
+    for name, record in records.items():
+        expected = one_step_score(record.dynamics(), collected.x[rows], collected.u[rows], collected.x_next[rows], [0])
+        assert sel["scores"][name] == pytest.approx(expected, rel=1e-12)
+    assert sel["scores"][sel["chosen"]] == min(sel["scores"].values())
+
+
+def test_the_shared_closed_loop_is_the_one_gp_select_runs_alone(pendulum_run, tmp_path):
+    root, common, result = pendulum_run
+    evaluate = root / "data" / "pendulum" / "evaluate"
+    chosen = GPModel.read(root / "data" / "pendulum" / "fit" / "swingup.gp_select.parquet").meta["selection"]["chosen"]
+    shared, own = Rollout.read(evaluate / "gp_select.parquet"), Rollout.read(evaluate / f"{chosen}.parquet")
+    assert shared.to_frame().equals(own.to_frame())
+    alone = tmp_path / "data"
+    shutil.copytree(root / "data", alone)
+    shutil.rmtree(alone / "pendulum" / "evaluate")
+    again = run_main("stage=evaluate", *common, f"paths.data={alone}", "system.closed_loop.models=[gp_select]")
+    assert again.code == 0, again.stderr
+    ran = Rollout.read(alone / "pendulum" / "evaluate" / "gp_select.parquet")
+    assert ran.to_frame().equals(shared.to_frame())  # the controller reads nothing else of the record
+    frame = pl.read_parquet(evaluate / "gp_select.parquet")
+    assert frame.height == len(shared.t) > 0
