@@ -88,6 +88,7 @@ system:
     models:
     - gp
     - gp_affine
+    - gp_select
     - affine
     - 'true'
     true_model_substeps: 5
@@ -116,6 +117,9 @@ model:
   affine_mean_gp: true
   residual_mean: affine
   mean_prior_std: 10.0
+  gp_select: true
+  select_min_left_out: 20
+  select_fallback: gp_affine
   lengthscale_bounds:
     constant: null
     affine:

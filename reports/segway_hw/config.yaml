@@ -143,6 +143,7 @@ system:
     models:
     - gp
     - gp_affine
+    - gp_select
     - affine
     - gp_residual
     - gp_tight
@@ -290,6 +291,7 @@ system:
     models:
     - gp
     - gp_affine
+    - gp_select
     - affine
     - gp_residual
     - gp_tight
@@ -321,6 +323,9 @@ model:
   affine_mean_gp: true
   residual_mean: affine
   mean_prior_std: 10.0
+  gp_select: true
+  select_min_left_out: 20
+  select_fallback: gp_affine
   lengthscale_bounds:
     constant: null
     affine:

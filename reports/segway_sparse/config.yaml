@@ -109,6 +109,7 @@ system:
     - gp_sparse
     - gp
     - gp_affine
+    - gp_select
     - affine
     - nominal
     true_model_substeps: 5
@@ -135,6 +136,9 @@ model:
   affine_mean_gp: true
   residual_mean: affine
   mean_prior_std: 10.0
+  gp_select: true
+  select_min_left_out: 20
+  select_fallback: gp_affine
   lengthscale_bounds:
     constant: null
     affine:
