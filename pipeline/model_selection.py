@@ -10,7 +10,8 @@ rows L) is data they never saw. Each candidate c is scored by its one-step error
     \\mathrm{RMSE}_i = \\sqrt{\\tfrac{1}{|L|} \\textstyle\\sum_{k∈L} (f_c(x_k, u_k)_i − x^+_{k,i})^2},
 
 σ_i the std of Δx_i over L (angles wrapped; :func:`pipeline.prediction.horizon_errors` at H = 1,
-states with σ_i = 0 left out of the mean), and the lower e_c is chosen; a tie keeps the first
+states with σ_i = 0 left out of the mean, a state whose predictions overflow making e_c
+non-finite), and the lower e_c is chosen; a tie keeps the first
 candidate. With fewer than ``min_left_out`` left-out rows (a dataset the clustering kept whole, or
 independent samples all used for the fit) there is nothing to score on and ``fallback`` is chosen.
 
@@ -57,11 +58,12 @@ def left_out_rows(n_collected: int, training_rows: np.ndarray) -> np.ndarray:
 
 
 def one_step_score(dynamics, x: np.ndarray, u: np.ndarray, x_next: np.ndarray, angle_indices=()) -> float:
-    """e_c of the module docstring for a model with ``predict(x, u) -> x⁺`` (NaN when no state varies)."""
+    """e_c of the module docstring for a model with ``predict(x, u) -> x⁺``: NaN when no state varies,
+    and not finite when any varying state's error is not (an overflowing state is never skipped)."""
     with np.errstate(over="ignore", invalid="ignore"):
         err = horizon_errors(dynamics, x, u, x_next, np.zeros(len(x), dtype=np.int64), 1, angle_indices)
-    finite = np.isfinite(err.normalised)
-    return float(err.normalised[finite].mean()) if finite.any() else float("nan")
+        varying = err.change_std > 0
+        return float(err.normalised[varying].mean()) if varying.any() else float("nan")
 
 
 def select_model(candidates: dict, x: np.ndarray, u: np.ndarray, x_next: np.ndarray, angle_indices=(), *,

@@ -100,6 +100,6 @@ def run(cfg) -> None:
         roll.write(catalog.rollout(name), config=read, inputs=factories.model_inputs(cfg, name, task.dataset),
                    meta=meta)
         artifacts.write_artifact(catalog.timing(name), roll.timing_frame(), artifacts.STEP_TIMING, config=read,
-                                 meta={"model": name})
+                                 meta={"model": name, **({"same_run_as": shared[name]} if name in shared else {})})
         summary = {k: v for k, v in meta.items() if k not in ("state_names", "input_names")}
         log.info(f"evaluate: {summary} stop: {roll.stop_reason}; mean one-step error {roll.one_step_error.mean():.2e}")

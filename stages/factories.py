@@ -271,9 +271,15 @@ def shared_closed_loops(cfg: DictConfig, names, dataset: str) -> dict[str, str]:
         if base_model(name) != "gp_select":
             continue
         path = catalog(cfg).gp_select_model(dataset)
-        selection = artifacts.read_meta(path, artifacts.GP_MODEL).get("selection")
+        meta = artifacts.read_meta(path, artifacts.GP_MODEL)
+        selection = meta.get("selection")
         if not isinstance(selection, dict) or selection.get("chosen") not in SELECT_CANDIDATES:
             raise ArtifactError(f"{path}: no gp_select choice in its meta (run stage=fit again)")
+        chosen_path = model_inputs(cfg, selection["chosen"], dataset)[0]
+        chosen = artifacts.read_meta(chosen_path, artifacts.GP_MODEL)
+        if any(meta.get(k) != chosen.get(k) for k in ("hypers", "y_mean", "y_std", "gp_inputs", "mean")):
+            raise ArtifactError(f"{path}: not a copy of {chosen_path}, the record it names as chosen "
+                                "(a stale gp_select from an earlier fit): run stage=fit again")
         same = selection["chosen"] + name.removeprefix("gp_select")
         if same in names:
             shared[name] = same

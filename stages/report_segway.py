@@ -212,7 +212,11 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
                    cells={}, score={}, better="lower", runs="one fit (seed 0)")
     for name in (*factories.fitted_models(cfg, task.dataset), "nominal"):
         v = p.get(f"{name}_held_out_normalised")
-        if v is not None:
+        if v is None:
+            continue
+        if name == "gp_select":  # chosen by this very score: shown, not held out, so not in the verdict
+            held.cells[name] = f"{fmt(v)} (chosen on these rows)"
+        else:
             held.cells[name], held.score[name] = fmt(v), v
     rows = [goals, held]
     if "points_sweep" in m:

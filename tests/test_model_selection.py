@@ -10,9 +10,10 @@ import numpy as np
 import polars as pl
 import pytest
 
-from conftest import run_main
+from conftest import compose_config, run_main
 
 from pipeline.config import SELECT_CANDIDATES, SelectFallback
+from pipeline.errors import ArtifactError
 from pipeline.model_selection import left_out_rows, one_step_score, select_model
 from pipeline.records import GPModel, Rollout
 from pipeline.systems.base import wrap_angle
@@ -69,6 +70,11 @@ def test_too_few_left_out_rows_or_no_finite_score_falls_back():
     assert sel.chosen == "gp_affine"  # a non-finite score never wins
     sel = select_model({"gp": blown, "gp_affine": blown}, x, u, x_next, min_left_out=5, fallback="gp")
     assert sel.chosen == "gp" and sel.reason.startswith("fallback: no candidate")
+    one_state = Linear([[np.inf, 0.0], truth.A[1]], truth.B)  # only x0's prediction overflows
+    assert not np.isfinite(one_step_score(one_state, x, u, x_next))  # the state is not skipped
+    worse = Linear(truth.A + 0.05, truth.B)
+    sel = select_model({"gp": one_state, "gp_affine": worse}, x, u, x_next, min_left_out=5, fallback="gp")
+    assert sel.chosen == "gp_affine"
     with pytest.raises(ValueError, match="fallback 'affine'"):
         select_model({"gp": truth}, x, u, x_next, min_left_out=1, fallback="affine")
 
@@ -126,8 +132,9 @@ def test_the_shared_closed_loop_is_the_one_gp_select_runs_alone(pendulum_run, tm
     root, common, result = pendulum_run
     evaluate = root / "data" / "pendulum" / "evaluate"
     chosen = GPModel.read(root / "data" / "pendulum" / "fit" / "swingup.gp_select.parquet").meta["selection"]["chosen"]
-    shared, own = Rollout.read(evaluate / "gp_select.parquet"), Rollout.read(evaluate / f"{chosen}.parquet")
-    assert shared.to_frame().equals(own.to_frame())
+    shared = Rollout.read(evaluate / "gp_select.parquet")
+    assert shared.meta["same_run_as"] == chosen  # evaluate reused the chosen model's run
+    assert "same_run_as" not in Rollout.read(evaluate / f"{chosen}.parquet").meta
     alone = tmp_path / "data"
     shutil.copytree(root / "data", alone)
     shutil.rmtree(alone / "pendulum" / "evaluate")
@@ -137,3 +144,27 @@ def test_the_shared_closed_loop_is_the_one_gp_select_runs_alone(pendulum_run, tm
     assert ran.to_frame().equals(shared.to_frame())  # the controller reads nothing else of the record
     frame = pl.read_parquet(evaluate / "gp_select.parquet")
     assert frame.height == len(shared.t) > 0
+
+
+def _cfg(root, data=None):
+    return compose_config([f"paths.data={data or root / 'data'}", "system=pendulum"])
+
+
+def test_shared_runs_map_the_tightened_name_too_and_refuse_a_stale_copy(pendulum_run, tmp_path):
+    from stages import factories
+
+    root, _, _ = pendulum_run
+    chosen = GPModel.read(root / "data" / "pendulum" / "fit" / "swingup.gp_select.parquet").meta["selection"]["chosen"]
+    names = ["gp", "gp_affine", "gp_select", "gp_tight", "gp_affine_tight", "gp_select_tight"]
+    with _cfg(root) as cfg:
+        assert factories.shared_closed_loops(cfg, names, "swingup") == {
+            "gp_select": chosen, "gp_select_tight": f"{chosen}_tight"}
+        assert factories.shared_closed_loops(cfg, ["gp_select", "affine"], "swingup") == {}  # its choice did not run
+    data = tmp_path / "data"
+    shutil.copytree(root / "data", data)
+    fit = data / "pendulum" / "fit"
+    other = next(m for m in SELECT_CANDIDATES if m != chosen)
+    name = {m: f"swingup{'' if m == 'gp' else '.' + m}.parquet" for m in SELECT_CANDIDATES}
+    shutil.copyfile(fit / name[other], fit / name[chosen])  # the chosen record refitted since: gp_select is stale
+    with _cfg(root, data) as cfg, pytest.raises(ArtifactError, match="stale gp_select"):
+        factories.shared_closed_loops(cfg, names, "swingup")
