@@ -368,29 +368,28 @@ def _provenance(path: Path, metadata, schema: Schema) -> dict:
     return provenance
 
 
+def _parquet(path: Path, read):
+    """``read(path)`` (a pyarrow reader) on an existing, readable Parquet file, or an ArtifactError."""
+    if not path.is_file():
+        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
+    try:
+        return read(path)
+    except Exception as exc:  # pyarrow raises several types for corrupt files
+        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
+
+
 def read_meta(path: str | os.PathLike, schema: Schema) -> dict:
     """The ``meta`` of an artifact carrying ``schema``, from its Parquet footer alone: no table is
     read and polars is not touched (a process about to fork workers must not start polars'
     thread pool: the forked children would wait on it forever)."""
     path = Path(path)
-    if not path.is_file():
-        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
-    try:
-        metadata = pq.read_schema(path).metadata
-    except Exception as exc:  # pyarrow raises several types for corrupt files
-        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
-    return _provenance(path, metadata, schema).get("meta", {})
+    return _provenance(path, _parquet(path, pq.read_schema).metadata, schema).get("meta", {})
 
 
 def read_artifact(path: str | os.PathLike, schema: Schema) -> Artifact:
     """Read an artifact, checking that it exists, parses, and carries ``schema``."""
     path = Path(path)
-    if not path.is_file():
-        raise ArtifactError(f"{path}: artifact not found (run the stage that writes it first)")
-    try:
-        table = pq.read_table(path)
-    except Exception as exc:  # pyarrow raises several types for corrupt files
-        raise ArtifactError(f"{path}: not a readable Parquet file ({exc})") from None
+    table = _parquet(path, pq.read_table)
     provenance = _provenance(path, table.schema.metadata, schema)
     frame = pl.from_arrow(table)
     schema.check(frame, str(path))

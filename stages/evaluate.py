@@ -94,12 +94,13 @@ def run(cfg) -> None:
         read = {"task": factories.plain(task), "mpc": factories.plain(cfg.mpc), "model": name,
                 "system": factories.plain(cfg.system.params), "plant": cfg.system.plant,
                 "plant_args": factories.plain(cfg.system.plant_args)}
+        reused = {"same_run_as": shared[name]} if name in shared else {}
         own = {"model": name, "state_names": list(coords.state_names), "input_names": list(coords.input_names),
-               **({"same_run_as": shared[name]} if name in shared else {})}
+               **reused}
         meta = {**(plugin if plugin is not None else outcome(cfg, roll, period)), **own}  # (a plug-in's keys never replace these)
         roll.write(catalog.rollout(name), config=read, inputs=factories.model_inputs(cfg, name, task.dataset),
                    meta=meta)
         artifacts.write_artifact(catalog.timing(name), roll.timing_frame(), artifacts.STEP_TIMING, config=read,
-                                 meta={"model": name, **({"same_run_as": shared[name]} if name in shared else {})})
+                                 meta={"model": name, **reused})
         summary = {k: v for k, v in meta.items() if k not in ("state_names", "input_names")}
         log.info(f"evaluate: {summary} stop: {roll.stop_reason}; mean one-step error {roll.one_step_error.mean():.2e}")

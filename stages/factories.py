@@ -137,16 +137,8 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
     the analytic model (a ``_tight`` name: its base model's). ``key`` names the
     config list the name came from."""
     name = base_model(name)
-    if name == "gp":
-        return read_gp_model(cfg, catalog(cfg).gp_model(dataset)).dynamics()
-    if name == "gp_affine":
-        return read_gp_model(cfg, catalog(cfg).gp_affine_model(dataset)).dynamics()
-    if name == "gp_select":
-        return read_gp_model(cfg, catalog(cfg).gp_select_model(dataset)).dynamics()
-    if name == "gp_residual":
-        return read_gp_model(cfg, catalog(cfg).gp_residual_model(dataset)).dynamics()
-    if name == "gp_sparse":
-        return read_gp_model(cfg, catalog(cfg).gp_sparse_model(dataset)).dynamics()
+    if name in GP_MODEL_NAMES:  # a GPModel record (model_inputs names its file)
+        return read_gp_model(cfg, model_inputs(cfg, name, dataset)[0]).dynamics()
     if name == "affine":
         return AffineModel.read(catalog(cfg).affine_model(dataset), coordinates(cfg),
                                 f"system '{cfg.system.name}'").dynamics()
@@ -174,8 +166,8 @@ def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
     name = base_model(name)
     fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
-              "gp_select": catalog(cfg).gp_select_model, "gp_residual": catalog(cfg).gp_residual_model, "gp_sparse": catalog(cfg).gp_sparse_model,
-              "affine": catalog(cfg).affine_model}
+              "gp_select": catalog(cfg).gp_select_model, "gp_residual": catalog(cfg).gp_residual_model,
+              "gp_sparse": catalog(cfg).gp_sparse_model, "affine": catalog(cfg).affine_model}
     return [fitted[name](dataset)] if name in fitted else []
 
 
@@ -266,24 +258,27 @@ def shared_closed_loops(cfg: DictConfig, names, dataset: str) -> dict[str, str]:
     so where that model (its ``_tight``) is in ``names`` too, its closed loop is that one's, bit for bit
     (the controller reads nothing else of the record; tests/test_model_selection.py runs both)."""
     names = list(names)
-    shared = {}
-    for name in names:
-        if base_model(name) != "gp_select":
-            continue
-        path = catalog(cfg).gp_select_model(dataset)
-        meta = artifacts.read_meta(path, artifacts.GP_MODEL)
-        selection = meta.get("selection")
-        if not isinstance(selection, dict) or selection.get("chosen") not in SELECT_CANDIDATES:
-            raise ArtifactError(f"{path}: no gp_select choice in its meta (run stage=fit again)")
-        chosen_path = model_inputs(cfg, selection["chosen"], dataset)[0]
-        chosen = artifacts.read_meta(chosen_path, artifacts.GP_MODEL)
-        if any(meta.get(k) != chosen.get(k) for k in ("hypers", "y_mean", "y_std", "gp_inputs", "mean")):
-            raise ArtifactError(f"{path}: not a copy of {chosen_path}, the record it names as chosen "
-                                "(a stale gp_select from an earlier fit): run stage=fit again")
-        same = selection["chosen"] + name.removeprefix("gp_select")
-        if same in names:
-            shared[name] = same
-    return shared
+    selecting = [name for name in names if base_model(name) == "gp_select"]
+    if not selecting:
+        return {}
+    chosen = _gp_select_choice(cfg, dataset)
+    same = {name: chosen + name.removeprefix("gp_select") for name in selecting}
+    return {name: other for name, other in same.items() if other in names}
+
+
+def _gp_select_choice(cfg: DictConfig, dataset: str) -> str:
+    """The model gp_select's record names as chosen, checked to be a copy of that model's record."""
+    path = catalog(cfg).gp_select_model(dataset)
+    meta = artifacts.read_meta(path, artifacts.GP_MODEL)
+    selection = meta.get("selection")
+    if not isinstance(selection, dict) or selection.get("chosen") not in SELECT_CANDIDATES:
+        raise ArtifactError(f"{path}: no gp_select choice in its meta (run stage=fit again)")
+    (chosen_path,) = model_inputs(cfg, selection["chosen"], dataset)
+    chosen = artifacts.read_meta(chosen_path, artifacts.GP_MODEL)
+    if any(meta.get(k) != chosen.get(k) for k in ("hypers", "y_mean", "y_std", "gp_inputs", "mean")):
+        raise ArtifactError(f"{path}: not a copy of {chosen_path}, the record it names as chosen "
+                            "(a stale gp_select from an earlier fit): run stage=fit again")
+    return selection["chosen"]
 
 
 def record_nominal_mpc(cfg: DictConfig, plant: Plant, period: float, steps: int, task, exploration_std,

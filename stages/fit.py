@@ -66,7 +66,7 @@ def run(cfg) -> None:
                 s, y, meta, exact = record.s, record.y, record.meta, record
             by_model[model] = record
         if "gp_select" in factories.fitted_models(cfg, name):
-            _write_selection(cfg, catalog, name, data, by_model, config)
+            _write_selection(cfg, catalog, system, name, data, by_model, config)
         layout = {k: meta[k] for k in LAYOUT_KEYS}
         affine = fit_affine(s, y, cfg.model.affine_ridge)
         out = catalog.affine_model(name)
@@ -77,14 +77,13 @@ def run(cfg) -> None:
             _fit_sparse(cfg, catalog, name, data, exact, config)
 
 
-def _write_selection(cfg, catalog, name: str, kept, records: dict, config: dict) -> None:
+def _write_selection(cfg, catalog, coords, name: str, kept, records: dict, config: dict) -> None:
     """gp_select of dataset ``name``: the record of gp or gp_affine with the lower one-step error on
     the collected rows the clustering left out (pipeline/model_selection.py), meta ``selection``."""
     m = cfg.model
     src = catalog.transitions(name, reading=True)
     collected = factories.read_transitions(cfg, src)
     rows = left_out_rows(len(collected), _inducing_rows(collected, kept, src))
-    coords = factories.coordinates(cfg)
     selection = select_model({n: records[n].dynamics() for n in SELECT_CANDIDATES}, collected.x[rows],
                              collected.u[rows], collected.x_next[rows], coords.angle_indices,
                              min_left_out=m.select_min_left_out, fallback=str(m.select_fallback))
