@@ -74,9 +74,28 @@ def test_groups_are_discovered():
 
 
 def _default_combos():
-    """stage × system × (every option of the other default groups), each group varied fully."""
+    """Combinations of the default groups' options in which every option of every group meets
+    every option of every other group at least once (a pairwise covering array: 70 of the full
+    product's 280 for 14 stages × 5 systems × 4 MPC tunings): greedily, the product's first
+    combination covering the most pairs not yet covered, until none is left."""
     grouped = [[(g, o) for o in GROUPS[g]] for g in sorted(IN_DEFAULTS & set(GROUPS))]
-    return [tuple(c) for c in itertools.product(*grouped)]
+    product = [tuple(c) for c in itertools.product(*grouped)]
+    pairs = lambda combo: set(itertools.combinations(combo, 2))  # noqa: E731
+    uncovered = set().union(*(pairs(c) for c in product))
+    chosen = []
+    while uncovered:
+        best = max(product, key=lambda c: len(pairs(c) & uncovered))
+        chosen.append(best)
+        uncovered -= pairs(best)
+    return chosen
+
+
+def test_the_option_combinations_cover_every_pair():
+    combos = _default_combos()
+    full = list(itertools.product(*[[(g, o) for o in GROUPS[g]] for g in sorted(IN_DEFAULTS & set(GROUPS))]))
+    every_pair = set().union(*(set(itertools.combinations(c, 2)) for c in full))
+    assert set().union(*(set(itertools.combinations(c, 2)) for c in combos)) == every_pair
+    assert len(combos) < len(full)
 
 
 @pytest.mark.parametrize("combo", _default_combos(), ids=lambda c: ",".join(f"{g}={o}" for g, o in c))

@@ -20,10 +20,8 @@ import hashlib
 import json
 import logging
 import math
-import os
 import shutil
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +30,7 @@ import polars as pl
 import pytest
 import scipy.linalg
 
-from conftest import ROOT, compose_config, csv_lines, run_cli, segway, set_csv_cell
+from conftest import ROOT, MainResult, compose_config, csv_lines, run_main, segway, set_csv_cell
 
 from pipeline import artifacts
 from pipeline.logs.readers import SignalSource, read_signals
@@ -410,7 +408,7 @@ class Ran:
     case: Case
     root: Path
     before: dict
-    future: object
+    result: MainResult | None = None
 
     @property
     def data(self) -> Path:
@@ -420,8 +418,8 @@ class Ran:
     def collected(self) -> Path:
         return self.data / "segway_hw" / "collect" / f"{DATASET}.parquet"
 
-    def proc(self):
-        return self.future.result()
+    def proc(self) -> MainResult:
+        return self.result
 
 
 def short_logs() -> list[str]:
@@ -437,20 +435,21 @@ def ingest_args(log: Path, root: Path, *extra: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def cli_runs(request, tmp_path_factory):
-    """Build every CLI case the session selected and run them all, a few at a time."""
+    """Build every CLI case the session selected and run each through the entry point, in this
+    process (``python -m pipeline`` without a new interpreter; the real subprocess is
+    tests/test_input_errors.py::test_through_the_real_cli)."""
     wanted = [name for name in CLI_CASES if any(
         item.module is request.module and getattr(item, "callspec", None) is not None
         and item.callspec.params.get("cli_case") == name for item in request.session.items)] or list(CLI_CASES)
     base = tmp_path_factory.mktemp("ingest_cli")
     runs = {}
-    with ThreadPoolExecutor(max_workers=max(2, min(4, os.cpu_count() or 2))) as pool:
-        for name in wanted:
-            root = base / name
-            (root / "in").mkdir(parents=True)
-            case = CLI_CASES[name](root / "in")
-            runs[name] = Ran(case, root, snapshot(root / "in"), None)
-            runs[name].future = pool.submit(run_cli, *ingest_args(case.log, root, *case.overrides), timeout=120)
-        yield runs
+    for name in wanted:
+        root = base / name
+        (root / "in").mkdir(parents=True)
+        case = CLI_CASES[name](root / "in")
+        runs[name] = Ran(case, root, snapshot(root / "in"))
+        runs[name].result = run_main(*ingest_args(case.log, root, *case.overrides))
+    return runs
 
 
 # --- 1. bad inputs through the CLI ------------------------------------------------------------
@@ -462,7 +461,7 @@ def test_bad_log_is_refused_with_one_error_line_and_no_artifact(cli_runs, cli_ca
     proc = ran.proc()
     log = ran.case.log
     lines = proc.stderr.splitlines()
-    assert proc.returncode == 2, f"exit {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+    assert proc.code == 2, f"exit {proc.code}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
     assert len(lines) == 1, proc.stderr
     line = lines[0]
     assert line.startswith("error: "), line
@@ -627,7 +626,7 @@ def test_states_at_the_grid_times_come_back_exactly_when_commands_are_stamped_af
 def test_ingest_stage_round_trips_a_bag(cli_runs, cli_case):
     ran = cli_runs[cli_case]
     proc = ran.proc()
-    assert proc.returncode == 0, proc.stderr
+    assert proc.code == 0, proc.stderr
     assert proc.stderr == ""
     assert f"{DATASET}: 100 transitions of 0.05 s in 1 segment(s)" in proc.stdout
     art = artifacts.read_artifact(ran.collected, artifacts.TRANSITIONS)
