@@ -366,9 +366,11 @@ class ModelConfig:
     mean_prior_std: float = 10.0  # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets
     # gp_select (needs affine_mean_gp): gp or gp_affine by the one-step error on the collected rows
     # the clustering left out (pipeline/model_selection.py); with fewer than select_min_left_out
-    # of them, select_fallback.
+    # of them, by the closed-form leave-one-out error on the training rows (select_loo), else
+    # select_fallback.
     gp_select: bool = True
     select_min_left_out: int = 20
+    select_loo: bool = True
     select_fallback: SelectFallback = SelectFallback.gp_affine
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.

@@ -9,7 +9,8 @@ least-squares baseline Δx ≈ W s + b on the same points and layout
 (``model.affine_ridge``), so every experiment can say what a line already does. With
 ``model.gp_select`` (and the affine-mean GP), ``gp_select``: a copy of the GP or the affine-mean
 GP record, whichever has the lower one-step error on the collected transitions the clustering
-left out (pipeline/model_selection.py), its meta ``selection`` saying which and why.
+left out, or, with too few of them, the lower leave-one-out error on the training rows
+(pipeline/model_selection.py), its meta ``selection`` saying which and why.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pipeline.errors import ArtifactError
 from pipeline.gp.sparse import SparseSettings
 from pipeline.gp.training import LAYOUT_KEYS, fit_record, sparse_exact_check, sparse_record
 from pipeline.linear_model import fit_affine
-from pipeline.model_selection import left_out_rows, select_model
+from pipeline.model_selection import LOO_CRITERION, left_out_rows, select_model
 from pipeline.records import AffineModel, GPModel
 from stages import factories
 
@@ -79,22 +80,26 @@ def run(cfg) -> None:
 
 def _write_selection(cfg, catalog, coords, name: str, kept, records: dict, config: dict) -> None:
     """gp_select of dataset ``name``: the record of gp or gp_affine with the lower one-step error on
-    the collected rows the clustering left out (pipeline/model_selection.py), meta ``selection``."""
+    the collected rows the clustering left out, or with too few of them the lower leave-one-out
+    error on the training rows (``model.select_loo``; pipeline/model_selection.py), meta ``selection``."""
     m = cfg.model
     src = catalog.transitions(name, reading=True)
     collected = factories.read_transitions(cfg, src)
     rows = left_out_rows(len(collected), _inducing_rows(collected, kept, src))
-    selection = select_model({n: records[n].dynamics() for n in SELECT_CANDIDATES}, collected.x[rows],
-                             collected.u[rows], collected.x_next[rows], coords.angle_indices,
-                             min_left_out=m.select_min_left_out, fallback=str(m.select_fallback))
+    dynamics = {n: records[n].dynamics() for n in SELECT_CANDIDATES}
+    training = {n: (dynamics[n].posterior, records[n].y) for n in SELECT_CANDIDATES} if m.select_loo else None
+    selection = select_model(dynamics, collected.x[rows], collected.u[rows], collected.x_next[rows],
+                             coords.angle_indices, min_left_out=m.select_min_left_out,
+                             fallback=str(m.select_fallback), training=training)
     chosen = records[selection.chosen]
     record = GPModel(chosen.s, chosen.y, {**chosen.meta, "selection": selection.to_dict()})
     out = catalog.gp_select_model(name)
     record.write(out, config={"model": {**factories.plain(m), "mean": chosen.meta["mean"]}, **config},
                  inputs=[catalog.clustered(name), src])
     scores = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} —" for k, v in selection.scores.items())
-    log.info(f"fit: {name}: gp_select = {selection.chosen} ({selection.reason}; left-out one-step error over "
-             f"{selection.n_left_out} transitions: {scores}) -> {out}")
+    what = (f"leave-one-out error on {len(chosen.s)} training rows" if selection.criterion == LOO_CRITERION
+            else f"left-out one-step error over {selection.n_left_out} transitions")
+    log.info(f"fit: {name}: gp_select = {selection.chosen} ({selection.reason}; {what}: {scores}) -> {out}")
 
 
 def _inducing_rows(collected, kept, path) -> np.ndarray:

@@ -49,8 +49,10 @@ def model_legend(cfg, models) -> list[str]:
                      "(`model.affine_mean_gp`)",
         "gp_select": "`gp_select`: `gp` or `gp_affine`, whichever has the lower one-step error on the collected "
                      "transitions the clustering left out (`model.gp_select`; with fewer than "
-                     f"{m.select_min_left_out} of them, `{m.select_fallback}`): its closed loops are the chosen "
-                     "model's own",
+                     f"{m.select_min_left_out} of them, "
+                     + ("the lower closed-form leave-one-out error on the training points" if m.select_loo
+                        else f"`{m.select_fallback}`")
+                     + "): its closed loops are the chosen model's own",
         "affine": f"`affine`: Δx ≈ W s + b by ridge least squares (λ = {m.affine_ridge:g}) on the GP's training "
                   "points, in its layout",
         "gp_sparse": "`gp_sparse`: a sparse GP (constant mean) conditioned on every collected transition, with "

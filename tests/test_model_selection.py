@@ -4,17 +4,21 @@ gp_select runs on its own, bit for bit)."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 
 import numpy as np
 import polars as pl
 import pytest
 
-from conftest import compose_config, run_main
+from conftest import compose_config, fit_settings, periodic_targets, run_main
 
 from pipeline.config import SELECT_CANDIDATES, SelectFallback
 from pipeline.errors import ArtifactError
-from pipeline.model_selection import left_out_rows, one_step_score, select_model
+from pipeline.gp.fit import fit_gps
+from pipeline.gp.posterior import GPPosterior
+from pipeline.model_selection import (LEAVE_ONE_OUT, LOO_CRITERION, left_out_rows, loo_residuals, loo_score,
+                                      one_step_score, select_model)
 from pipeline.records import GPModel, Rollout
 from pipeline.systems.base import wrap_angle
 
@@ -79,6 +83,61 @@ def test_too_few_left_out_rows_or_no_finite_score_falls_back():
         select_model({"gp": truth}, x, u, x_next, min_left_out=1, fallback="affine")
 
 
+@pytest.fixture(scope="module", params=["constant", "affine"])
+def fitted(request):
+    """A GP posterior (constant or affine prior mean) fitted on 25 periodic-target rows."""
+    s, y = periodic_targets(25, seed=4)
+    hypers, y_mean, y_std, _ = fit_gps(s, y, [0], [1, 2], fit_settings(
+        restarts=1, max_iter=60, noise_floor=1e-4, mean=request.param,
+        lengthscale_bounds=[0.1, np.inf] if request.param == "affine" else None))
+    return s, y, hypers, y_mean, y_std, GPPosterior(s, y, hypers, y_mean, y_std)
+
+
+def test_leave_one_out_residuals_are_the_refits_without_each_row(fitted):
+    """R&W eq. 5.12 against M refits: the same hyperparameters, prior mean and standardisation,
+    conditioned on the other M − 1 rows, predicting the row left out."""
+    s, y, hypers, y_mean, y_std, posterior = fitted
+    brute = np.empty((y.shape[1], len(s)))
+    for i in range(len(s)):
+        rest = np.delete(np.arange(len(s)), i)
+        without_i = GPPosterior(s[rest], y[rest], hypers, y_mean, y_std)
+        brute[:, i] = y[i] - without_i.mean(s[i : i + 1])[0]
+    np.testing.assert_allclose(loo_residuals(posterior), brute, rtol=1e-6, atol=1e-9 * np.abs(y).max())
+    expected = np.mean(np.sqrt(np.mean(brute**2, axis=1)) / y.std(axis=0))
+    assert loo_score(posterior, y) == pytest.approx(expected, rel=1e-6)
+
+
+def test_with_too_few_left_out_rows_the_leave_one_out_error_chooses(fitted):
+    s, y, hypers, y_mean, y_std, posterior = fitted
+    x, u, x_next, truth = _data(n=10)
+    # the same GP with the noise raised 1000-fold: a smoother, worse leave-one-out predictor
+    blurred = GPPosterior(s, y, dataclasses.replace(hypers, noise=hypers.noise * 1e3), y_mean, y_std)
+    assert loo_score(blurred, y) > loo_score(posterior, y)
+    for order in (("gp", "gp_affine"), ("gp_affine", "gp")):
+        training = dict(zip(order, ((blurred, y), (posterior, y))))
+        sel = select_model({"gp": truth, "gp_affine": truth}, x, u, x_next, min_left_out=11, fallback=order[0],
+                           training=training)
+        assert sel.chosen == order[1] and sel.reason == LEAVE_ONE_OUT and sel.criterion == LOO_CRITERION
+        assert sel.scores == {name: loo_score(*training[name]) for name in ("gp", "gp_affine")}
+        assert sel.to_dict()["criterion"] == LOO_CRITERION
+    # enough left-out rows: the left-out error decides, whatever the training rows say
+    worse = Linear(truth.A + 0.05, truth.B)
+    sel = select_model({"gp": truth, "gp_affine": worse}, x, u, x_next, min_left_out=10, fallback="gp_affine",
+                       training={"gp": (blurred, y), "gp_affine": (posterior, y)})
+    assert sel.chosen == "gp" and sel.reason == "lowest left-out one-step error"
+    # a posterior whose residuals are not finite never wins; with none finite, the fallback
+    nan_y = y.copy()
+    nan_y[0, 0] = np.nan
+    broken = GPPosterior(s, nan_y, hypers, y_mean, y_std)
+    assert not np.isfinite(loo_score(broken, y))
+    sel = select_model({"gp": truth, "gp_affine": truth}, x, u, x_next, min_left_out=11, fallback="gp",
+                       training={"gp": (broken, y), "gp_affine": (blurred, y)})
+    assert sel.chosen == "gp_affine" and sel.reason == LEAVE_ONE_OUT
+    sel = select_model({"gp": truth, "gp_affine": truth}, x, u, x_next, min_left_out=11, fallback="gp_affine",
+                       training={"gp": (broken, y), "gp_affine": (broken, y)})
+    assert sel.chosen == "gp_affine" and sel.reason.startswith("fallback: 10 left-out transitions")
+
+
 def test_left_out_rows_are_the_complement_of_the_training_rows():
     assert left_out_rows(6, np.array([4, 1])).tolist() == [0, 2, 3, 5]
     assert left_out_rows(3, np.array([0, 1, 2])).tolist() == []
@@ -126,6 +185,32 @@ def test_fit_writes_a_copy_of_the_chosen_record_with_its_scores(pendulum_run):
         expected = one_step_score(record.dynamics(), collected.x[rows], collected.u[rows], collected.x_next[rows], [0])
         assert sel["scores"][name] == pytest.approx(expected, rel=1e-12)
     assert sel["scores"][sel["chosen"]] == min(sel["scores"].values())
+
+
+def test_fit_chooses_by_leave_one_out_with_too_few_left_out_rows(pendulum_run, tmp_path):
+    """The same fit with 14 left-out rows, below select_min_left_out: each candidate scored by its
+    closed-form leave-one-out error on the 20 training rows (or, select_loo off, the fallback)."""
+    root, common, _ = pendulum_run
+    data = tmp_path / "data"
+    shutil.copytree(root / "data", data)
+    fit = data / "pendulum" / "fit"
+    for select_loo, reason in ((True, LEAVE_ONE_OUT), (False, "fallback: 14 left-out transitions, fewer than 15")):
+        result = run_main("stage=fit", *common, f"paths.data={data}", "model.select_min_left_out=15",
+                          f"model.select_loo={str(select_loo).lower()}")
+        assert result.code == 0, result.stderr
+        select = GPModel.read(fit / "swingup.gp_select.parquet")
+        sel = select.meta["selection"]
+        assert sel["reason"] == reason and sel["n_left_out"] == 14
+        records = {m: GPModel.read(fit / f"swingup{'' if m == 'gp' else '.' + m}.parquet") for m in SELECT_CANDIDATES}
+        if select_loo:
+            assert sel["criterion"] == LOO_CRITERION
+            for name, record in records.items():
+                assert len(record.s) == 20
+                assert sel["scores"][name] == pytest.approx(loo_score(record.dynamics().posterior, record.y), rel=1e-12)
+            assert sel["scores"][sel["chosen"]] == min(sel["scores"].values())
+        else:
+            assert sel["chosen"] == "gp_affine" and set(sel["scores"].values()) == {None}
+        assert np.array_equal(select.s, records[sel["chosen"]].s)
 
 
 def test_the_shared_closed_loop_is_the_one_gp_select_runs_alone(pendulum_run, tmp_path):

@@ -13,8 +13,9 @@ mean_prior_std: 10.0  # b: the affine mean's weights ~ N(0, b^2 I) on standardis
 residual_mean: affine # prior mean of the nominal model's residual GP (system.residual_gp: closed-loop model gp_residual)
 affine_mean_gp: true  # also fit the affine-mean GP (bounded lengthscales) beside each GP: closed-loop model gp_affine
 gp_select: true       # also write gp_select: gp or gp_affine, the lower one-step error on the collected rows the clustering left out
-select_min_left_out: 20      # fewer left-out rows: gp_select is select_fallback
-select_fallback: gp_affine   # gp | gp_affine
+select_min_left_out: 20      # fewer left-out rows: gp_select by the leave-one-out error on the training rows (select_loo)
+select_loo: true             # false: with fewer left-out rows, gp_select is select_fallback
+select_fallback: gp_affine   # gp | gp_affine (also when no score is finite)
 sparse_hypers: bound  # a dataset's sparse GP (its sparse_gp): subset (the GP's fit on the inducing points) | bound (L-BFGS on the collapsed bound from there)
 sparse_max_iter: 50   # L-BFGS iterations on the bound, per output
 sparse_exact_check: 500  # training inputs where the sparse GP's mean and Jacobian are compared with the exact GP's (0: not)
