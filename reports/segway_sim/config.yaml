@@ -138,6 +138,7 @@ model:
   mean_prior_std: 10.0
   gp_select: true
   select_min_left_out: 20
+  select_loo: true
   select_fallback: gp_affine
   lengthscale_bounds:
     constant: null
