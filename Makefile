@@ -10,13 +10,15 @@ export DVC_NO_ANALYTICS := 1
 setup: $(VENV)/.installed .dvc/config
 
 # torch is pinned first: pip takes the CPU wheel on this disk instead of a multi-GB CUDA build.
-# --no-compile: Python compiles a module's bytecode when it is first imported (pip would compile
-# every module of every package up front: 40 of the set-up's 100 s here, most of it never imported).
+# pip compiles every module's bytecode at install (40 of the set-up's 100 s here). Not skipped
+# (--no-compile): where PYTHONDONTWRITEBYTECODE is set, as on this machine, nothing would cache the
+# bytecode and every process would compile each module it imports again (the tests took 11.4
+# instead of 8.5 minutes).
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile torch==2.13.0
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[test,cluster]'
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e '.[test,cluster]'
 	touch $@
 
 .dvc/config:
