@@ -214,7 +214,9 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
         v = p.get(f"{name}_held_out_normalised")
         if v is None:
             continue
-        if name == "gp_select":  # chosen by this very score: shown, not held out, so not in the verdict
+        if name == "gp_select" and p["n_held_out"] >= cfg.model.select_min_left_out:
+            # chosen by this very score: shown, not held out, so not in the verdict (with fewer
+            # rows it was chosen on its training rows, pipeline/model_selection.py: held out)
             held.cells[name] = f"{fmt(v)} (chosen on these rows)"
         else:
             held.cells[name], held.score[name] = fmt(v), v

@@ -253,3 +253,20 @@ def test_shared_runs_map_the_tightened_name_too_and_refuse_a_stale_copy(pendulum
     shutil.copyfile(fit / name[other], fit / name[chosen])  # the chosen record refitted since: gp_select is stale
     with _cfg(root, data) as cfg, pytest.raises(ArtifactError, match="stale gp_select"):
         factories.shared_closed_loops(cfg, names, "swingup")
+
+
+def test_the_segway_report_marks_gp_select_only_where_it_was_chosen_on_the_held_out_rows():
+    """The held-out one-step row: gp_select's cell is kept out of the verdict when that very score
+    chose it (enough left-out rows), and scored like the others when the leave-one-out error did."""
+    from stages.report_segway import _comparison_rows
+
+    run = {"goals_reached": 5, "fell": False, "success": True, "final_distance_m": 0.5}
+    with compose_config(["system=segway_sim", "stage=report"]) as cfg:
+        models = ["gp", "gp_affine", "gp_select", "affine"]
+        for n_held_out, chosen_on_them in ((cfg.model.select_min_left_out, True),
+                                           (cfg.model.select_min_left_out - 1, False)):
+            rms = {"n_held_out": n_held_out, **{f"{m}_held_out_normalised": 0.1 + i / 100 for i, m in enumerate(models)}}
+            m = {"goals_total": 5, "n_train": 12, "prediction_rms": rms, **{name: run for name in models}}
+            held = next(r for r in _comparison_rows(cfg, m, models) if r.key == "held_out_one_step_error")
+            assert held.cells["gp_select"].endswith("(chosen on these rows)") is chosen_on_them
+            assert ("gp_select" in held.score) is not chosen_on_them
