@@ -62,10 +62,15 @@ def _ignored(name: str, ignore: list[str]) -> bool:
     return any(fnmatch.fnmatch(name, p) for p in ignore)
 
 
-def _holds_files(*paths: Path) -> bool:
-    """Whether any of ``paths`` is a file or a tree with a file in it (DVC versions no empty
-    folders, e.g. a multirun's per-job Hydra folders: they are not pulled and not compared)."""
-    return any(p.is_file() or (p.is_dir() and any(f.is_file() for f in p.rglob("*"))) for p in paths)
+def _holds_files(*paths: Path, ignore: list[str] = ()) -> bool:
+    """Whether any of ``paths`` is a file or a tree with a file in it, names matching ``ignore``
+    left out (DVC versions no empty folders, e.g. a multirun's per-job Hydra folders, nor a folder
+    holding only ignored files, e.g. a sweep's .hydra/multirun.yaml: they are not pulled and not
+    compared)."""
+    def kept(f: Path) -> bool:
+        return f.is_file() and not _ignored(f.name, ignore)
+
+    return any(kept(p) or (p.is_dir() and any(kept(f) for f in p.rglob("*"))) for p in paths)
 
 
 def differences(a: Path, b: Path, ignore: list[str]) -> list[str]:
@@ -77,7 +82,7 @@ def differences(a: Path, b: Path, ignore: list[str]) -> list[str]:
         return [] if a.is_file() and b.is_file() and filecmp.cmp(a, b, shallow=False) else [str(a)]
     cmp = filecmp.dircmp(a, b, ignore=[])
     keep = [n for n in cmp.left_only + cmp.right_only + cmp.funny_files
-            if not _ignored(n, ignore) and _holds_files(a / n, b / n)]
+            if not _ignored(n, ignore) and _holds_files(a / n, b / n, ignore=ignore)]
     out = [str(a / n) for n in keep]
     _, mismatch, errors = filecmp.cmpfiles(a, b, cmp.common_files, shallow=False)
     out += [str(a / n) for n in mismatch + errors if not _ignored(n, ignore)]
