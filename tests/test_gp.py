@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gpytorch
 import numpy as np
 import pytest
@@ -37,6 +39,26 @@ def test_kernel_matrix_equals_gpytorch(periodic_dims, rbf_dims):
         with torch.no_grad():
             ref = gpytorch_kernel(h, o)(s1, s2).to_dense()
         torch.testing.assert_close(K[o], ref, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize(("n_out", "rows", "cols", "entries"), [(1, 37, 101, 200), (3, 8, 50, 7), (2, 5, 9, 1),
+                                                             (2, 40, 33, 10_000)])
+def test_blocked_kernel_matrix_is_kernel_matrix_bit_for_bit(n_out, rows, cols, entries):
+    """Blocks of columns (a remainder block, one column per block, a single block) give exactly
+    kernel_matrix's numbers: every posterior built with it keeps its bytes whatever the block size."""
+    from pipeline.gp.kernel import blocked_kernel_matrix
+
+    rng = np.random.default_rng(12)
+    h = random_hypers(rng, n_out, [0], [1, 2, 3])
+    s1, s2 = (torch.as_tensor(rng.uniform(-3, 3, (n, 4))) for n in (rows, cols))
+    blocked = blocked_kernel_matrix(h, s1, s2, entries=entries)
+    assert torch.equal(blocked, kernel_matrix(h, s1, s2))
+    # recorded by autograd (the blocks concatenated): the same gradient up to its summation order
+    rbf = h.rbf_lengthscale.clone().requires_grad_(True)
+    hg = dataclasses.replace(h, rbf_lengthscale=rbf)
+    (g_blocked,) = torch.autograd.grad(blocked_kernel_matrix(hg, s1, s2, entries=entries).sum(), rbf)
+    (g_whole,) = torch.autograd.grad(kernel_matrix(hg, s1, s2).sum(), rbf)
+    torch.testing.assert_close(g_blocked, g_whole, rtol=1e-13, atol=0)
 
 
 def _fused_and_stock(h, o, x, y, period):

@@ -173,15 +173,29 @@ def kernel_matrix(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor) -> torch.
     return h.outputscale[:, None, None] * torch.exp(exponent)
 
 
-BLOCK = 1000  # columns per block of blocked_kernel_matrix
+# Kernel entries (outputs × rows × columns) per block of blocked_kernel_matrix: its temporaries,
+# d numbers per entry, then stay in cache. Measured here (one thread, 5000 × 5000, d = 7): blocks of
+# 1000 columns took 6.0 s, of 10-20 columns (50 000-100 000 entries) 1.2-1.6 s; the same numbers.
+BLOCK_ENTRIES = 50_000
 
 
-def blocked_kernel_matrix(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor, columns: int = BLOCK) -> torch.Tensor:
-    """:func:`kernel_matrix` built ``columns`` columns (points of s2) at a time: the same numbers,
-    with the (n_out, Q, columns, d) temporaries bounded (one block when s2 has ≤ ``columns`` points)."""
-    if s2.shape[0] <= columns:
+def blocked_kernel_matrix(h: KernelHypers, s1: torch.Tensor, s2: torch.Tensor,
+                          entries: int = BLOCK_ENTRIES) -> torch.Tensor:
+    """:func:`kernel_matrix` built a block of columns (points of s2) at a time, about ``entries``
+    kernel entries per block: the same numbers (each entry's arithmetic does not depend on the
+    block), with the (n_out, Q, columns, d) temporaries bounded. Written into one preallocated
+    matrix, unless autograd is recording (then the blocks are concatenated)."""
+    columns = max(1, entries // (h.n_out * max(1, s1.shape[0])))
+    n = s2.shape[0]
+    if n <= columns:
         return kernel_matrix(h, s1, s2)
-    return torch.cat([kernel_matrix(h, s1, s2[i:i + columns]) for i in range(0, s2.shape[0], columns)], dim=-1)
+    starts = range(0, n, columns)
+    if torch.is_grad_enabled() and any(t.requires_grad for t in (s1, s2, h.outputscale, h.periodic_lengthscale, h.period, h.rbf_lengthscale)):
+        return torch.cat([kernel_matrix(h, s1, s2[i:i + columns]) for i in starts], dim=-1)
+    out = torch.empty((h.n_out, s1.shape[0], n), dtype=s1.dtype)
+    for i in starts:
+        out[..., i:i + columns] = kernel_matrix(h, s1, s2[i:i + columns])
+    return out
 
 
 def pair_features(a: torch.Tensor, b: torch.Tensor, periodic_dims, rbf_dims, period) -> torch.Tensor:
