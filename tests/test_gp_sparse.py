@@ -14,6 +14,7 @@ from conftest import central_jacobian, fit_settings, periodic_targets
 from pipeline.gp.fast import FastMeanJacobian
 from pipeline.gp.fit import fit_gps
 from pipeline.gp.posterior import GPPosterior
+from pipeline.gp.sparse_bound_numpy import NegBound
 from pipeline.gp.sparse import (SparseGPPosterior, SparseSettings, exact_mean_and_jacobian, fit_sparse_hypers,
                                 neg_bound_per_point, one_output, restandardised)
 
@@ -158,6 +159,71 @@ def test_the_bound_fit_raises_the_bound_and_does_not_depend_on_the_workers(probl
     assert loss1 == loss2 and torch.equal(one.rbf_lengthscale, two.rbf_lengthscale)
     assert all(a < b - 1e-4 for a, b in zip(loss1, start)), (loss1, start)
     assert bool((one.noise >= 1e-8).all())
+
+
+@pytest.mark.parametrize("case", ["plain", "band", "jitter"])
+def test_the_closed_form_bound_and_gradient_are_the_formula_and_its_autograd(problem, case):
+    """NegBound (what the bound fit evaluates) against neg_bound_per_point, the module's formula,
+    and autograd through it and the constraints, at the start and at perturbed θ: with the
+    softplus constraints, with the lengthscale band's sigmoid, and with K_ZZ needing a jitter."""
+    from pipeline.gp.fit import _Band, lengthscale_band
+    from pipeline.gp.fit_batched import BatchedNegMLL, constrained_values, fit_constraints, raw_parameters
+    from pipeline.gp.kernel import kernel_matrix, pair_features
+    from pipeline.gp.sparse import FactorError, _bound
+
+    s, y, rows, h, y_mean, y_std = problem
+    Z = np.vstack([s[rows], s[rows[:1]] + 1e-9]) if case == "jitter" else s[rows]
+    X, Zt = torch.as_tensor(s), torch.as_tensor(Z)
+    h0 = one_output(h, 1)
+    r = torch.as_tensor((y[:, 1] - y_mean[1]) / y_std[1])
+    band = lengthscale_band(Z, [0], [1, 2], (0.05, 20.0), float(h0.period[0, 0])) if case == "band" else _Band(None, None)
+    constraints = fit_constraints(1e-8, band)
+    _, jitter = _bound(kernel_matrix(h0, Zt, Zt), kernel_matrix(h0, Zt, X), h0.outputscale, h0.noise, r[:, None])
+    assert (float(jitter[0]) > 0) == (case == "jitter")
+    period = h0.period[0]
+    bound = NegBound(pair_features(Zt, Zt, [0], [1, 2], period).numpy(), pair_features(X, Zt, [0], [1, 2], period).numpy(),
+                     r.numpy(), float(jitter[0]), constraints, 1, FactorError)
+    theta0 = raw_parameters(constraints, h0.outputscale, h0.noise, h0.periodic_lengthscale, h0.rbf_lengthscale)[0]
+    rng = np.random.default_rng(7)
+    for step in (0.0, 0.2, 0.5):
+        theta = (theta0 + step * torch.as_tensor(rng.standard_normal(theta0.shape))).requires_grad_(True)
+        v = constrained_values(constraints, 1, 2, theta[None])
+        hv = _with_values(h0, v)
+        reference = neg_bound_per_point(hv, Zt, X, r[:, None], jitter)[0]
+        (grad,) = torch.autograd.grad(reference, theta)
+        loss, g = bound(theta.detach().numpy())
+        # two roundings of an ill-conditioned K_ZZ: measured ≤ 2.5e-10 (value), ≤ 3e-8 of the largest
+        # gradient entry; tolerances 10×
+        assert loss == pytest.approx(float(reference), rel=3e-9)
+        np.testing.assert_allclose(g, grad.numpy(), rtol=0, atol=3e-7 * float(grad.abs().max()))
+
+
+def test_the_closed_form_bound_stops_where_k_zz_has_no_factor(problem):
+    """Lengthscales far past the data make K_ZZ a matrix of ones: without a jitter its factor fails,
+    and NegBound raises the fit's stop (FactorError), as the torch form does."""
+    from pipeline.gp.fit import _Band
+    from pipeline.gp.fit_batched import fit_constraints, raw_parameters
+    from pipeline.gp.kernel import pair_features
+    from pipeline.gp.sparse import FactorError
+
+    s, y, rows, h, y_mean, y_std = problem
+    X, Z, h0 = torch.as_tensor(s), torch.as_tensor(s[rows]), one_output(h, 0)
+    constraints = fit_constraints(1e-8, _Band(None, None))
+    bound = NegBound(pair_features(Z, Z, [0], [1, 2], h0.period[0]).numpy(),
+                     pair_features(X, Z, [0], [1, 2], h0.period[0]).numpy(),
+                     (y[:, 0] - y_mean[0]) / y_std[0], 0.0, constraints, 1, FactorError)
+    far = raw_parameters(constraints, h0.outputscale, h0.noise, h0.periodic_lengthscale * 1e12,
+                         h0.rbf_lengthscale * 1e12)[0].numpy()
+    with pytest.raises(FactorError, match="K_ZZ"):
+        bound(far)
+
+
+def _with_values(h0, v):
+    """h0 with the constrained values v of one θ (as tensors in autograd's graph)."""
+    import dataclasses
+
+    return dataclasses.replace(h0, outputscale=v["outputscale"], noise=v["noise"], periodic_lengthscale=v["periodic"],
+                               rbf_lengthscale=v["rbf"])
 
 
 def test_pair_features_give_the_kernel(problem):

@@ -37,8 +37,8 @@ class GPPosterior:
         self.y_std = torch.as_tensor(np.asarray(y_std, dtype=np.float64))
         targets = torch.as_tensor(np.array(targets, dtype=np.float64, order="C"))
         ystd = (targets - self.prior_mean(self.inputs)) / self.y_std
-        K = blocked_kernel_matrix(hypers, self.inputs, self.inputs)
-        K = K + hypers.noise[:, None, None] * torch.eye(self.inputs.shape[0], dtype=torch.float64)
+        K = blocked_kernel_matrix(hypers, self.inputs, self.inputs)  # a new tensor: σ_n² added in place
+        K.diagonal(dim1=-2, dim2=-1).add_(hypers.noise[:, None])  # (the same numbers as K + σ_n² I)
         self.cholesky = torch.linalg.cholesky(K)  # (n_out, M, M)
         self.alpha = torch.cholesky_solve(ystd.T[..., None], self.cholesky)[..., 0]  # (n_out, M)
 

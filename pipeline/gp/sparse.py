@@ -32,8 +32,10 @@ collapsed bound per point, Z fixed,
 
 F = log N(r | 0, Q_XX + σ_n² I) − tr(K_XX − Q_XX)/(2σ_n²), Q_XX = K_XZ K_ZZ⁻¹ K_ZX: what GPyTorch's
 ``InducingPointKernel`` under ``ExactMarginalLogLikelihood`` maximises (tests/test_gp_sparse.py).
-One evaluation costs O(N m²); the outputs run in ``workers`` forked processes (same result for
-any count).
+One evaluation costs O(N m²): the value and its gradient in closed form
+(:mod:`pipeline.gp.sparse_bound_numpy`, three O(N m²) products, against autograd's five; the
+value is the formula above, the gradient agrees with autograd through it, tested); the outputs
+run in ``workers`` forked processes (same result for any count).
 """
 
 from __future__ import annotations
@@ -184,9 +186,11 @@ def _bound_task(task) -> tuple[KernelHypers, float, float]:
     """One output's L-BFGS on −F/N from ``start`` (Z fixed, K_ZZ's jitter fixed at the start's, so
     the objective is one smooth function): its best finite iterate, that bound and the jitter. The
     raw parameters and constraints are the exact fit's (:func:`pipeline.gp.fit_batched.fit_constraints`:
-    softplus, the noise floor, the lengthscale band)."""
+    softplus, the noise floor, the lengthscale band); each evaluation is the closed form of
+    :class:`pipeline.gp.sparse_bound_numpy.NegBound` (value and gradient, no autograd)."""
     from pipeline.gp.fit import _inside, lbfgs_best_iterate, lengthscale_band
-    from pipeline.gp.fit_batched import BatchedNegMLL, constrained_values, fit_constraints, raw_parameters
+    from pipeline.gp.fit_batched import constrained_values, fit_constraints, raw_parameters
+    from pipeline.gp.sparse_bound_numpy import NegBound
 
     start, Z, X, r, settings = task
     torch.set_num_threads(1)
@@ -194,31 +198,18 @@ def _bound_task(task) -> tuple[KernelHypers, float, float]:
     period = start.period[0]
     band = lengthscale_band(Z.numpy(), P, R, settings.lengthscale_bounds, float(period[0]) if P else 1.0)
     constraints = fit_constraints(settings.noise_floor, band)
-    features = {"zz": pair_features(Z, Z, P, R, period), "zx": pair_features(Z, X, P, R, period)}
-    m, y = Z.shape[0], r[:, None]
+    y = r[:, None]
     _, jitter = _bound(kernel_matrix(start, Z, Z), blocked_kernel_matrix(start, Z, X), start.outputscale,
                        start.noise, y)
-
-    def loss_at(theta: torch.Tensor) -> torch.Tensor:
-        v = constrained_values(constraints, len(P), len(R), theta[None])
-        rates = BatchedNegMLL.rates(v)[0]
-        Kzz = (v["outputscale"] * torch.exp(rates @ features["zz"])).reshape(1, m, m)
-        Kzx = (v["outputscale"] * torch.exp(rates @ features["zx"])).reshape(1, m, -1)
-        return _bound(Kzz, Kzx, v["outputscale"], v["noise"], y, jitter)[0][0]
-
-    def evaluate(theta: np.ndarray):
-        theta = torch.tensor(theta, requires_grad=True)
-        loss = loss_at(theta)
-        (grad,) = torch.autograd.grad(loss, theta)
-        return float(loss.detach()), grad.numpy()
+    evaluate = NegBound(pair_features(Z, Z, P, R, period).numpy(), pair_features(X, Z, P, R, period).numpy(),
+                        r.numpy(), float(jitter[0]), constraints, len(P), FactorError)
 
     lam = start.periodic_lengthscale if P else None
     ell = start.rbf_lengthscale if R else None
     theta0 = raw_parameters(constraints, start.outputscale, start.noise,
                             None if lam is None else torch.as_tensor(_inside(lam.numpy(), band.periodic)),
                             None if ell is None else torch.as_tensor(_inside(ell.numpy(), band.rbf)))[0]
-    theta, _ = lbfgs_best_iterate(theta0.numpy(), evaluate, settings.max_iter,
-                                  stops=(FactorError, torch.linalg.LinAlgError))
+    theta, _ = lbfgs_best_iterate(theta0.numpy(), evaluate, settings.max_iter, stops=(FactorError,))
     if theta is None:
         log.warning("sparse GP: the bound is not finite at its start; the start's hyperparameters are kept")
         return start, float(neg_bound_per_point(start, Z, X, y)[0]), float(jitter[0])
