@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
+from pipeline import artifacts
 from pipeline.figures import segway as figs
 from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, names_and, save
+from pipeline.model_selection import LEFT_OUT
 from pipeline.records import Rollout, Transitions
 from stages import factories
 from stages.report_common import (NOT_IN_PAPER, TIMING_NOTE, exploration_text, figure_lines, fmt, identical_series,
@@ -63,6 +65,9 @@ def _prediction_errors(cfg, dataset: str) -> dict:
         out[f"{name}_held_out"] = rms(err)
         ratio = np.sqrt(np.mean(err ** 2, axis=0))[spread > 0] / spread[spread > 0]
         out[f"{name}_held_out_normalised"] = float(np.mean(ratio)) if len(err) else None
+    if "gp_select" in learned:  # chosen by this very score, or (too few rows) by the leave-one-out error
+        selection = artifacts.read_meta(catalog.gp_select_model(dataset), artifacts.GP_MODEL)["selection"]
+        out["gp_select_chosen_on_held_out"] = selection["reason"] == LEFT_OUT
     return out
 
 
@@ -214,9 +219,9 @@ def _comparison_rows(cfg, m: dict, models: list[str]) -> list[TaskRow]:
         v = p.get(f"{name}_held_out_normalised")
         if v is None:
             continue
-        if name == "gp_select" and p["n_held_out"] >= cfg.model.select_min_left_out:
-            # chosen by this very score: shown, not held out, so not in the verdict (with fewer
-            # rows it was chosen on its training rows, pipeline/model_selection.py: held out)
+        if name == "gp_select" and p.get("gp_select_chosen_on_held_out"):
+            # chosen by this very score (its record's selection reason): shown, not held out, so not
+            # in the verdict (chosen otherwise, e.g. on its training rows, these rows are held out)
             held.cells[name] = f"{fmt(v)} (chosen on these rows)"
         else:
             held.cells[name], held.score[name] = fmt(v), v

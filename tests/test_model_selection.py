@@ -257,15 +257,16 @@ def test_shared_runs_map_the_tightened_name_too_and_refuse_a_stale_copy(pendulum
 
 def test_the_segway_report_marks_gp_select_only_where_it_was_chosen_on_the_held_out_rows():
     """The held-out one-step row: gp_select's cell is kept out of the verdict when that very score
-    chose it (enough left-out rows), and scored like the others when the leave-one-out error did."""
+    chose it (its record's selection reason), and scored like the others when the leave-one-out
+    error or the fallback did, whatever the number of held-out rows."""
     from stages.report_segway import _comparison_rows
 
     run = {"goals_reached": 5, "fell": False, "success": True, "final_distance_m": 0.5}
     with compose_config(["system=segway_sim", "stage=report"]) as cfg:
         models = ["gp", "gp_affine", "gp_select", "affine"]
-        for n_held_out, chosen_on_them in ((cfg.model.select_min_left_out, True),
-                                           (cfg.model.select_min_left_out - 1, False)):
-            rms = {"n_held_out": n_held_out, **{f"{m}_held_out_normalised": 0.1 + i / 100 for i, m in enumerate(models)}}
+        for n_held_out, chosen_on_them in ((30, True), (30, False), (5, False)):
+            rms = {"n_held_out": n_held_out, "gp_select_chosen_on_held_out": chosen_on_them,
+                   **{f"{m}_held_out_normalised": 0.1 + i / 100 for i, m in enumerate(models)}}
             m = {"goals_total": 5, "n_train": 12, "prediction_rms": rms, **{name: run for name in models}}
             held = next(r for r in _comparison_rows(cfg, m, models) if r.key == "held_out_one_step_error")
             assert held.cells["gp_select"].endswith("(chosen on these rows)") is chosen_on_them

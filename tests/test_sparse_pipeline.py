@@ -79,6 +79,10 @@ def test_the_closed_loop_and_report_carry_the_sparse_gp(chain):
     # held out from the exact GP, not from the sparse one (it was fitted on every row)
     assert "gp_held_out_normalised" in metrics["prediction_rms"]
     assert "gp_sparse_held_out_normalised" not in metrics["prediction_rms"]
+    # gp_select's held-out mark comes from its record: chosen on the 90 rows clustering left out
+    select = GPModel.read(chain / "data" / "segway_sparse" / "fit" / "goals.gp_select.parquet").meta["selection"]
+    assert select["n_left_out"] == 90 and select["reason"] == "lowest left-out one-step error"
+    assert metrics["prediction_rms"]["gp_select_chosen_on_held_out"] is True
     report = (chain / "reports" / "segway_sparse" / "report.md").read_text()
     assert "## Sparse GP" in report and "`gp_sparse`" in report
     assert report.startswith("# Segway simulation (`segway_sparse`): the paper's Fig. 4 task, 120 transitions")
