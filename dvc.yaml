@@ -248,6 +248,24 @@ stages:
     outs:
       - data/segway_excitation
 
+  segway_selection_curve:
+    cmd: python -m pipeline +experiment=segway_selection_curve
+    deps:
+      - pipeline
+      - stages
+      - conf/config.yaml
+      - conf/stage/all.yaml
+      - conf/system/segway_sim.yaml
+      - conf/segway/ninebot.yaml
+      - conf/model/gp.yaml
+      - conf/mpc/segway_sim.yaml
+      - conf/hydra/launcher/local.yaml
+      - conf/experiment/segway_goal_curve.yaml
+      - conf/experiment/segway_selection_curve.yaml
+      - data/segway_curve
+    outs:
+      - data/segway_selection
+
   segway_report:
     cmd: python -m pipeline stage=report system=segway_sim report.sweep=data/segway_curve
     deps:
@@ -628,6 +646,7 @@ stages:
       - data/segway_hw_pushes
       - data/segway_curve
       - data/segway_excitation
+      - data/segway_selection
     params:
       - conf/config.yaml:
           - ablations
@@ -654,6 +673,14 @@ stages:
       - reports/ablations/segway_goal_curve.png:
           cache: false
       - reports/ablations/segway_goal_curve.csv:
+          cache: false
+      - reports/ablations/segway_excitation.png:
+          cache: false
+      - reports/ablations/segway_excitation.csv:
+          cache: false
+      - reports/ablations/segway_selection.png:
+          cache: false
+      - reports/ablations/segway_selection.csv:
           cache: false
     metrics:
       - reports/ablations/headline.json:

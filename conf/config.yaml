@@ -73,6 +73,7 @@ ablations:
   segway_curve: data/segway_curve       # k_<K>/seed_<seed>/ of +experiment=segway_goal_curve (null: left out)
   segway_curve_system: segway_sim       # the system that goal curve ran
   segway_excitation: data/segway_excitation  # k_<K>/seed_<seed>/ of +experiment=segway_excitation_curve (null: left out)
+  segway_selection: data/segway_selection  # k_<K>/seed_<seed>/ of +experiment=segway_selection_curve (null: left out)
   push_sweep: data/segway_hw_pushes     # the multirun of +experiment=segway_hw_push_seeds (null: left out)
   push_system: segway_hw                # the system that push sweep ran
   success_target: 0.9                   # the rate the "smallest reliable n" (and the reliable impulse) must reach

@@ -18,6 +18,11 @@ from pipeline.errors import ConfigError
 MAX_LINKAGE_ROWS = 5_000
 
 
+def evenly_spaced_rows(n: int, max_rows: int = MAX_LINKAGE_ROWS) -> np.ndarray:
+    """All n row indices, or above ``max_rows`` the ``max_rows`` indices round(linspace(0, n − 1, L)) (unique)."""
+    return np.arange(n) if n <= max_rows else np.unique(np.round(np.linspace(0, n - 1, max_rows)).astype(np.int64))
+
+
 def reduce_transitions(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, method: str,
                        n_clusters: int | None, max_rows: int = MAX_LINKAGE_ROWS) -> np.ndarray:
     """Indices of the rows to keep, ascending.
@@ -29,11 +34,13 @@ def reduce_transitions(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, method:
     n = x.shape[0]
     if method == ClusterMethod.passthrough:
         return np.arange(n)
+    if method == ClusterMethod.variance:
+        raise ConfigError("cluster method 'variance' needs a pilot GP: stages/cluster.py with pipeline.variance_selection")
     if method != ClusterMethod.agglomerative:
-        raise ConfigError(f"unknown cluster method '{method}' (passthrough | agglomerative)")
+        raise ConfigError(f"unknown cluster method '{method}' (passthrough | agglomerative | variance)")
     if n_clusters is None or not 1 <= n_clusters <= min(n, max_rows):
         raise ConfigError(f"agglomerative clustering needs 1 <= n_clusters <= {min(n, max_rows)}, got {n_clusters}")
-    rows = np.arange(n) if n <= max_rows else np.unique(np.round(np.linspace(0, n - 1, max_rows)).astype(np.int64))
+    rows = evenly_spaced_rows(n, max_rows)
     z = np.concatenate([x, u, x_next - x], axis=1)[rows]
     scale = z.std(0)
     z = (z - z.mean(0)) / np.where(scale > 0, scale, 1.0)

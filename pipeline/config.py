@@ -58,6 +58,7 @@ class SampleDesign(StrEnum):  # pipeline.sampling.sample_box
 class ClusterMethod(StrEnum):
     passthrough = "passthrough"
     agglomerative = "agglomerative"
+    variance = "variance"  # greedy posterior variance of a pilot GP (pipeline/variance_selection.py)
 
 
 class TaskKind(StrEnum):
@@ -198,7 +199,10 @@ class DatasetConfig:
     # States the GP learns (default: all). The others must be planar kinematics (X, Y).
     gp_outputs: Optional[list[str]] = None
     cluster: ClusterMethod = ClusterMethod.passthrough
-    n_clusters: Optional[int] = None
+    n_clusters: Optional[int] = None  # K: the rows agglomerative or variance keeps
+    # cluster: variance: the rows of the pilot GP whose kernel scores the variance (the rows the
+    # agglomerative clustering keeps at this count; pipeline/variance_selection.py)
+    variance_pilot: int = 40
     # Also fit a sparse GP (closed-loop model gp_sparse) on all n transitions, with the rows the
     # clustering kept as its inducing points and the GP's hyperparameters as its start
     # (pipeline/gp/sparse.py; model.sparse_hypers).
@@ -464,6 +468,9 @@ class AblationsConfig:
     # +experiment=segway_excitation_curve (k_<K>/seed_<s>: the goal curve on a designed excitation's data, set
     # beside segway_curve); null: left out
     segway_excitation: Optional[str] = "data/segway_excitation"
+    # +experiment=segway_selection_curve (k_<K>/seed_<s>: the goal curve's data with the K rows chosen by a
+    # pilot GP's posterior variance, set beside segway_curve); null: left out
+    segway_selection: Optional[str] = "data/segway_selection"
     push_system: str = "segway_hw"  # the system whose push sweep that is (its config's name; any robot with pushes)
     success_target: float = 0.9  # the rate the "smallest reliable n" (and the reliable impulse) must reach
 
@@ -726,13 +733,15 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
         _names(f"{key}.gp_outputs", ds["gp_outputs"], shape.states)
     if ds["sparse_gp"] and ds["cluster"] != ClusterMethod.agglomerative:
         _fail(f"{key}.sparse_gp", "needs cluster: agglomerative (the rows it keeps are the inducing points)")
-    if ds["cluster"] == ClusterMethod.agglomerative:
-        k = ds["n_clusters"]
-        if k is None:
-            _fail(f"{key}.n_clusters", "is needed by cluster: agglomerative")
-        _count(f"{key}.n_clusters", k)
-        if k > min(ds["n"], MAX_LINKAGE_ROWS):
-            _fail(f"{key}.n_clusters", f"{k} exceeds n = {ds['n']} or the clustering's row limit "
+    if ds["cluster"] in (ClusterMethod.agglomerative, ClusterMethod.variance):
+        method = ds["cluster"]
+        for what, k in (("n_clusters", ds["n_clusters"]),) + (
+                (("variance_pilot", ds["variance_pilot"]),) if method == ClusterMethod.variance else ()):
+            if k is None:
+                _fail(f"{key}.{what}", f"is needed by cluster: {method}")
+            _count(f"{key}.{what}", k)
+            if k > min(ds["n"], MAX_LINKAGE_ROWS):
+                _fail(f"{key}.{what}", f"{k} exceeds n = {ds['n']} or the clustering's row limit "
                                        f"{MAX_LINKAGE_ROWS} (pipeline.clustering.MAX_LINKAGE_ROWS)")
 
 

@@ -201,9 +201,18 @@ def run(cfg) -> None:
             flat["segway_goals"] += flat_success_rows(by_excitation["correlated"]["curves"],
                                                       "nominal_mpc_drive_correlated", "K")
             segway_lines += excitation_lines
-    elif ab.segway_excitation is not None:
-        log.warning(f"ablations: {ab.segway_excitation} left out: the excitation curve is set beside the "
-                    "white-noise one, and ablations.segway_curve is null")
+        if ab.segway_selection is not None:
+            by_selection, selection_lines = selection_section(cfg, segway["curves"], Path(ab.segway_selection),
+                                                              target, out, dpi)
+            metrics["segway_goals_by_selection"] = by_selection
+            flat["segway_goals"] += flat_success_rows(by_selection["variance"]["curves"],
+                                                      "nominal_mpc_drive_variance_rows", "K")
+            segway_lines += selection_lines
+    else:
+        for name in ("segway_excitation", "segway_selection"):
+            if ab.get(name) is not None:
+                log.warning(f"ablations: {ab.get(name)} left out: that curve is set beside the goal curve, and "
+                            "ablations.segway_curve is null")
     if ab.push_sweep is not None:
         pushes, push_row, push_lines = push_section(cfg, Path(ab.push_sweep), target, out, dpi)
         metrics[f"{ab.push_system}_push_margin"] = pushes
@@ -375,6 +384,50 @@ def _collected_meta(collect_root: Path, system: str, seed: int, dataset: str = "
     return Transitions.read(Catalog(collect_root / f"seed_{seed}", Path("."), system).transitions(dataset)).meta
 
 
+def beside_curve_section(cfg, reference: dict[str, list[dict]], other: dict[str, list[dict]], names: tuple[str, str],
+                         labels: dict[str, str], target: float, out: Path, dpi: int, *, stem: str, heading: str,
+                         intro: str, figure_alt: str, figure_title: str, legend_title: str,
+                         dotted: str) -> tuple[dict, list[str]]:
+    """A goal curve ``other`` ({model: rows by K}) set beside the goal curve ``reference`` at the K
+    ``other`` ran: per curve (``names``: reference's, other's) its grid, rows and smallest reliable K;
+    the figure and CSV ``<stem>``, and the Markdown section (``heading``, ``intro``, one table cell
+    per model and K: reference / other, the curves named by ``labels``; ``other`` dotted)."""
+    grid = sorted({r["K"] for rows in other.values() for r in rows})
+    ref_name, other_name = names
+    common = {ref_name: {m: [r for r in rows if r["K"] in grid] for m, rows in reference.items()}, other_name: other}
+    metrics = {name: {"grid_K": grid, "curves": c,
+                      "smallest_reliable_K": {m: smallest_reliable_n(rows, target, "K") for m, rows in c.items()}}
+               for name, c in common.items()}
+    models = [m for m in other if m in reference]
+    series = {f"{m}, {labels[name]}": common[name][m] for m in models for name in common}
+    styles = {f"{m}, {labels[name]}": {**model_style(m), **({"ls": ":", "marker": "s"} if name == other_name else {})}
+              for m in models for name in common}
+    save(success_curve_figure(series, target, "training points K", figure_title, x_key="K",
+                              legend_title=legend_title, time_label="median time to the last goal [s]",
+                              styles=styles), out / f"{stem}.png", dpi)
+    write_plot_csv(out / f"{stem}.csv", "K", grid,
+                   {f"{m}_{name}": col for name, c in common.items() for m, col in _rates(c, "K", grid).items()})
+    lines = ["", heading, "", intro, "",
+             "| K | " + " | ".join(f"{m}: {labels[ref_name]} / {labels[other_name]}" for m in models) + " |",
+             "|---|" + "---|" * len(models)]
+    for k in grid:
+        lines.append(f"| {k} | " + " | ".join(f"{_rate_cell(_at(common[ref_name][m], 'K', k))} / "
+                                               f"{_rate_cell(_at(common[other_name][m], 'K', k))}"
+                                               for m in models) + " |")
+    lines += figure_lines([(f"{stem}.png", figure_alt)], NOT_IN_PAPER,
+                          f"the smallest K of {grid} from which every larger K of it succeeds on ≥ {target:.0%} of "
+                          f"the seeds — {labels[ref_name]}: "
+                          + outcome_list({m: fmt(metrics[ref_name]["smallest_reliable_K"][m]) for m in models})
+                          + f"; {labels[other_name]}: "
+                          + outcome_list({m: fmt(metrics[other_name]["smallest_reliable_K"][m]) for m in models})
+                          + f" (dotted, squares: {dotted}).")
+    return metrics, lines
+
+
+def _seeds(curves: dict[str, list[dict]]) -> list[int]:
+    return sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
+
+
 def excitation_section(cfg, white: dict[str, list[dict]], sweep: Path, target: float, out: Path,
                        dpi: int) -> tuple[dict, list[str]]:
     """The goal curve on the designed excitation's data (``ablations.segway_excitation``,
@@ -384,50 +437,52 @@ def excitation_section(cfg, white: dict[str, list[dict]], sweep: Path, target: f
     system = cfg.ablations.segway_curve_system
     correlated = {m: curve_rows(o, "K") for m, o in
                   sweep_outcomes(sweep, system, "k_", "segway_excitation_curve").items()}
-    grid = sorted({r["K"] for rows in correlated.values() for r in rows})
-    seeds = sorted({s for rows in correlated.values() for r in rows for s in r["seeds"]})
+    seeds = _seeds(correlated)
     explored = {"white": _collected_meta(Path(cfg.ablations.segway_curve) / "collect", system, seeds[0]),
                 "correlated": _collected_meta(sweep / "collect", system, seeds[0])}
     labels = {name: (f"white σ {fmt(m['exploration_std'][0])}" if m.get("exploration_correlation_s") is None else
                      f"AR(1) σ {fmt(m['exploration_std'][0])}, τ {fmt(m['exploration_correlation_s'])} s")
               for name, m in explored.items()}
-    common = {"white": {m: [r for r in rows if r["K"] in grid] for m, rows in white.items()},
-              "correlated": correlated}
-    metrics = {name: {"exploration": {k: explored[name].get(k) for k in ("exploration_std", "exploration_correlation_s")},
-                      "grid_K": grid, "curves": c,
-                      "smallest_reliable_K": {m: smallest_reliable_n(rows, target, "K") for m, rows in c.items()}}
-               for name, c in common.items()}
-    models = [m for m in correlated if m in white]
-    series = {f"{m}, {labels[name]}": common[name][m] for m in models for name in common}
-    styles = {f"{m}, {labels[name]}": {**model_style(m), **({"ls": ":", "marker": "s"} if name == "correlated" else {})}
-              for m in models for name in common}
-    save(success_curve_figure(series, target, "training points K", f"{system}: by exploration noise", x_key="K",
-                              legend_title="model, exploration", time_label="median time to the last goal [s]",
-                              styles=styles), out / "segway_excitation.png", dpi)
-    write_plot_csv(out / "segway_excitation.csv", "K", grid,
-                   {f"{m}_{name}": col for name, c in common.items() for m, col in _rates(c, "K", grid).items()})
-    lines = ["", f"## {system}: a designed excitation for the minute of driving", "",
-             f"The goal curve's chain on other data: per seed ({len(seeds)} seeds, {seeds[0]}–{seeds[-1]}) the "
+    intro = (f"The goal curve's chain on other data: per seed ({len(seeds)} seeds, {seeds[0]}–{seeds[-1]}) the "
              "nominal MPC drives the same goal sequence for the same steps, its exploration noise "
              f"{exploration_text(explored['correlated'])} (`+experiment=segway_excitation_data`, then "
              f"`+experiment=segway_excitation_curve`, `{sweep}`) instead of {exploration_text(explored['white'])}. "
              "Two settings change together (the noise's spectrum and its std: at the white curve's std the "
              "correlated noise made the nominal MPC fall while collecting). Both curves at the K the designed one "
-             "ran:", "",
-             "| K | " + " | ".join(f"{m}: {labels['white']} / {labels['correlated']}" for m in models) + " |",
-             "|---|" + "---|" * len(models)]
-    for k in grid:
-        lines.append(f"| {k} | " + " | ".join(f"{_rate_cell(_at(common['white'][m], 'K', k))} / "
-                                               f"{_rate_cell(_at(common['correlated'][m], 'K', k))}"
-                                               for m in models) + " |")
-    lines += figure_lines([("segway_excitation.png", "success against K by exploration")], NOT_IN_PAPER,
-                          f"the smallest K of {grid} from which every larger K of it succeeds on ≥ {target:.0%} of "
-                          f"the seeds — {labels['white']}: "
-                          + outcome_list({m: fmt(metrics["white"]["smallest_reliable_K"][m]) for m in models})
-                          + f"; {labels['correlated']}: "
-                          + outcome_list({m: fmt(metrics["correlated"]["smallest_reliable_K"][m]) for m in models})
-                          + " (dotted, squares: the designed excitation).")
+             "ran:")
+    both, lines = beside_curve_section(
+        cfg, white, correlated, ("white", "correlated"), labels, target, out, dpi, stem="segway_excitation",
+        heading=f"## {system}: a designed excitation for the minute of driving", intro=intro,
+        figure_alt="success against K by exploration", figure_title=f"{system}: by exploration noise",
+        legend_title="model, exploration", dotted="the designed excitation")
+    metrics = {name: {"exploration": {k: explored[name].get(k) for k in ("exploration_std", "exploration_correlation_s")},
+                      **both[name]} for name in both}
     return metrics, lines
+
+
+def selection_section(cfg, clustered: dict[str, list[dict]], sweep: Path, target: float, out: Path,
+                      dpi: int) -> tuple[dict, list[str]]:
+    """The goal curve with its K training rows chosen by a pilot GP's posterior variance
+    (``ablations.segway_selection``, +experiment=segway_selection_curve: the same collected data)
+    beside the clustered curve, at the K both ran: metrics, figure, CSV ``segway_selection``, section."""
+    system = cfg.ablations.segway_curve_system
+    chosen = {m: curve_rows(o, "K") for m, o in sweep_outcomes(sweep, system, "k_", "segway_selection_curve").items()}
+    seeds = _seeds(chosen)
+    first = Catalog(_numbered(_numbered(sweep, "k_")[0][1], "seed_")[0][1], Path("."), system).clustered("goals")
+    pilot = Transitions.read(first).meta["variance_pilot"]
+    labels = {"clustered": "clustered", "variance": "by variance"}
+    intro = (f"The goal curve's chain on the same data (per seed, {len(seeds)} seeds, {seeds[0]}–{seeds[-1]}, the very "
+             "transitions the clustered curve was fitted from), with the K training rows chosen otherwise: "
+             f"`cluster: variance` (`pipeline/variance_selection.py`) fits a pilot GP on the {pilot} rows the "
+             "clustering keeps at that count, then takes rows one at a time where that GP's relative posterior "
+             "variance, given the rows already taken, is largest (the greedy maximum-variance design; the first row "
+             f"the one nearest the data's mean; `+experiment=segway_selection_curve`, `{sweep}`). The fits and the "
+             "closed loops are the clustered curve's. Both curves at the K the selection ran:")
+    return beside_curve_section(
+        cfg, clustered, chosen, ("clustered", "variance"), labels, target, out, dpi, stem="segway_selection",
+        heading=f"## {system}: the training rows chosen by the GP's variance", intro=intro,
+        figure_alt="success against K by training-row choice", figure_title=f"{system}: by training-row choice",
+        legend_title="model, rows", dotted="the rows chosen by variance")
 
 
 def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[dict, TaskRow, list[str]]:

@@ -71,11 +71,14 @@ def _commands_text(period: float, meta: dict) -> str:
 
 def _enough(name: str, ds, count: int, files, signals, split_gap: float) -> None:
     """The logs give at least the transitions dataset ``name`` needs (its n_clusters, or 2)."""
-    agglomerative = ds.cluster == ClusterMethod.agglomerative
-    need = ds.n_clusters if agglomerative else MIN_TRANSITIONS
+    selects = ds.cluster in (ClusterMethod.agglomerative, ClusterMethod.variance)
+    need = max(ds.n_clusters, ds.variance_pilot if ds.cluster == ClusterMethod.variance else 0) if selects \
+        else MIN_TRANSITIONS
     if count >= need:
         return
-    why = f"cluster: agglomerative into n_clusters = {need}" if agglomerative else "a GP fit needs 2"
+    why = (f"cluster: {ds.cluster} into n_clusters = {ds.n_clusters}"
+           + (f", its pilot GP on variance_pilot = {ds.variance_pilot}" if ds.cluster == ClusterMethod.variance else "")
+           if selects else "a GP fit needs 2")
     hint = next((h for h in (rate_hint(s, ds.period, split_gap) for s in signals) if h), "")
     raise LogError(f"{', '.join(map(str, files))}: {count} transition(s) at the {ds.period} s period of dataset "
                    f"'{name}', fewer than the {need} it needs ({why}){hint}")

@@ -243,7 +243,7 @@ def test_the_segway_curve_counts_successes_per_k_over_seeds(tmp_path):
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
                       f"ablations.segway_curve={curve}", "ablations.push_sweep=null", "ablations.pendulum_designs=null",
-                      "ablations.segway_excitation=null",
+                      "ablations.segway_excitation=null", "ablations.segway_selection=null",
                       f"paths.reports={reports}", "ablations.success_target=0.5")
     assert result.code == 0, result
     metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
@@ -295,8 +295,8 @@ def test_the_excitation_curve_is_set_beside_the_white_one_at_the_ks_it_ran(tmp_p
     reports = tmp_path / "reports"
     result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
                       f"ablations.segway_curve={white}", f"ablations.segway_excitation={designed}",
-                      "ablations.push_sweep=null", "ablations.pendulum_designs=null", f"paths.reports={reports}",
-                      "ablations.success_target=0.5")
+                      "ablations.segway_selection=null", "ablations.push_sweep=null", "ablations.pendulum_designs=null",
+                      f"paths.reports={reports}", "ablations.success_target=0.5")
     assert result.code == 0, result
     metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
     by = metrics["segway_goals_by_excitation"]
@@ -316,6 +316,43 @@ def test_the_excitation_curve_is_set_beside_the_white_one_at_the_ks_it_ran(tmp_p
     assert (reports / "ablations" / "segway_excitation.png").is_file()
     csv = (reports / "ablations" / "segway_excitation.csv").read_text().splitlines()
     assert csv[0] == "K,gp_white,affine_white,gp_correlated,affine_correlated" and csv[1] == "8,0.0,1.0,0.5,1.0"
+
+
+def test_the_selection_curve_is_set_beside_the_clustered_one_at_the_ks_it_ran(tmp_path):
+    """+experiment=segway_selection_curve's folders (the K rows chosen by variance) beside the goal
+    curve's: both at the selection's K, the pilot's size read from a job's training set, the
+    variance rows in curves.segway_goals, figure and CSV."""
+    from pipeline.records import Transitions
+
+    pend = _sweep(tmp_path / "pendulum")
+    clustered = _segway_curve(tmp_path / "segway_curve", SEGWAY, [0.3, 0.3], None)
+    chosen = _segway_curve(tmp_path / "segway_selection", {(8, 0): {"gp": 18.0, "affine": 20.0},
+                                                            (8, 1): {"gp": 19.0, "affine": None}}, [0.3, 0.3], None)
+    x = np.zeros((8, 7))
+    Transitions(x, np.zeros((8, 2)), x, np.arange(8), {
+        "state_names": ["X", "Y", "theta", "v", "theta_dot", "psi", "psi_dot"], "input_names": ["u_left", "u_right"],
+        "angle_states": ["theta", "psi"], "period": 0.05, "cluster": "variance", "variance_pilot": 40}).write(
+        Catalog(chosen / "k_8" / "seed_0", chosen, "segway_sim").clustered("goals"), config={})
+    reports = tmp_path / "reports"
+    result = run_main("stage=ablations", "system=pendulum", f"ablations.pendulum_curve={pend}",
+                      f"ablations.segway_curve={clustered}", "ablations.segway_excitation=null",
+                      f"ablations.segway_selection={chosen}", "ablations.push_sweep=null",
+                      "ablations.pendulum_designs=null", f"paths.reports={reports}", "ablations.success_target=0.9")
+    assert result.code == 0, result
+    metrics = json.loads((reports / "ablations" / "metrics.json").read_text())
+    by = metrics["segway_goals_by_selection"]
+    assert [r["K"] for r in by["clustered"]["curves"]["gp"]] == [8]
+    assert by["clustered"]["smallest_reliable_K"] == {"gp": None, "affine": 8}
+    assert by["variance"]["smallest_reliable_K"] == {"gp": 8, "affine": None}
+    rows = [r for r in metrics["curves"]["segway_goals"] if r["design"] == "nominal_mpc_drive_variance_rows"]
+    assert {(r["model"], r["count"], r["success_rate"]) for r in rows} == {("gp", 8, 1.0), ("affine", 8, 0.5)}
+    md = (reports / "ablations" / "report.md").read_text()
+    assert "## segway_sim: the training rows chosen by the GP's variance" in md
+    assert "fits a pilot GP on the 40 rows" in md and "| K | gp: clustered / by variance |" in md
+    assert "| 8 | 0/2 (0.00–0.66) / 2/2 (" in md
+    csv = (reports / "ablations" / "segway_selection.csv").read_text().splitlines()
+    assert csv[0] == "K,gp_clustered,affine_clustered,gp_variance,affine_variance" and csv[1] == "8,0.0,1.0,1.0,0.5"
+    assert (reports / "ablations" / "segway_selection.png").is_file()
 
 
 def test_the_segway_reports_k_sweep_reads_this_seeds_jobs_of_a_curve(tmp_path):

@@ -312,7 +312,7 @@ FREE_TEXT = {"StageConfig.description", "LogSignalConfig.column", "LogSignalConf
              "PathsConfig.reports", "PathsConfig.collect_from", "ReportConfig.sweep", "ReportConfig.site_order",
              "AblationsConfig.pendulum_curve", "AblationsConfig.pendulum_designs", "AblationsConfig.push_sweep",
              "AblationsConfig.segway_curve", "AblationsConfig.segway_curve_system", "AblationsConfig.push_system", "BenchConfig.output",
-             "AblationsConfig.segway_excitation",
+             "AblationsConfig.segway_excitation", "AblationsConfig.segway_selection",
              # import paths of plug-ins (checked when located), coordinate and state names
              "SystemConfig.model", "SystemConfig.plant", "SystemConfig.report", "SystemConfig.states",
              "SystemConfig.inputs", "SystemConfig.angle_states", "ClosedLoopConfig.position", "ClosedLoopConfig.pitch",
