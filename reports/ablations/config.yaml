@@ -45,6 +45,7 @@ system:
       gp_outputs: null
       cluster: passthrough
       n_clusters: null
+      variance_pilot: 40
       sparse_gp: false
     swingup:
       'n': 34
@@ -72,6 +73,7 @@ system:
       gp_outputs: null
       cluster: passthrough
       n_clusters: null
+      variance_pilot: 40
       sparse_gp: false
   phase:
     dataset: phase
@@ -207,6 +209,7 @@ ablations:
   segway_curve: data/segway_curve
   segway_curve_system: segway_sim
   segway_excitation: data/segway_excitation
+  segway_selection: data/segway_selection
   push_system: segway_hw
   success_target: 0.9
 seed: 0

@@ -61,6 +61,7 @@ system:
       - psi_dot
       cluster: agglomerative
       n_clusters: 180
+      variance_pilot: 40
       sparse_gp: false
   phase: null
   closed_loop:
@@ -230,6 +231,7 @@ ablations:
   segway_curve: data/segway_curve
   segway_curve_system: segway_sim
   segway_excitation: data/segway_excitation
+  segway_selection: data/segway_selection
   push_system: segway_hw
   success_target: 0.9
 seed: 0
