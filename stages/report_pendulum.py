@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import artifacts
+from pipeline.errors import ArtifactError
 from pipeline.figures import pendulum as figs
 from pipeline.figures.common import ONE_STEP_WINDOW_S, coinciding_text, save
 from pipeline.metrics import phase_errors
@@ -51,11 +52,16 @@ def _seed_sweep(cfg, sweep_dir: Path) -> dict | None:
                                    "max": float(rel.max()), "fraction_below_0.01": float(np.mean(rel <= 0.01))}}
     for name in SWEPT:
         key = f"{name}_time_to_upright_s"
-        if key in rows[0]:
-            times = [r[key] for r in rows]
-            ok = [t for t in times if t is not None]
-            out[f"swingup_{name}"] = {"success_rate": len(ok) / len(times),
-                                      "median_time_s": float(np.median(ok)) if ok else None}
+        missing = [r["seed"] for r in rows if key not in r]
+        if len(missing) == len(rows):
+            continue  # a model the sweep did not run
+        if missing:  # a sweep cut short: a rate over the finished seeds would not say so
+            raise ArtifactError(f"{sweep_dir}: model {name} has no swing-up rollout for seed(s) {missing} "
+                                f"(of {len(rows)}): rerun the seed sweep (`+experiment=pendulum_seeds`)")
+        times = [r[key] for r in rows]
+        ok = [t for t in times if t is not None]
+        out[f"swingup_{name}"] = {"success_rate": len(ok) / len(times),
+                                  "median_time_s": float(np.median(ok)) if ok else None}
     return out
 
 
