@@ -23,6 +23,12 @@ def evenly_spaced_rows(n: int, max_rows: int = MAX_LINKAGE_ROWS) -> np.ndarray:
     return np.arange(n) if n <= max_rows else np.unique(np.round(np.linspace(0, n - 1, max_rows)).astype(np.int64))
 
 
+def standardised(z: np.ndarray) -> np.ndarray:
+    """The columns of z (n, d) centred and divided by their standard deviation (constant columns only centred)."""
+    scale = z.std(0)
+    return (z - z.mean(0)) / np.where(scale > 0, scale, 1.0)
+
+
 def reduce_transitions(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, method: str,
                        n_clusters: int | None, max_rows: int = MAX_LINKAGE_ROWS) -> np.ndarray:
     """Indices of the rows to keep, ascending.
@@ -41,9 +47,7 @@ def reduce_transitions(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, method:
     if n_clusters is None or not 1 <= n_clusters <= min(n, max_rows):
         raise ConfigError(f"agglomerative clustering needs 1 <= n_clusters <= {min(n, max_rows)}, got {n_clusters}")
     rows = evenly_spaced_rows(n, max_rows)
-    z = np.concatenate([x, u, x_next - x], axis=1)[rows]
-    scale = z.std(0)
-    z = (z - z.mean(0)) / np.where(scale > 0, scale, 1.0)
+    z = standardised(np.concatenate([x, u, x_next - x], axis=1)[rows])
     labels = fcluster(linkage(z, method="ward"), t=n_clusters, criterion="maxclust")
     keep = []
     for label in np.unique(labels):

@@ -735,8 +735,10 @@ def _dataset(key: str, name: str, ds: dict, sc: dict, shape: _Shape) -> None:
         _fail(f"{key}.sparse_gp", "needs cluster: agglomerative (the rows it keeps are the inducing points)")
     if ds["cluster"] in (ClusterMethod.agglomerative, ClusterMethod.variance):
         method = ds["cluster"]
-        for what, k in (("n_clusters", ds["n_clusters"]),) + (
-                (("variance_pilot", ds["variance_pilot"]),) if method == ClusterMethod.variance else ()):
+        counts = [("n_clusters", ds["n_clusters"])]
+        if method == ClusterMethod.variance:
+            counts.append(("variance_pilot", ds["variance_pilot"]))
+        for what, k in counts:
             if k is None:
                 _fail(f"{key}.{what}", f"is needed by cluster: {method}")
             _count(f"{key}.{what}", k)

@@ -27,14 +27,13 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from pipeline.clustering import standardised
 from pipeline.gp.kernel import KernelHypers, kernel_matrix
 
 
 def central_row(z: np.ndarray) -> int:
-    """The row of z (n, d) nearest the mean of its standardised columns (constant columns left as they are)."""
-    scale = z.std(0)
-    zs = (z - z.mean(0)) / np.where(scale > 0, scale, 1.0)
-    return int(np.argmin(np.linalg.norm(zs, axis=1)))
+    """The row of z (n, d) nearest the mean of its standardised columns (constant columns only centred)."""
+    return int(np.argmin(np.linalg.norm(standardised(z), axis=1)))
 
 
 def greedy_variance_rows(s: np.ndarray, hypers: KernelHypers, k: int, first: int) -> tuple[np.ndarray, np.ndarray]:

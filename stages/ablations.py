@@ -168,7 +168,7 @@ def run(cfg) -> None:
     target = float(ab.success_target)
     least = {m: smallest_reliable_n(rows, target) for m, rows in curves.items()}
     grid = sorted({r["n"] for rows in curves.values() for r in rows})
-    seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
+    seeds = _seeds(curves)
     runs = f"{len(seeds)} seeds per n (data, fit and closed loop each)"
     row = TaskRow("pendulum_smallest_n", f"pendulum swing-up: smallest n with ≥ {target:.0%} success at it and "
                   "every larger n of the grid", cells={m: fmt(least[m]) for m in curves},
@@ -307,7 +307,7 @@ def design_section(cfg, uniform: dict[str, list[dict]], folder: Path, target: fl
                for d, c in designs.items()}
     models = list(dict.fromkeys(m for c in designs.values() for m in c))
     grid = sorted({r["n"] for c in designs.values() for rows in c.values() for r in rows})
-    seeds = sorted({s for c in designs.values() for rows in c.values() for r in rows for s in r["seeds"]})
+    seeds = sorted({s for c in designs.values() for s in _seeds(c)})
     lead = "gp" if "gp" in models else models[0]
     series = {f"{lead}, {d}": c[lead] for d, c in designs.items() if lead in c}
     dashes, marks = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # one model's colour, a dash and marker per design
@@ -348,7 +348,7 @@ def segway_curve_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -
     curves = {m: curve_rows(o, "K") for m, o in sweep_outcomes(sweep, system, "k_", "segway_goal_curve").items()}
     least = {m: smallest_reliable_n(rows, target, "K") for m, rows in curves.items()}
     grid = sorted({r["K"] for rows in curves.values() for r in rows})
-    seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
+    seeds = _seeds(curves)
     row = TaskRow(f"{system}_smallest_k", f"{system} goal task: smallest K with ≥ {target:.0%} success at it and "
                   "every larger K of the grid", cells={m: fmt(least[m]) for m in curves},
                   score={m: (math.inf if least[m] is None else float(least[m])) for m in curves},
@@ -425,6 +425,7 @@ def beside_curve_section(cfg, reference: dict[str, list[dict]], other: dict[str,
 
 
 def _seeds(curves: dict[str, list[dict]]) -> list[int]:
+    """Every seed that any row of any model's curve ran."""
     return sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
 
 
@@ -492,7 +493,7 @@ def push_section(cfg, sweep: Path, target: float, out: Path, dpi: int) -> tuple[
     curves = {m: curve_rows(o, "impulse", timed=False) for m, o in push_outcomes(sweep, system).items()}
     largest = {m: largest_reliable_impulse(rows, target) for m, rows in curves.items()}
     impulses = sorted({r["impulse"] for rows in curves.values() for r in rows})
-    seeds = sorted({s for rows in curves.values() for r in rows for s in r["seeds"]})
+    seeds = _seeds(curves)
     runs = f"{len(seeds)} seeds per impulse (fit restarts and sensor noise each)"
     row = TaskRow(f"{system}_push_margin", f"{system}: largest impulse [N·s] up to which every impulse is "
                   f"survived on ≥ {target:.0%} of the seeds", cells={m: fmt(largest[m]) for m in curves},

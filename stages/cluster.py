@@ -31,26 +31,26 @@ def run(cfg) -> None:
         src = catalog.transitions(name, reading=True)
         data = factories.read_transitions(cfg, src)
         x, u, x_next = data.x, data.u, data.x_next
-        if ds.cluster == ClusterMethod.agglomerative and x.shape[0] < ds.n_clusters:
-            raise ArtifactError(f"{src}: {x.shape[0]} transitions, fewer than dataset '{name}' clusters into "
-                                f"(n_clusters = {ds.n_clusters})")
-        if ds.cluster == ClusterMethod.variance and x.shape[0] < max(ds.n_clusters, ds.variance_pilot):
-            raise ArtifactError(f"{src}: {x.shape[0]} transitions, fewer than dataset '{name}' selects from "
-                                f"(n_clusters = {ds.n_clusters}, variance_pilot = {ds.variance_pilot})")
-        extra, detail = {}, ""
+        meta = {**data.meta, "cluster": ds.cluster, "n_source": int(x.shape[0])}
+        config = {"cluster": ds.cluster, "n_clusters": ds.n_clusters}
+        detail = ""
         if ds.cluster == ClusterMethod.variance:
+            if x.shape[0] < max(ds.n_clusters, ds.variance_pilot):
+                raise ArtifactError(f"{src}: {x.shape[0]} transitions, fewer than dataset '{name}' selects from "
+                                    f"(n_clusters = {ds.n_clusters}, variance_pilot = {ds.variance_pilot})")
             keep, extra = _variance_rows(cfg, name, ds, data)
+            meta.update(extra)
+            config.update(variance_pilot=ds.variance_pilot, model=factories.plain(cfg.model),
+                          gp_inputs=list(ds.gp_inputs), gp_outputs=factories.plain(ds.gp_outputs), seed=cfg.seed)
             detail = (f" (greedy posterior variance of a pilot GP on {ds.variance_pilot} agglomerative rows; "
                       f"relative variance at the choice {extra['relative_variance_at_choice'][1]:.3g} .. "
                       f"{extra['relative_variance_at_choice'][-1]:.3g})" if len(keep) > 1 else "")
         else:
+            if ds.cluster == ClusterMethod.agglomerative and x.shape[0] < ds.n_clusters:
+                raise ArtifactError(f"{src}: {x.shape[0]} transitions, fewer than dataset '{name}' clusters into "
+                                    f"(n_clusters = {ds.n_clusters})")
             keep = reduce_transitions(x, u, x_next, ds.cluster, ds.n_clusters)
-        meta = {**data.meta, "cluster": ds.cluster, "n_source": int(x.shape[0]), **extra}
         out = catalog.clustered(name)
-        config = {"cluster": ds.cluster, "n_clusters": ds.n_clusters}
-        if ds.cluster == ClusterMethod.variance:
-            config.update(variance_pilot=ds.variance_pilot, model=factories.plain(cfg.model),
-                          gp_inputs=list(ds.gp_inputs), gp_outputs=factories.plain(ds.gp_outputs), seed=cfg.seed)
         Transitions(x[keep], u[keep], x_next[keep], data.source_row[keep], meta).write(out, config=config, inputs=[src])
         log.info(f"cluster: {name}: {ds.cluster} kept {len(keep)} of {x.shape[0]}{detail} -> {out}")
 

@@ -76,6 +76,21 @@ def run(cfg) -> None:
         log.info(f"fit: {name}: affine least squares (ridge {cfg.model.affine_ridge:g}) -> {out}")
         if ds.sparse_gp:
             _fit_sparse(cfg, catalog, name, data, exact, config)
+        _remove_stale(catalog, name, {"gp_affine": cfg.model.affine_mean_gp, "gp_residual": cfg.system.residual_gp,
+                                      "gp_select": "gp_select" in factories.fitted_models(cfg, name),
+                                      "gp_sparse": ds.sparse_gp})
+
+
+def _remove_stale(catalog, name: str, written: dict[str, bool]) -> None:
+    """Delete dataset ``name``'s records of the optional models this run did not fit (left by an
+    earlier run with other settings), so the fit folder holds only this fit's models."""
+    paths = {"gp_affine": catalog.gp_affine_model, "gp_residual": catalog.gp_residual_model,
+             "gp_select": catalog.gp_select_model, "gp_sparse": catalog.gp_sparse_model}
+    for model, fitted in written.items():
+        path = paths[model](name)
+        if not fitted and path.exists():
+            path.unlink()
+            log.info(f"fit: {name}: removed {path} ({model} is not fitted with these settings; an earlier run's)")
 
 
 def _write_selection(cfg, catalog, coords, name: str, kept, records: dict, config: dict) -> None:

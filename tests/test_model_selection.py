@@ -213,6 +213,25 @@ def test_fit_chooses_by_leave_one_out_with_too_few_left_out_rows(pendulum_run, t
         assert np.array_equal(select.s, records[sel["chosen"]].s)
 
 
+def test_a_refit_without_the_optional_models_removes_their_earlier_records(pendulum_run, tmp_path):
+    """A fit with gp_select, then the affine-mean GP, turned off leaves no record of them from the
+    earlier run (which a reader could take for this fit's); the records it does write stay."""
+    root, common, _ = pendulum_run
+    data = tmp_path / "data"
+    shutil.copytree(root / "data", data)
+    fit = data / "pendulum" / "fit"
+    assert (fit / "swingup.gp_select.parquet").exists() and (fit / "swingup.gp_affine.parquet").exists()
+    for off, removed in (("model.gp_select=false", "gp_select"), ("model.affine_mean_gp=false", "gp_affine")):
+        result = run_main("stage=fit", *common, f"paths.data={data}", "system.closed_loop.models=[gp]", off)
+        assert result.code == 0, result.stderr
+        assert f"removed {fit / f'swingup.{removed}.parquet'}" in result.stdout
+        assert not (fit / "swingup.gp_select.parquet").exists()
+        assert (fit / "swingup.gp_affine.parquet").exists() == (removed == "gp_select")
+        assert GPModel.read(fit / "swingup.parquet").meta == GPModel.read(
+            root / "data" / "pendulum" / "fit" / "swingup.parquet").meta  # the GP itself: the same fit
+        assert (fit / "swingup.affine.parquet").exists()
+
+
 def test_the_shared_closed_loop_is_the_one_gp_select_runs_alone(pendulum_run, tmp_path):
     root, common, result = pendulum_run
     evaluate = root / "data" / "pendulum" / "evaluate"

@@ -2,8 +2,9 @@
 
 What the bound fit of :mod:`pipeline.gp.sparse` evaluates sixty times per output: the function of
 :func:`pipeline.gp.sparse.neg_bound_per_point` (its module docstring), with the gradient written
-out instead of taken by autograd through the triangular solve and A Aᵀ (the O(N m²) products:
-autograd's backward costs about twice its forward; here the gradient costs one more product).
+out instead of taken by autograd through the triangular solve and A Aᵀ. The O(N m²) work is three
+products per evaluation (the solve A = L⁻¹P/σ, the syrk A Aᵀ, and one GEMM with one more solve for
+∂f/∂P) against autograd's five; everything else is m × m.
 
 With K_ZZ = U = L Lᵀ (its jitter ε fixed), P = K_ZX, A = L⁻¹P/σ_n, B = I + A Aᵀ = L_B L_Bᵀ,
 a = A r, g = B⁻¹ a, the doubled bound
@@ -12,16 +13,20 @@ a = A r, g = B⁻¹ a, the doubled bound
 
     f = 2N · (−F/N) = \\frac{‖r‖² − aᵀg}{σ_n²} + \\log|B| + N \\log σ_n² + N \\log 2π + \\frac{Nσ_f²}{σ_n²} − ‖A‖_F²
 
-equals ‖r‖²/σ² − bᵀΣ⁻¹b/σ⁴ + log|Σ| − log|U| + N log σ² + Nσ_f²/σ² − tr(U⁻¹Φ)/σ² + const with
-Σ = U + Φ/σ², Φ = P Pᵀ, b = P r. Differentiating that form and writing it back through L
-(Σ⁻¹ = L⁻ᵀB⁻¹L⁻¹, Σ⁻¹b = σ L⁻ᵀ g, U⁻¹ΦU⁻¹/σ² = L⁻ᵀ(B − I)L⁻¹):
+and, by reverse mode through A = L⁻¹P/σ written out (M = ggᵀ/σ² + B⁻¹ − I):
 
 .. math::
 
-    \\frac{∂f}{∂P} = \\frac{H P}{σ²} − \\frac{2 L^{-T} g \\, rᵀ}{σ³}, \\quad H = L^{-T} M L^{-1}, \\quad
-    M = 2\\Big(\\frac{ggᵀ}{σ²} + B^{-1} − I\\Big),
+    \\frac{∂f}{∂A} = 2 M A − \\frac{2 g rᵀ}{σ²}, \\quad
+    \\frac{∂f}{∂P} = \\frac{L^{-T}}{σ} \\frac{∂f}{∂A} \\ \\text{(a triangular solve)}, \\quad
+    \\frac{∂f}{∂L} = −\\operatorname{tril}\\Big(L^{-T} \\frac{∂f}{∂A} Aᵀ\\Big), \\quad
+    \\frac{∂f}{∂A} Aᵀ = 2 M (B − I) − \\frac{2 g aᵀ}{σ²} \\ (m × m),
 
-    \\frac{∂f}{∂U} = L^{-T}\\Big(\\frac{ggᵀ}{σ²} + B^{-1} + B − 2I\\Big)L^{-1}, \\quad
+then ∂f/∂U from ∂f/∂L by the Cholesky factor's backward pass (:func:`_cholesky_backward`, by
+solves), and, with P and U held,
+
+.. math::
+
     \\frac{∂f}{∂σ²} = \\frac{2aᵀg − ‖r‖² − gᵀ(B − I)g − Nσ_f²}{σ⁴} + \\frac{N − m + \\operatorname{tr} B^{-1} + ‖A‖_F²}{σ²}
 
 (σ² = σ_n²). With P = σ_f² exp(C F_ZX) and U − εI = σ_f² exp(C F_ZZ) (rates C = [1/λ, 1/ℓ²],
