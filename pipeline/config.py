@@ -79,6 +79,7 @@ class QPForm(StrEnum):  # pipeline.mpc.controller.QP_FORMS (tests/test_config.py
 class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them)
     constant = "constant"  # the targets' mean: the fit before the affine mean, bit for bit
     affine = "affine"  # affine in the non-angle inputs, first harmonic in the angles; weights integrated out
+    least_squares = "least_squares"  # the affine least-squares baseline, fixed; the kernel fitted on its residuals
 
 
 class SelectFallback(StrEnum):  # SELECT_CANDIDATES (tests/test_model_selection.py ties them)
@@ -366,6 +367,7 @@ class ModelConfig:
     affine_ridge: float = 1e-6  # the least-squares baseline's ridge (pipeline.linear_model.fit_affine)
     mean: GPMean = GPMean.constant
     affine_mean_gp: bool = True  # also fit the affine-mean GP (closed-loop model gp_affine) beside each GP
+    gp_affine_mean: GPMean = GPMean.affine  # gp_affine's prior mean: affine (weights integrated out) | least_squares
     residual_mean: GPMean = GPMean.affine  # the prior mean of the residual GP (system.residual_gp)
     mean_prior_std: float = 10.0  # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets
     # gp_select (needs affine_mean_gp): gp or gp_affine by the one-step error on the collected rows
@@ -379,7 +381,7 @@ class ModelConfig:
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
     # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
-        default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf]})
+        default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf], GPMean.least_squares: None})
     # The sparse GP of a dataset with sparse_gp (pipeline/gp/sparse.py): its hyperparameters,
     # L-BFGS iterations on the bound, and how many training inputs its mean and Jacobian are
     # compared at against the exact GP on all points with the same hyperparameters (0: not).
@@ -936,6 +938,8 @@ def _model(m: dict) -> None:
     for key in ("noise_floor", "noise_init", "periodic_period"):
         _positive(f"model.{key}", m[key])
     _nonneg("model.affine_ridge", m["affine_ridge"])
+    if m["gp_affine_mean"] == GPMean.constant:
+        _fail("model.gp_affine_mean", "is the prior mean of the affine-mean GP: affine | least_squares, not constant")
     for mean, band in m["lengthscale_bounds"].items():
         key = f"model.lengthscale_bounds.{mean}"
         if band is None:

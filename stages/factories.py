@@ -230,6 +230,7 @@ def fit_settings(cfg: DictConfig, mean: str, dataset: str) -> FitSettings:
     return FitSettings(restarts=m.restarts, max_iter=m.max_iter, noise_floor=m.noise_floor, noise_init=m.noise_init,
                        period=m.periodic_period, seed=cfg.seed, workers=m.workers, mean=mean, engine=str(m.engine),
                        lengthscale_bounds=lengthscale_bounds(m, mean), mean_prior_std=m.mean_prior_std,
+                       affine_ridge=m.affine_ridge,
                        progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 
 

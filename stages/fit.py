@@ -1,7 +1,9 @@
 """fit: one exact GP per state dimension on s = [x; u][gp_inputs], targets Δx = x_next − x.
 
-With ``model.affine_mean_gp``, a second GP with the affine prior mean and lengthscales bounded
-relative to the data's spread (closed-loop model ``gp_affine``). For a dataset with ``sparse_gp``,
+With ``model.affine_mean_gp``, a second GP with an affine prior mean (closed-loop model
+``gp_affine``; ``model.gp_affine_mean``: ``affine``, its weights integrated out and lengthscales
+bounded relative to the data's spread, or ``least_squares``, the affine baseline's line held fixed
+and the kernel fitted on its residuals). For a dataset with ``sparse_gp``,
 a sparse GP on every collected transition with the clustered rows as inducing points, started
 from the GP's hyperparameters (``gp_sparse``; ``model.sparse_hypers``, pipeline/gp/sparse.py). With ``system.residual_gp``, a GP
 of the analytic model's residual x_next − F(x, u) (``gp_residual``; prior mean ``model.residual_mean``). Beside them, the affine
@@ -43,7 +45,7 @@ def run(cfg) -> None:
     system, catalog = factories.coordinates(cfg), factories.catalog(cfg)
     gps = [("gp", catalog.gp_model, str(cfg.model.mean), None)]
     if cfg.model.affine_mean_gp:
-        gps.append(("gp_affine", catalog.gp_affine_model, GPMean.affine.value, None))
+        gps.append(("gp_affine", catalog.gp_affine_model, str(cfg.model.gp_affine_mean), None))
     if cfg.system.residual_gp:
         gps.append(("gp_residual", catalog.gp_residual_model, str(cfg.model.residual_mean), _residual_of(cfg)))
     for name in cfg.system.datasets:

@@ -183,7 +183,8 @@ def test_misspelled_key_in_group_file_fails(tmp_path, file, good, bad):
 # `hydra.*` is not in the composed job config at all (compose without return_hydra_config).
 ALLOW = {"stage.description",
          # read as model.lengthscale_bounds[model.mean] (pipeline.config.lengthscale_bounds), by the mean's name
-         "model.lengthscale_bounds.constant", "model.lengthscale_bounds.affine"}
+         "model.lengthscale_bounds.constant", "model.lengthscale_bounds.affine",
+         "model.lengthscale_bounds.least_squares"}
 
 # The code that may read a key: everything under pipeline/ and stages/ except the schema
 # (pipeline/config.py declares every key, so it would match all of them).

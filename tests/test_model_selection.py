@@ -232,6 +232,27 @@ def test_a_refit_without_the_optional_models_removes_their_earlier_records(pendu
         assert (fit / "swingup.affine.parquet").exists()
 
 
+def test_the_least_squares_mean_gp_is_the_affine_baseline_plus_its_residual_gp(pendulum_run, tmp_path):
+    """model.gp_affine_mean=least_squares: the gp_affine record's prior mean is the affine
+    record's line (the same W and b, up to the residuals' mean), and gp_select still chooses."""
+    from pipeline.records import AffineModel
+
+    root, common, _ = pendulum_run
+    data = tmp_path / "data"
+    shutil.copytree(root / "data", data)
+    result = run_main("stage=fit", *common, f"paths.data={data}", "model.gp_affine_mean=least_squares")
+    assert result.code == 0, result.stderr
+    fit = data / "pendulum" / "fit"
+    record = GPModel.read(fit / "swingup.gp_affine.parquet")
+    line = AffineModel.read(fit / "swingup.affine.parquet").meta["fit"]
+    assert record.meta["mean"] == "least_squares" and "least_squares mean" in result.stdout
+    mean = record.meta["hypers"]["mean"]
+    np.testing.assert_array_equal(np.asarray(mean["weight"]), np.asarray(line["W"]))
+    np.testing.assert_allclose(np.asarray(mean["bias"]), np.asarray(line["b"]) + np.asarray(record.meta["y_mean"]),
+                               rtol=0, atol=1e-15)
+    assert GPModel.read(fit / "swingup.gp_select.parquet").meta["selection"]["chosen"] in SELECT_CANDIDATES
+
+
 def test_the_shared_closed_loop_is_the_one_gp_select_runs_alone(pendulum_run, tmp_path):
     root, common, result = pendulum_run
     evaluate = root / "data" / "pendulum" / "evaluate"

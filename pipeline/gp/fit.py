@@ -16,6 +16,14 @@ plain parameter — GPyTorch's LinearMean under ExactMarginalLogLikelihood — w
 overfit: at 12 pendulum points it explains the targets by the mean plus noise, outputscale → 0,
 with 6-9x the held-out error of the constant mean; integrating β out charges its Occam factor.)
 
+With ``mean="least_squares"`` the prior mean is not learnt with the kernel: it is the affine
+least-squares baseline itself, h(s) = W s + b by ridge least squares on the same (s, y)
+(:func:`pipeline.linear_model.fit_affine`, ridge ``affine_ridge``: the closed loops' ``affine``
+model), held fixed, and the kernel is fitted, as for the constant mean, on the residuals
+y − h(s) (standardised by their own mean and std). The GP corrects the line where the data show
+it wrong and is the line itself far from the data; with few points the line fits them almost
+exactly, the residuals are small and so is the correction.
+
 ``lengthscale_bounds`` = (lo, hi) confines every lengthscale to [lo, hi] × that input's
 training std (periodic inputs through their equivalent ℓ = p √λ / (2π)), by GPyTorch's
 ``Interval`` (``GreaterThan`` where hi = inf); None leaves them only positive.
@@ -38,7 +46,7 @@ its line search stops earlier on flat likelihoods).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gpytorch
 import numpy as np
@@ -47,10 +55,11 @@ import torch
 from pipeline.errors import PipelineError
 from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
 from pipeline.gp.gpytorch_mean import AffineFeatures, AffineMeanKernel
-from pipeline.gp.kernel import KernelHypers, input_spread
+from pipeline.gp.kernel import AffineMeanHypers, KernelHypers, input_spread
+from pipeline.linear_model import fit_affine
 from pipeline.parallel import forked_map
 
-MEANS = ("constant", "affine")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
+MEANS = ("constant", "affine", "least_squares")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
 ENGINES = ("closed_form", "gpytorch", "batched")  # FitSettings.engine; pipeline.config.FitEngine
 
 
@@ -64,12 +73,13 @@ class FitSettings:
     seed: int
     init_log_range: float = 1.5  # initial lengthscales: spread · exp(U(−r, r))
     workers: int = 1  # processes for the independent (output, restart) fits
-    mean: str = "constant"  # prior mean: "constant" (zero on ỹ) | "affine" (β · φ(s), β integrated out)
+    mean: str = "constant"  # prior mean: "constant" (zero on ỹ) | "affine" (β · φ(s), β integrated out) | "least_squares"
     lengthscale_bounds: tuple[float, float] | None = None  # × each input's training std; None: unbounded
     # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets. Measured on
     # the pendulum (n = 4..12): b = 10 and 100 alike, b = 1 worse (the slope is shrunk); b² scales
     # the Φ Φᵀ term of the fit's covariance, so 10 keeps it 100x better conditioned than 100.
     mean_prior_std: float = 10.0
+    affine_ridge: float = 1e-6  # the least_squares mean's ridge (pipeline.linear_model.fit_affine)
     # how each (output, restart) fit runs (ENGINES): "closed_form" (torch's L-BFGS algorithm on
     # numpy, on the closed-form objective, pipeline.gp.fit_closed_form), "gpytorch" (the same L-BFGS on GPyTorch's
     # model: the reference), both one task per restart in ``workers`` processes; "batched" (every
@@ -324,8 +334,11 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
     """Fit one GP per column of ``targets`` (M, n_out) on ``inputs`` (M, d).
 
     Returns (KernelHypers, y_mean (n_out,), y_std (n_out,), per-output negative MLL list); with
-    ``settings.mean == "affine"`` the hypers carry the fitted mean in raw units.
+    ``settings.mean`` "affine" or "least_squares" the hypers carry the prior mean in raw units
+    (least_squares: y_mean and y_std standardise the residuals of the line).
     """
+    if settings.mean == "least_squares":
+        return _fit_on_least_squares_residuals(inputs, targets, periodic_dims, rbf_dims, settings)
     x = torch.as_tensor(np.asarray(inputs, dtype=np.float64))
     y_all = np.asarray(targets, dtype=np.float64)
     y_mean, y_std = target_standardisation(y_all)
@@ -362,3 +375,17 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
         stacked["mean"] = {key: [h["mean"][key] for h in fitted] for key in ("weight", "sin", "cos", "bias")}
     hypers = KernelHypers.from_dict({"periodic_dims": list(periodic_dims), "rbf_dims": list(rbf_dims), **stacked})
     return hypers, y_mean, y_std, losses
+
+
+def _fit_on_least_squares_residuals(inputs, targets, periodic_dims, rbf_dims, settings: FitSettings):
+    """fit_gps with the least-squares mean (module docstring): the affine baseline's line
+    h(s) = W s + b, the constant-mean fit on y − h(s), and h as the hypers' mean with the
+    residuals' mean in its bias (no harmonics: W slopes the angles too, as the baseline does)."""
+    s, y = np.asarray(inputs, dtype=np.float64), np.asarray(targets, dtype=np.float64)
+    line = fit_affine(s, y, settings.affine_ridge)
+    hypers, r_mean, r_std, losses = fit_gps(s, y - line.mean(s), periodic_dims, rbf_dims,
+                                            replace(settings, mean="constant"))
+    zeros = torch.zeros((line.n_out, len(periodic_dims)), dtype=torch.float64)
+    mean = AffineMeanHypers(weight=torch.as_tensor(line.W), sin=zeros, cos=zeros.clone(),
+                            bias=torch.as_tensor(line.b + r_mean))
+    return replace(hypers, mean=mean), r_mean, r_std, losses
