@@ -135,6 +135,7 @@ model:
   affine_ridge: 1.0e-06
   mean: constant
   affine_mean_gp: true
+  gp_affine_mean: affine
   residual_mean: affine
   mean_prior_std: 10.0
   gp_select: true
@@ -146,6 +147,7 @@ model:
     affine:
     - 0.1
     - .inf
+    least_squares: null
   sparse_hypers: bound
   sparse_max_iter: 50
   sparse_exact_check: 500
