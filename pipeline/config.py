@@ -79,7 +79,7 @@ class QPForm(StrEnum):  # pipeline.mpc.controller.QP_FORMS (tests/test_config.py
 class GPMean(StrEnum):  # pipeline.gp.fit.MEANS (tests/test_gp_mean.py ties them)
     constant = "constant"  # the targets' mean: the fit before the affine mean, bit for bit
     affine = "affine"  # affine in the non-angle inputs, first harmonic in the angles; weights integrated out
-    least_squares = "least_squares"  # the affine least-squares baseline, fixed; the kernel fitted on its residuals
+    least_squares = "least_squares"  # the least-squares line (wrapped angles by sin, cos), fixed; the kernel fitted on its residuals
 
 
 class SelectFallback(StrEnum):  # SELECT_CANDIDATES (tests/test_model_selection.py ties them)
@@ -379,9 +379,10 @@ class ModelConfig:
     select_loo: bool = True
     select_fallback: SelectFallback = SelectFallback.gp_affine
     # Per mean: every lengthscale in [lo, hi] × its input's training std (hi may be .inf); null:
-    # unbounded. Off for constant (today's fits), on for affine; see conf/model/gp.yaml.
+    # unbounded. Off for constant (today's fits), on for affine and least_squares; see conf/model/gp.yaml.
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
-        default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf], GPMean.least_squares: None})
+        default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf],
+                                 GPMean.least_squares: [0.1, 1.0]})
     # The sparse GP of a dataset with sparse_gp (pipeline/gp/sparse.py): its hyperparameters,
     # L-BFGS iterations on the bound, and how many training inputs its mean and Jacobian are
     # compared at against the exact GP on all points with the same hyperparameters (0: not).

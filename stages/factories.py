@@ -148,7 +148,6 @@ def dynamics_for(cfg: DictConfig, name: str, dataset: str, period: float, key: s
                       f"{' | '.join(ANALYTIC_NAMES)})")
 
 
-GP_MODELS = GP_MODEL_NAMES  # the MPC models that are a GPModel record
 ALL_ROWS_MODELS = ("gp_sparse",)  # fitted on every transition: no row is held out from them
 
 
@@ -162,13 +161,18 @@ def fitted_models(cfg: DictConfig, dataset: str) -> list[str]:
     return [m for m in LEARNED_MODELS if on[m]]
 
 
+def fitted_model_path(cfg: DictConfig, name: str, dataset: str) -> Path:
+    """Where stage=fit writes learned model ``name`` (one of LEARNED_MODELS) of ``dataset``."""
+    c = catalog(cfg)
+    paths = {"gp": c.gp_model, "gp_affine": c.gp_affine_model, "gp_select": c.gp_select_model,
+             "gp_residual": c.gp_residual_model, "gp_sparse": c.gp_sparse_model, "affine": c.affine_model}
+    return paths[name](dataset)
+
+
 def model_inputs(cfg: DictConfig, name: str, dataset: str) -> list[Path]:
     """The artifacts model ``name`` is read from (provenance of a closed loop)."""
     name = base_model(name)
-    fitted = {"gp": catalog(cfg).gp_model, "gp_affine": catalog(cfg).gp_affine_model,
-              "gp_select": catalog(cfg).gp_select_model, "gp_residual": catalog(cfg).gp_residual_model,
-              "gp_sparse": catalog(cfg).gp_sparse_model, "affine": catalog(cfg).affine_model}
-    return [fitted[name](dataset)] if name in fitted else []
+    return [fitted_model_path(cfg, name, dataset)] if name in LEARNED_MODELS else []
 
 
 def state_index(cfg: DictConfig, name: str, key: str) -> int:

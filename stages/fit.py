@@ -3,7 +3,8 @@
 With ``model.affine_mean_gp``, a second GP with an affine prior mean (closed-loop model
 ``gp_affine``; ``model.gp_affine_mean``: ``affine``, its weights integrated out and lengthscales
 bounded relative to the data's spread, or ``least_squares``, the affine baseline's line held fixed
-and the kernel fitted on its residuals). For a dataset with ``sparse_gp``,
+(a wrapped angle by its first harmonic) and the kernel fitted on its residuals, lengthscales
+bounded on both sides). For a dataset with ``sparse_gp``,
 a sparse GP on every collected transition with the clustered rows as inducing points, started
 from the GP's hyperparameters (``gp_sparse``; ``model.sparse_hypers``, pipeline/gp/sparse.py). With ``system.residual_gp``, a GP
 of the analytic model's residual x_next − F(x, u) (``gp_residual``; prior mean ``model.residual_mean``). Beside them, the affine
@@ -22,7 +23,7 @@ import time
 
 import numpy as np
 
-from pipeline.config import SELECT_CANDIDATES, GPMean, lengthscale_bounds
+from pipeline.config import LEARNED_MODELS, SELECT_CANDIDATES, GPMean, lengthscale_bounds
 from pipeline.errors import ArtifactError
 from pipeline.gp.sparse import SparseSettings
 from pipeline.gp.training import LAYOUT_KEYS, fit_record, sparse_exact_check, sparse_record
@@ -78,19 +79,16 @@ def run(cfg) -> None:
         log.info(f"fit: {name}: affine least squares (ridge {cfg.model.affine_ridge:g}) -> {out}")
         if ds.sparse_gp:
             _fit_sparse(cfg, catalog, name, data, exact, config)
-        _remove_stale(catalog, name, {"gp_affine": cfg.model.affine_mean_gp, "gp_residual": cfg.system.residual_gp,
-                                      "gp_select": "gp_select" in factories.fitted_models(cfg, name),
-                                      "gp_sparse": ds.sparse_gp})
+        _remove_stale(cfg, name)
 
 
-def _remove_stale(catalog, name: str, written: dict[str, bool]) -> None:
-    """Delete dataset ``name``'s records of the optional models this run did not fit (left by an
-    earlier run with other settings), so the fit folder holds only this fit's models."""
-    paths = {"gp_affine": catalog.gp_affine_model, "gp_residual": catalog.gp_residual_model,
-             "gp_select": catalog.gp_select_model, "gp_sparse": catalog.gp_sparse_model}
-    for model, fitted in written.items():
-        path = paths[model](name)
-        if not fitted and path.exists():
+def _remove_stale(cfg, name: str) -> None:
+    """Delete dataset ``name``'s records of the learned models this config does not fit (left by
+    an earlier run with other settings), so the fit folder holds only this fit's models."""
+    fitted = factories.fitted_models(cfg, name)
+    for model in (m for m in LEARNED_MODELS if m not in fitted):
+        path = factories.fitted_model_path(cfg, model, name)
+        if path.exists():
             path.unlink()
             log.info(f"fit: {name}: removed {path} ({model} is not fitted with these settings; an earlier run's)")
 

@@ -9,6 +9,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from pipeline import artifacts
+from pipeline.config import GP_MODEL_NAMES
 from pipeline.records import Rollout
 from pipeline.recording import record_closed_loops, with_step_times
 from pipeline.recording_scene import scene_for
@@ -117,7 +118,7 @@ def plan_bands(cfg, runs: dict, dataset: str) -> dict:
 
     out = {}
     for model, run in runs.items():  # (a _tight controller: its GP's open-loop band, as every other's)
-        if factories.base_model(model) not in factories.GP_MODELS or run.plan_x is None or not run.plan_x.size:
+        if factories.base_model(model) not in GP_MODEL_NAMES or run.plan_x is None or not run.plan_x.size:
             continue
         path = factories.model_inputs(cfg, model, dataset)[0]
         if not path.exists():  # a rollout kept without its model (e.g. copied alone): no band, said once

@@ -38,15 +38,26 @@ VERDICT_GP = "needs the GP"
 VERDICT_NONE = "no learned model does this"
 
 
+def _affine_mean_gp_legend(m) -> str:
+    """gp_affine's bullet: its prior mean (``model.gp_affine_mean``) and lengthscale band."""
+    lo, hi = (float(v) for v in m.lengthscale_bounds[str(m.gp_affine_mean)] or (0.0, math.inf))
+    band = (f"every lengthscale in [{fmt(lo)}, {fmt(hi)}] × its input's training std" if math.isfinite(hi) and lo > 0
+            else f"every lengthscale ≥ {fmt(lo)} × its input's training std" if lo > 0 else "unbounded lengthscales")
+    if str(m.gp_affine_mean) == "least_squares":
+        mean = ("the affine baseline's line held fixed as its prior mean (by ridge least squares, λ = "
+                f"{m.affine_ridge:g}; an angle the data wrap around by its first harmonic) and its kernel fitted "
+                "on the line's residuals")
+    else:
+        mean = "an affine prior mean (affine in the non-angle inputs, first harmonic in the angles, weights integrated out)"
+    return f"`gp_affine`: the same GP with {mean}, and {band} (`model.affine_mean_gp`, `model.gp_affine_mean`)"
+
+
 def model_legend(cfg, models) -> list[str]:
     """Markdown bullets naming each model of ``models`` as fitted by this configuration."""
     m = cfg.model
     text = {
         "gp": f"`gp`: the paper's GP (prior mean {m.mean}, one exact GP per learned state)",
-        "gp_affine": "`gp_affine`: the same GP with an affine prior mean (affine in the non-angle inputs, first "
-                     "harmonic in the angles, weights integrated out) and every lengthscale ≥ "
-                     f"{fmt(float(m.lengthscale_bounds['affine'][0]))} × its input's training std "
-                     "(`model.affine_mean_gp`)",
+        "gp_affine": _affine_mean_gp_legend(m),
         "gp_select": "`gp_select`: `gp` or `gp_affine`, whichever has the lower one-step error on the collected "
                      "transitions the clustering left out (`model.gp_select`; with fewer than "
                      f"{m.select_min_left_out} of them, "

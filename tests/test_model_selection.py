@@ -234,7 +234,9 @@ def test_a_refit_without_the_optional_models_removes_their_earlier_records(pendu
 
 def test_the_least_squares_mean_gp_is_the_affine_baseline_plus_its_residual_gp(pendulum_run, tmp_path):
     """model.gp_affine_mean=least_squares: the gp_affine record's prior mean is the affine
-    record's line (the same W and b, up to the residuals' mean), and gp_select still chooses."""
+    baseline's line on the record's own points (θ wraps: by its harmonic; the rates sloped, by the
+    same ridge), up to the residuals' mean, and gp_select still chooses."""
+    from pipeline.gp.least_squares_mean import fit_least_squares_mean
     from pipeline.records import AffineModel
 
     root, common, _ = pendulum_run
@@ -244,11 +246,17 @@ def test_the_least_squares_mean_gp_is_the_affine_baseline_plus_its_residual_gp(p
     assert result.code == 0, result.stderr
     fit = data / "pendulum" / "fit"
     record = GPModel.read(fit / "swingup.gp_affine.parquet")
-    line = AffineModel.read(fit / "swingup.affine.parquet").meta["fit"]
+    affine = AffineModel.read(fit / "swingup.affine.parquet")
     assert record.meta["mean"] == "least_squares" and "least_squares mean" in result.stdout
-    mean = record.meta["hypers"]["mean"]
-    np.testing.assert_array_equal(np.asarray(mean["weight"]), np.asarray(line["W"]))
-    np.testing.assert_allclose(np.asarray(mean["bias"]), np.asarray(line["b"]) + np.asarray(record.meta["y_mean"]),
+    assert np.array_equal(record.s, affine.s) and np.array_equal(record.y, affine.y)  # the baseline's points
+    hypers = record.meta["hypers"]
+    periodic, period = hypers["periodic_dims"], hypers["period"][0][0]
+    want, _ = fit_least_squares_mean(record.s, record.y, periodic, period, affine.meta["ridge"])
+    mean = hypers["mean"]
+    assert periodic == [0] and not np.any(mean["weight"][0][0]) and np.any(mean["sin"])  # θ wraps: its harmonic
+    for key in ("weight", "sin", "cos"):
+        np.testing.assert_array_equal(np.asarray(mean[key]), getattr(want, key).numpy())
+    np.testing.assert_allclose(np.asarray(mean["bias"]), want.bias.numpy() + np.asarray(record.meta["y_mean"]),
                                rtol=0, atol=1e-15)
     assert GPModel.read(fit / "swingup.gp_select.parquet").meta["selection"]["chosen"] in SELECT_CANDIDATES
 

@@ -74,3 +74,19 @@ def test_the_section_tables_every_model_and_lists_each_task_once():
                               "held_out": {"gp": 0.1, "affine": 0.3}}
     rows[2].score["gp_affine"] = math.inf
     assert headline(rows)["held_out"]["gp_affine"] is None  # JSON has no inf
+
+
+@pytest.mark.parametrize("overrides, mean, band", [
+    ([], "an affine prior mean (affine in the non-angle inputs, first harmonic in the angles, weights integrated out)",
+     "every lengthscale ≥ 0.1 × its input's training std"),
+    (["model.gp_affine_mean=least_squares", "model.lengthscale_bounds.least_squares=[0.1,1.0]"],
+     "the affine baseline's line held fixed as its prior mean", "every lengthscale in [0.1, 1] × its input's training std"),
+    (["model.gp_affine_mean=least_squares", "model.lengthscale_bounds.least_squares=null"],
+     "the affine baseline's line held fixed as its prior mean", "unbounded lengthscales"),
+])
+def test_the_legend_names_the_affine_mean_gps_mean_and_band_as_configured(overrides, mean, band):
+    from stages.report_models import model_legend
+
+    with compose_config(["system=pendulum", *overrides]) as cfg:
+        bullet, = model_legend(cfg, ["gp_affine"])
+    assert bullet.startswith(f"- `gp_affine`: the same GP with {mean}") and f", and {band} (" in bullet, bullet

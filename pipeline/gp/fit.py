@@ -17,12 +17,13 @@ overfit: at 12 pendulum points it explains the targets by the mean plus noise, o
 with 6-9x the held-out error of the constant mean; integrating β out charges its Occam factor.)
 
 With ``mean="least_squares"`` the prior mean is not learnt with the kernel: it is the affine
-least-squares baseline itself, h(s) = W s + b by ridge least squares on the same (s, y)
+least-squares baseline's line, h(s) = W s + b by ridge least squares on the same (s, y)
 (:func:`pipeline.linear_model.fit_affine`, ridge ``affine_ridge``: the closed loops' ``affine``
-model), held fixed, and the kernel is fitted, as for the constant mean, on the residuals
-y − h(s) (standardised by their own mean and std). The GP corrects the line where the data show
-it wrong and is the line itself far from the data; with few points the line fits them almost
-exactly, the residuals are small and so is the correction.
+model), with the first harmonic in place of the slope for an angle the data wrap around
+(:mod:`pipeline.gp.least_squares_mean`), held fixed; the kernel is fitted, as for the constant
+mean, on the residuals y − h(s) (standardised by their own mean and std). The GP corrects the
+line where the data show it wrong and is the line itself far from the data; with few points the
+line fits them almost exactly, the residuals are small and so is the correction.
 
 ``lengthscale_bounds`` = (lo, hi) confines every lengthscale to [lo, hi] × that input's
 training std (periodic inputs through their equivalent ℓ = p √λ / (2π)), by GPyTorch's
@@ -55,8 +56,8 @@ import torch
 from pipeline.errors import PipelineError
 from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
 from pipeline.gp.gpytorch_mean import AffineFeatures, AffineMeanKernel
-from pipeline.gp.kernel import AffineMeanHypers, KernelHypers, input_spread
-from pipeline.linear_model import fit_affine
+from pipeline.gp.kernel import KernelHypers, input_spread
+from pipeline.gp.least_squares_mean import fit_least_squares_mean
 from pipeline.parallel import forked_map
 
 MEANS = ("constant", "affine", "least_squares")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
@@ -378,14 +379,10 @@ def fit_gps(inputs: np.ndarray, targets: np.ndarray, periodic_dims: list[int], r
 
 
 def _fit_on_least_squares_residuals(inputs, targets, periodic_dims, rbf_dims, settings: FitSettings):
-    """fit_gps with the least-squares mean (module docstring): the affine baseline's line
-    h(s) = W s + b, the constant-mean fit on y − h(s), and h as the hypers' mean with the
-    residuals' mean in its bias (no harmonics: W slopes the angles too, as the baseline does)."""
+    """fit_gps with the least-squares mean (module docstring): the line h of
+    :mod:`pipeline.gp.least_squares_mean`, the constant-mean fit on y − h(s), and h as the
+    hypers' mean with the residuals' mean in its bias."""
     s, y = np.asarray(inputs, dtype=np.float64), np.asarray(targets, dtype=np.float64)
-    line = fit_affine(s, y, settings.affine_ridge)
-    hypers, r_mean, r_std, losses = fit_gps(s, y - line.mean(s), periodic_dims, rbf_dims,
-                                            replace(settings, mean="constant"))
-    zeros = torch.zeros((line.n_out, len(periodic_dims)), dtype=torch.float64)
-    mean = AffineMeanHypers(weight=torch.as_tensor(line.W), sin=zeros, cos=zeros.clone(),
-                            bias=torch.as_tensor(line.b + r_mean))
-    return replace(hypers, mean=mean), r_mean, r_std, losses
+    line, at_inputs = fit_least_squares_mean(s, y, list(periodic_dims), settings.period, settings.affine_ridge)
+    hypers, r_mean, r_std, losses = fit_gps(s, y - at_inputs, periodic_dims, rbf_dims, replace(settings, mean="constant"))
+    return replace(hypers, mean=replace(line, bias=line.bias + torch.as_tensor(r_mean))), r_mean, r_std, losses
