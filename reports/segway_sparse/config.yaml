@@ -147,7 +147,9 @@ model:
     affine:
     - 0.1
     - .inf
-    least_squares: null
+    least_squares:
+    - 0.1
+    - 1.0
   sparse_hypers: bound
   sparse_max_iter: 50
   sparse_exact_check: 500
