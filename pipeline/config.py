@@ -383,12 +383,22 @@ class ModelConfig:
     lengthscale_bounds: dict[GPMean, Optional[list[float]]] = field(
         default_factory=lambda: {GPMean.constant: None, GPMean.affine: [0.1, math.inf],
                                  GPMean.least_squares: [0.1, 1.0]})
+    # Per mean: a log-normal prior on every lengthscale, [median × its input's training std,
+    # ln-std] (pipeline/gp/lengthscale_prior.py: a MAP fit); null: none (ML-II, today's fits).
+    lengthscale_prior: dict[GPMean, Optional[list[float]]] = field(
+        default_factory=lambda: {GPMean.constant: None, GPMean.affine: None, GPMean.least_squares: None})
     # The sparse GP of a dataset with sparse_gp (pipeline/gp/sparse.py): its hyperparameters,
     # L-BFGS iterations on the bound, and how many training inputs its mean and Jacobian are
     # compared at against the exact GP on all points with the same hyperparameters (0: not).
     sparse_hypers: SparseHypers = SparseHypers.bound
     sparse_max_iter: int = 50
     sparse_exact_check: int = 500
+
+
+def lengthscale_prior(model, mean: str | None = None) -> tuple[float, float] | None:
+    """The (median, log_std) ``model.lengthscale_prior`` gives ``mean`` (default: ``model.mean``), for FitSettings."""
+    prior = model.lengthscale_prior[model.mean if mean is None else mean]
+    return None if prior is None else (float(prior[0]), float(prior[1]))
 
 
 def lengthscale_bounds(model, mean: str | None = None) -> tuple[float, float] | None:
@@ -941,14 +951,18 @@ def _model(m: dict) -> None:
     _nonneg("model.affine_ridge", m["affine_ridge"])
     if m["gp_affine_mean"] == GPMean.constant:
         _fail("model.gp_affine_mean", "is the prior mean of the affine-mean GP: affine | least_squares, not constant")
-    for mean, band in m["lengthscale_bounds"].items():
-        key = f"model.lengthscale_bounds.{mean}"
-        if band is None:
-            continue
-        if len(band) != 2:
-            _fail(key, f"has {len(band)} values, need [lo, hi]")
-        _positive(f"{key}[0]", band[0])
-        _above(f"{key}[1]", band[1], band[0], True)
+    for node, names in (("lengthscale_bounds", "[lo, hi]"), ("lengthscale_prior", "[median, log_std]")):
+        for mean, pair in m[node].items():  # per prior mean: null or two numbers
+            key = f"model.{node}.{mean}"
+            if pair is None:
+                continue
+            if len(pair) != 2:
+                _fail(key, f"has {len(pair)} values, need {names}")
+            _positive(f"{key}[0]", pair[0])
+            if node == "lengthscale_bounds":
+                _above(f"{key}[1]", pair[1], pair[0], True)
+            else:
+                _positive(f"{key}[1]", pair[1])
 
 
 def _mpc(m: dict, shape: _Shape) -> None:

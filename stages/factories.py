@@ -17,7 +17,7 @@ from pipeline import artifacts
 from pipeline.catalog import Catalog
 from pipeline.closed_loop import Rollout, run_closed_loop
 from pipeline.config import (ANALYTIC_PLANT, GP_MODEL_NAMES, LEARNED_MODELS, SELECT_CANDIDATES, TaskKind,
-                             lengthscale_bounds, tightened_base)
+                             lengthscale_bounds, lengthscale_prior, tightened_base)
 from pipeline.dynamics import SystemDynamics
 from pipeline.errors import ArtifactError, ConfigError, PipelineError
 from pipeline.gp.fit import FitSettings
@@ -233,7 +233,8 @@ def fit_settings(cfg: DictConfig, mean: str, dataset: str) -> FitSettings:
     m = cfg.model
     return FitSettings(restarts=m.restarts, max_iter=m.max_iter, noise_floor=m.noise_floor, noise_init=m.noise_init,
                        period=m.periodic_period, seed=cfg.seed, workers=m.workers, mean=mean, engine=str(m.engine),
-                       lengthscale_bounds=lengthscale_bounds(m, mean), mean_prior_std=m.mean_prior_std,
+                       lengthscale_bounds=lengthscale_bounds(m, mean), lengthscale_prior=lengthscale_prior(m, mean),
+                       mean_prior_std=m.mean_prior_std,
                        affine_ridge=m.affine_ridge,
                        progress=f"fit {cfg.system.name}/{dataset}: {mean}-mean GP (output, restart)")
 

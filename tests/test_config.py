@@ -184,7 +184,9 @@ def test_misspelled_key_in_group_file_fails(tmp_path, file, good, bad):
 ALLOW = {"stage.description",
          # read as model.lengthscale_bounds[model.mean] (pipeline.config.lengthscale_bounds), by the mean's name
          "model.lengthscale_bounds.constant", "model.lengthscale_bounds.affine",
-         "model.lengthscale_bounds.least_squares"}
+         "model.lengthscale_bounds.least_squares",
+         # read as model.lengthscale_prior[mean] (pipeline.config.lengthscale_prior), likewise
+         "model.lengthscale_prior.constant", "model.lengthscale_prior.affine", "model.lengthscale_prior.least_squares"}
 
 # The code that may read a key: everything under pipeline/ and stages/ except the schema
 # (pipeline/config.py declares every key, so it would match all of them).

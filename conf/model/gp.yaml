@@ -24,3 +24,7 @@ lengthscale_bounds:   # per mean: [lo, hi] x each input's training std (periodic
   constant: null      # off: the constant-mean fits stay bit-identical
   affine: [0.1, .inf]
   least_squares: [0.1, 1.0]  # the kernel corrects a fixed line near the data (longer lengthscales carried the correction past it: README)
+lengthscale_prior:    # per mean: [median x each input's training std, ln-std] of a log-normal prior on every lengthscale (a MAP fit); null: ML-II
+  constant: null      # off: the paper's fits (measured [30, 1.5]: fewer points for the goal task, a smaller push margin; README)
+  affine: null        # measured [30, 1.5]: the affine-mean GP's first push margin (7/10 at 40 N s); README
+  least_squares: null

@@ -58,6 +58,7 @@ from pipeline.gp.gpytorch_kernel import PeriodicRBFKernel
 from pipeline.gp.gpytorch_mean import AffineFeatures, AffineMeanKernel
 from pipeline.gp.kernel import KernelHypers, input_spread
 from pipeline.gp.least_squares_mean import fit_least_squares_mean
+from pipeline.gp.lengthscale_prior import lengthscale_prior_of
 from pipeline.parallel import forked_map
 
 MEANS = ("constant", "affine", "least_squares")  # FitSettings.mean; pipeline.config.GPMean (tests/test_gp_mean.py ties them)
@@ -76,6 +77,9 @@ class FitSettings:
     workers: int = 1  # processes for the independent (output, restart) fits
     mean: str = "constant"  # prior mean: "constant" (zero on ỹ) | "affine" (β · φ(s), β integrated out) | "least_squares"
     lengthscale_bounds: tuple[float, float] | None = None  # × each input's training std; None: unbounded
+    # (median × each input's training std, ln-std) of a log-normal prior on every lengthscale
+    # (pipeline.gp.lengthscale_prior: a MAP fit); None: none (ML-II)
+    lengthscale_prior: tuple[float, float] | None = None
     # b: the affine mean's weights ~ N(0, b² I) on standardised features and targets. Measured on
     # the pendulum (n = 4..12): b = 10 and 100 alike, b = 1 worse (the slope is shrunk); b² scales
     # the Φ Φᵀ term of the fit's covariance, so 10 keeps it 100x better conditioned than 100.
@@ -95,6 +99,8 @@ class FitSettings:
             raise ValueError(f"FitSettings.mean: {self.mean!r} is not one of {MEANS}")
         if not self.mean_prior_std > 0:
             raise ValueError(f"FitSettings.mean_prior_std: need > 0, got {self.mean_prior_std}")
+        if self.lengthscale_prior is not None and not all(v > 0 for v in self.lengthscale_prior):
+            raise ValueError(f"FitSettings.lengthscale_prior: need (median > 0, log_std > 0), got {self.lengthscale_prior}")
         if self.lengthscale_bounds is not None:
             lo, hi = self.lengthscale_bounds
             if not 0 < lo < hi:
@@ -261,6 +267,7 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
             kernel.rbf_lengthscale = _inside(start[1], band.rbf)
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = lbfgs(params, settings.max_iter)
+    prior = lengthscale_prior_of(x, periodic_dims, rbf_dims, settings)
     mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
     model.train(); likelihood.train()
 
@@ -269,6 +276,9 @@ def _fit_restart(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, sett
     def closure():
         optimizer.zero_grad()
         loss = -mll(model(x), y)
+        if prior is not None:
+            loss = loss + prior.value_torch(kernel.periodic_lengthscale.reshape(1, -1) if periodic_dims else None,
+                                            kernel.rbf_lengthscale.reshape(1, -1) if rbf_dims else None).sum()
         loss.backward()
         value = float(loss.detach())
         if math.isfinite(value) and value < best_seen["loss"]:  # the best iterate so far

@@ -42,6 +42,7 @@ import numpy as np
 import torch
 
 from pipeline.gp.kernel import pair_features
+from pipeline.gp.lengthscale_prior import LengthscalePrior, lengthscale_prior_of
 
 JITTERS = (1e-10, 1e-9, 1e-8)  # cumulative diagonal jitter, as GPyTorch's psd_safe_cholesky (float64)
 TOL_GRAD, TOL_CHANGE, ARMIJO, MAX_BACKTRACKS = 1e-9, 1e-12, 1e-4, 25
@@ -56,8 +57,9 @@ class BatchedNegMLL:
     """
 
     def __init__(self, x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, period: float,
-                 constraints: dict, affine_covar: torch.Tensor | None):
+                 constraints: dict, affine_covar: torch.Tensor | None, prior: LengthscalePrior | None = None):
         M = x.shape[0]
+        self.prior = prior  # P(θ) added to every member's loss (pipeline.gp.lengthscale_prior); None: ML-II
         self.y, self.M = y, M
         self.nP, self.nR = len(periodic_dims), len(rbf_dims)
         self.features = pair_features(x, x, periodic_dims, rbf_dims, period)  # F (|P| + |R|, M²)
@@ -132,6 +134,9 @@ class BatchedNegMLL:
         # ∂L/∂σ² = Σ W∘K_f / σ², ∂L/∂σ_n² = tr W, ∂L/∂C = (W∘K_f) Fᵀ (E = C F)
         dot = (values["outputscale"] * (WK.sum(-1) / v["outputscale"])).sum() + (values["noise"] * trace).sum()
         dot = scale * (dot + (rates * (WK @ self.features.T)).sum())
+        if self.prior is not None:
+            prior = self.prior.value_torch(values["periodic"], values["rbf"])  # (B,), differentiable in θ
+            loss, dot = loss + prior.detach(), dot + prior.sum()
         (grad,) = torch.autograd.grad(dot, theta)
         finite = ok & torch.isfinite(loss) & torch.isfinite(grad).all(-1)
         loss = torch.where(finite, loss.detach(), torch.tensor(math.inf, dtype=loss.dtype))
@@ -300,7 +305,8 @@ def objective_for(x: torch.Tensor, y: torch.Tensor, periodic_dims, rbf_dims, set
         with torch.no_grad():
             phi = affine_kernel.features(x)
             affine_covar = affine_kernel.prior_var * phi @ phi.T
-    return BatchedNegMLL(x, y, periodic_dims, rbf_dims, settings.period, constraints, affine_covar)
+    return BatchedNegMLL(x, y, periodic_dims, rbf_dims, settings.period, constraints, affine_covar,
+                         lengthscale_prior_of(x, periodic_dims, rbf_dims, settings))
 
 
 def initial_theta(objective: BatchedNegMLL, starts: list, settings, band) -> torch.Tensor:

@@ -75,6 +75,7 @@ class NegMLL:
         self.maps = [ConstraintMap(c["outputscale"]), ConstraintMap(c["noise"]), ConstraintMap(c["periodic"]),
                      ConstraintMap(c["rbf"])]
         self.log_2pi = self.M * math.log(2 * math.pi)
+        self.prior = batched.prior
 
     def values(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The constrained values [σ², σ_n², λ, ℓ] of θ and their derivatives dv/dθ."""
@@ -123,6 +124,11 @@ class NegMLL:
         d_rates = scale * (self.features @ WK)
         d_values = np.concatenate([[scale * float(WK.sum()) / outputscale, scale * trace],
                                    -d_rates[:nP] / lam ** 2, -2.0 * d_rates[nP:] / ell ** 3])
+        if self.prior is not None:
+            value, d_lam, d_ell = self.prior.value_and_grad(lam, ell)
+            loss += value
+            d_values[2:2 + nP] += d_lam
+            d_values[2 + nP:] += d_ell
         grad = d_values * dv
         if not (math.isfinite(loss) and np.isfinite(grad).all()):
             return failed
