@@ -150,6 +150,10 @@ model:
     least_squares:
     - 0.1
     - 1.0
+  lengthscale_prior:
+    constant: null
+    affine: null
+    least_squares: null
   sparse_hypers: bound
   sparse_max_iter: 50
   sparse_exact_check: 500
