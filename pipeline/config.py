@@ -395,17 +395,20 @@ class ModelConfig:
     sparse_exact_check: int = 500
 
 
+def _per_mean_pair(model, node: str, mean: str | None) -> tuple[float, float] | None:
+    """``model.<node>[mean]`` (default: the configured ``model.mean``) as two floats, or None."""
+    pair = getattr(model, node)[model.mean if mean is None else mean]
+    return None if pair is None else (float(pair[0]), float(pair[1]))
+
+
 def lengthscale_prior(model, mean: str | None = None) -> tuple[float, float] | None:
-    """The (median, log_std) ``model.lengthscale_prior`` gives ``mean`` (default: ``model.mean``), for FitSettings."""
-    prior = model.lengthscale_prior[model.mean if mean is None else mean]
-    return None if prior is None else (float(prior[0]), float(prior[1]))
+    """The (median, log_std) ``model.lengthscale_prior`` gives ``mean``, for FitSettings."""
+    return _per_mean_pair(model, "lengthscale_prior", mean)
 
 
 def lengthscale_bounds(model, mean: str | None = None) -> tuple[float, float] | None:
-    """The band ``model.lengthscale_bounds`` gives ``mean`` (default: the configured ``model.mean``),
-    for FitSettings."""
-    band = model.lengthscale_bounds[model.mean if mean is None else mean]
-    return None if band is None else (float(band[0]), float(band[1]))
+    """The band ``model.lengthscale_bounds`` gives ``mean``, for FitSettings."""
+    return _per_mean_pair(model, "lengthscale_bounds", mean)
 
 
 @dataclass

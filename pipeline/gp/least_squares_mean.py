@@ -44,7 +44,8 @@ def fit_least_squares_mean(inputs: np.ndarray, targets: np.ndarray, periodic_dim
     wrapped = wrapped_dims(s, periodic_dims, period)
     sloped = [j for j in range(s.shape[1]) if j not in wrapped]
     angle = 2 * math.pi * s[:, wrapped] / period
-    line = fit_affine(np.column_stack([s[:, sloped], np.sin(angle), np.cos(angle)]), y, ridge)
+    features = np.column_stack([s[:, sloped], np.sin(angle), np.cos(angle)])
+    line = fit_affine(features, y, ridge)
     n_out, k = line.n_out, len(sloped)
     weight = np.zeros((n_out, s.shape[1]))
     weight[:, sloped] = line.W[:, :k]
@@ -54,5 +55,4 @@ def fit_least_squares_mean(inputs: np.ndarray, targets: np.ndarray, periodic_dim
     cos[:, columns] = line.W[:, k + len(wrapped):]
     mean = AffineMeanHypers(weight=torch.as_tensor(weight), sin=torch.as_tensor(sin), cos=torch.as_tensor(cos),
                             bias=torch.as_tensor(line.b))
-    return mean, s @ weight.T + np.sin(2 * math.pi * s[:, periodic_dims] / period) @ sin.T \
-        + np.cos(2 * math.pi * s[:, periodic_dims] / period) @ cos.T + line.b
+    return mean, line.mean(features)
